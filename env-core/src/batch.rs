@@ -1,0 +1,285 @@
+//! A batch of N environments stepped in one call, optionally on several threads.
+//!
+//! Environments are independent (each owns its generator), so the results are identical to
+//! stepping them one by one, for any thread count. Stepping allocates nothing: outcomes are
+//! written into per-environment slots, and [`BatchEnv::write_step`] gathers them into the
+//! caller's contiguous buffers.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::config::EnvConfig;
+use crate::env::{Env, StepOutcome, Termination};
+use crate::metrics::EpisodeMetrics;
+use crate::observation::OBS_DIM;
+use crate::reward::RewardTerms;
+use crate::Vec3;
+
+/// What the batch does with an environment whose episode ended (Gymnasium's `AutoresetMode`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoresetMode {
+    /// The next `step` resets it and ignores its action (Gymnasium's default).
+    NextStep,
+    /// It is reset within the same step; the final observation is kept aside (stable-baselines3).
+    SameStep,
+    /// It is not reset; stepping it again is an error.
+    Disabled,
+}
+
+impl AutoresetMode {
+    /// Parses `next_step`, `same_step` or `disabled`.
+    pub fn parse(name: &str) -> Result<Self, crate::ConfigError> {
+        match name {
+            "next_step" => Ok(Self::NextStep),
+            "same_step" => Ok(Self::SameStep),
+            "disabled" => Ok(Self::Disabled),
+            other => Err(crate::ConfigError::new("autoreset_mode", format!("{other:?}"), "one of: next_step, same_step, disabled")),
+        }
+    }
+}
+
+/// Errors of batched stepping.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BatchError {
+    /// A buffer has the wrong length.
+    Shape {
+        /// Argument name.
+        name: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Actual length.
+        got: usize,
+    },
+    /// Environment `index` was stepped after its episode ended with autoreset disabled.
+    EpisodeOver {
+        /// Environment index.
+        index: usize,
+    },
+}
+
+impl std::fmt::Display for BatchError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BatchError::Shape { name, expected, got } => write!(f, "`{name}` has {got} elements, expected {expected}"),
+            BatchError::EpisodeOver { index } => {
+                write!(f, "environment {index} was stepped after its episode ended (autoreset disabled): reset it first")
+            }
+        }
+    }
+}
+
+impl std::error::Error for BatchError {}
+
+/// Per-environment result of the last step.
+#[derive(Clone, Debug)]
+struct Slot {
+    env: Env,
+    outcome: StepOutcome,
+    /// The observation that ended the episode (same-step autoreset only).
+    final_obs: Option<[f32; OBS_DIM]>,
+    /// Metrics of the episode that ended in this step.
+    final_metrics: Option<EpisodeMetrics>,
+    /// This step reset the environment instead of stepping it (next-step autoreset).
+    was_reset: bool,
+}
+
+const NO_OUTCOME: StepOutcome =
+    StepOutcome { reward: 0.0, terms: RewardTerms { tracking: 0.0, rate: 0.0, effort: 0.0, smoothness: 0.0, termination: 0.0 }, terminated: false, truncated: false, termination: None };
+
+impl Slot {
+    fn step(&mut self, action: &Vec3, offset: &Vec3, mode: AutoresetMode) -> Result<(), usize> {
+        self.final_obs = None;
+        self.final_metrics = None;
+        self.was_reset = false;
+        if self.env.is_done() {
+            match mode {
+                AutoresetMode::NextStep => {
+                    self.env.reset(None);
+                    self.outcome = NO_OUTCOME;
+                    self.was_reset = true;
+                    return Ok(());
+                }
+                AutoresetMode::Disabled | AutoresetMode::SameStep => return Err(0),
+            }
+        }
+        self.outcome = self.env.step(action, offset).map_err(|_| 0usize)?;
+        if self.outcome.terminated || self.outcome.truncated {
+            self.final_metrics = self.env.last_episode_metrics().copied();
+            if mode == AutoresetMode::SameStep {
+                self.final_obs = Some(*self.env.observation());
+                self.env.reset(None);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Contiguous output buffers of one batched step (row i belongs to environment i).
+pub struct StepBuffers<'a> {
+    /// Observations, N×[`OBS_DIM`].
+    pub obs: &'a mut [f32],
+    /// Rewards, N.
+    pub rewards: &'a mut [f32],
+    /// Terminated flags, N.
+    pub terminated: &'a mut [bool],
+    /// Truncated flags, N.
+    pub truncated: &'a mut [bool],
+    /// Reward terms, N×5 in the order of [`RewardTerms::NAMES`].
+    pub reward_terms: &'a mut [f32],
+    /// Termination codes, N ([`Termination::code`]).
+    pub termination: &'a mut [u8],
+}
+
+/// N environments sharing one configuration.
+#[derive(Clone, Debug)]
+pub struct BatchEnv {
+    slots: Vec<Slot>,
+    mode: AutoresetMode,
+    pool: Option<Arc<rayon::ThreadPool>>,
+    threads: usize,
+}
+
+impl BatchEnv {
+    /// N environments; environment i is seeded with `seed + i`. `threads` = 1 steps them on the
+    /// calling thread, 0 uses every core, k > 1 a dedicated pool of k threads.
+    pub fn new(config: Arc<EnvConfig>, n: usize, seed: u64, mode: AutoresetMode, threads: usize) -> Self {
+        let slots = (0..n)
+            .map(|i| Slot {
+                env: Env::new(Arc::clone(&config), seed.wrapping_add(i as u64)),
+                outcome: NO_OUTCOME,
+                final_obs: None,
+                final_metrics: None,
+                was_reset: false,
+            })
+            .collect();
+        let pool = (threads > 1).then(|| {
+            Arc::new(rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("rayon pool builds"))
+        });
+        Self { slots, mode, pool, threads }
+    }
+
+    /// Number of environments.
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// True when the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// Thread setting given at construction.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// The autoreset mode.
+    pub fn autoreset_mode(&self) -> AutoresetMode {
+        self.mode
+    }
+
+    /// Environment `i`.
+    pub fn env(&self, i: usize) -> &Env {
+        &self.slots[i].env
+    }
+
+    /// Resets every environment; with `seed`, environment i is reseeded with `seed + i`.
+    pub fn reset(&mut self, seed: Option<u64>) {
+        for (i, slot) in self.slots.iter_mut().enumerate() {
+            slot.env.reset(seed.map(|s| s.wrapping_add(i as u64)));
+            slot.outcome = NO_OUTCOME;
+            slot.final_obs = None;
+            slot.final_metrics = None;
+            slot.was_reset = false;
+        }
+    }
+
+    /// Resets environment `i` (optionally reseeding it).
+    pub fn reset_one(&mut self, i: usize, seed: Option<u64>) {
+        self.slots[i].env.reset(seed);
+    }
+
+    /// Steps every environment with normalized actions (N×3) and optional torque offsets (N×3, N·m).
+    pub fn step(&mut self, actions: &[f64], offsets: Option<&[f64]>) -> Result<(), BatchError> {
+        let n = self.slots.len();
+        if actions.len() != 3 * n {
+            return Err(BatchError::Shape { name: "actions", expected: 3 * n, got: actions.len() });
+        }
+        if let Some(o) = offsets {
+            if o.len() != 3 * n {
+                return Err(BatchError::Shape { name: "offsets", expected: 3 * n, got: o.len() });
+            }
+        }
+        let mode = self.mode;
+        let work = |(i, slot): (usize, &mut Slot)| {
+            let a = Vec3::new(actions[3 * i], actions[3 * i + 1], actions[3 * i + 2]);
+            let o = offsets.map_or(Vec3::zeros(), |o| Vec3::new(o[3 * i], o[3 * i + 1], o[3 * i + 2]));
+            slot.step(&a, &o, mode).map_err(|_| i)
+        };
+        let result = match (&self.pool, self.threads) {
+            (_, 1) => self.slots.iter_mut().enumerate().try_for_each(work),
+            (Some(pool), _) => pool.install(|| self.slots.par_iter_mut().enumerate().with_min_len(64).try_for_each(work)),
+            (None, _) => self.slots.par_iter_mut().enumerate().with_min_len(64).try_for_each(work),
+        };
+        result.map_err(|index| BatchError::EpisodeOver { index })
+    }
+
+    /// Copies the current observations into `out` (N×[`OBS_DIM`]).
+    pub fn write_observations(&self, out: &mut [f32]) -> Result<(), BatchError> {
+        let expected = self.slots.len() * OBS_DIM;
+        if out.len() != expected {
+            return Err(BatchError::Shape { name: "obs", expected, got: out.len() });
+        }
+        for (slot, row) in self.slots.iter().zip(out.chunks_exact_mut(OBS_DIM)) {
+            row.copy_from_slice(slot.env.observation());
+        }
+        Ok(())
+    }
+
+    /// Gathers the last step's results into contiguous buffers.
+    pub fn write_step(&self, out: StepBuffers<'_>) -> Result<(), BatchError> {
+        let n = self.slots.len();
+        let check = |name: &'static str, got: usize, expected: usize| {
+            if got == expected {
+                Ok(())
+            } else {
+                Err(BatchError::Shape { name, expected, got })
+            }
+        };
+        check("rewards", out.rewards.len(), n)?;
+        check("terminated", out.terminated.len(), n)?;
+        check("truncated", out.truncated.len(), n)?;
+        check("reward_terms", out.reward_terms.len(), 5 * n)?;
+        check("termination", out.termination.len(), n)?;
+        self.write_observations(out.obs)?;
+        for (i, slot) in self.slots.iter().enumerate() {
+            let o = &slot.outcome;
+            out.rewards[i] = o.reward as f32;
+            out.terminated[i] = o.terminated;
+            out.truncated[i] = o.truncated;
+            out.termination[i] = Termination::code(o.termination);
+            for (k, v) in o.terms.to_array().iter().enumerate() {
+                out.reward_terms[5 * i + k] = *v as f32;
+            }
+        }
+        Ok(())
+    }
+
+    /// Indices and final observations of the episodes that ended in the last step (same-step mode).
+    pub fn final_observation(&self, i: usize) -> Option<&[f32; OBS_DIM]> {
+        self.slots[i].final_obs.as_ref()
+    }
+
+    /// Metrics of the episode of environment `i` that ended in the last step.
+    pub fn final_metrics(&self, i: usize) -> Option<&EpisodeMetrics> {
+        self.slots[i].final_metrics.as_ref()
+    }
+
+    /// Environment `i` was reset by the last step instead of stepped (next-step mode).
+    pub fn was_reset(&self, i: usize) -> bool {
+        self.slots[i].was_reset
+    }
+}

@@ -1,0 +1,351 @@
+//! Rigid-rotor dynamics in intrinsic XYZ Euler angles q = (α, β, γ), R = Rx(α)·Ry(β)·Rz(γ).
+//!
+//! The rotor has principal inertia J = diag(Ixx, Iyy, Izz) in its body frame. Its body angular
+//! velocity is ω = E(q)·q̇ with
+//!
+//! ```text
+//! E(q) = [[ cβ·cγ,  sγ, 0],
+//!         [-cβ·sγ,  cγ, 0],
+//!         [ sβ,     0,  1]]
+//! ```
+//!
+//! and the kinetic energy T = ½ ωᵀJω. The Euler–Lagrange equations take the paper's form (eq. 1)
+//!
+//! ```text
+//! H(q)·q̈ + B(q)·[α̇β̇, α̇γ̇, β̇γ̇]ᵀ + C(q)·[α̇², β̇², γ̇²]ᵀ = τ
+//! ```
+//!
+//! with H = EᵀJE and the velocity term B·v_b + C·v_c = Eᵀ(J·Ė·q̇ + ω × Jω). The closed forms of B
+//! and C below were derived symbolically for a general diagonal J (the split into the two monomial
+//! groups is exact); with d = Ixx − Iyy, I₁ = Ixx·cγ² + Iyy·sγ², I₂ = Ixx·sγ² + Iyy·cγ²:
+//!
+//! ```text
+//! H = [[cβ²·I₁ + Izz·sβ²,  d·cβ·sγcγ,  Izz·sβ],
+//!      [d·cβ·sγcγ,         I₂,         0     ],
+//!      [Izz·sβ,            0,          Izz   ]]
+//! B = [[2(Izz − I₁)·sβcβ,  −d·s2γ·cβ²,  (Izz + d·c2γ)·cβ],
+//!      [0,                 (d·c2γ − Izz)·cβ,  d·s2γ     ],
+//!      [(Izz − d·c2γ)·cβ,  0,            0              ]]
+//! C = [[0,                 −d·sβ·sγcγ,   0],
+//!      [(I₁ − Izz)·sβcβ,   0,            0],
+//!      [d·cβ²·sγcγ,        −d·sγcγ,      0]]
+//! ```
+//!
+//! For the symmetric rotor (d = 0) these reduce to the closed forms of DESIGN.md section 3.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check_positive, ConfigError};
+use crate::{Mat3, Vec3};
+
+/// Principal moments of inertia of the rotor, in kg·m².
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Inertia {
+    /// Moment about the body x axis, kg·m².
+    pub ixx: f64,
+    /// Moment about the body y axis, kg·m².
+    pub iyy: f64,
+    /// Moment about the body z axis (the shaft), kg·m².
+    pub izz: f64,
+}
+
+impl Inertia {
+    /// The design's default rotor: Ixx = Iyy = 4.0e-3 kg·m², Izz = 2.5e-3 kg·m².
+    pub const DEFAULT: Inertia = Inertia { ixx: 4.0e-3, iyy: 4.0e-3, izz: 2.5e-3 };
+
+    /// Checks every moment is finite and in (0, 10] kg·m².
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check_positive("ixx", self.ixx, 10.0, "kg·m²")?;
+        check_positive("iyy", self.iyy, 10.0, "kg·m²")?;
+        check_positive("izz", self.izz, 10.0, "kg·m²")
+    }
+
+    /// The inertia scaled per axis (payload variation).
+    pub fn scaled(&self, scale: [f64; 3]) -> Inertia {
+        Inertia { ixx: self.ixx * scale[0], iyy: self.iyy * scale[1], izz: self.izz * scale[2] }
+    }
+
+    /// J = diag(Ixx, Iyy, Izz).
+    pub fn matrix(&self) -> Mat3 {
+        Mat3::from_diagonal(&Vec3::new(self.ixx, self.iyy, self.izz))
+    }
+}
+
+impl Default for Inertia {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// Trigonometric values of β and γ that every term below shares.
+#[derive(Clone, Copy, Debug)]
+struct Trig {
+    sb: f64,
+    cb: f64,
+    sg: f64,
+    cg: f64,
+}
+
+impl Trig {
+    #[inline]
+    fn of(q: &Vec3) -> Self {
+        let (sb, cb) = q.y.sin_cos();
+        let (sg, cg) = q.z.sin_cos();
+        Self { sb, cb, sg, cg }
+    }
+}
+
+/// E(q), the map from Euler-angle rates to body angular velocity: ω = E(q)·q̇.
+pub fn body_rate_matrix(q: &Vec3) -> Mat3 {
+    let t = Trig::of(q);
+    Mat3::new(t.cb * t.cg, t.sg, 0.0, -t.cb * t.sg, t.cg, 0.0, t.sb, 0.0, 1.0)
+}
+
+/// Ė(q, q̇) = Σⱼ ∂E/∂qⱼ·q̇ⱼ (E depends on β and γ only).
+pub fn body_rate_matrix_derivative(q: &Vec3, qd: &Vec3) -> Mat3 {
+    let t = Trig::of(q);
+    let (bd, gd) = (qd.y, qd.z);
+    Mat3::new(
+        -t.sb * t.cg * bd - t.cb * t.sg * gd,
+        t.cg * gd,
+        0.0,
+        t.sb * t.sg * bd - t.cb * t.cg * gd,
+        -t.sg * gd,
+        0.0,
+        t.cb * bd,
+        0.0,
+        0.0,
+    )
+}
+
+/// Body angular velocity ω = E(q)·q̇, rad/s.
+pub fn body_angular_velocity(q: &Vec3, qd: &Vec3) -> Vec3 {
+    body_rate_matrix(q) * qd
+}
+
+/// Mass matrix H(q) = E(q)ᵀ·J·E(q) (symmetric, positive definite for |β| < π/2).
+pub fn mass_matrix(q: &Vec3, inertia: &Inertia) -> Mat3 {
+    let t = Trig::of(q);
+    let d = inertia.ixx - inertia.iyy;
+    let i1 = inertia.ixx * t.cg * t.cg + inertia.iyy * t.sg * t.sg;
+    let i2 = inertia.ixx * t.sg * t.sg + inertia.iyy * t.cg * t.cg;
+    let h01 = d * t.cb * t.sg * t.cg;
+    let h02 = inertia.izz * t.sb;
+    Mat3::new(
+        t.cb * t.cb * i1 + inertia.izz * t.sb * t.sb,
+        h01,
+        h02,
+        h01,
+        i2,
+        0.0,
+        h02,
+        0.0,
+        inertia.izz,
+    )
+}
+
+/// Coriolis matrix B(q), the coefficients of the rate products v_b = [α̇β̇, α̇γ̇, β̇γ̇].
+pub fn coriolis_matrix(q: &Vec3, inertia: &Inertia) -> Mat3 {
+    let t = Trig::of(q);
+    let d = inertia.ixx - inertia.iyy;
+    let izz = inertia.izz;
+    let i1 = inertia.ixx * t.cg * t.cg + inertia.iyy * t.sg * t.sg;
+    let s2g = 2.0 * t.sg * t.cg;
+    let c2g = t.cg * t.cg - t.sg * t.sg;
+    Mat3::new(
+        2.0 * (izz - i1) * t.sb * t.cb,
+        -d * s2g * t.cb * t.cb,
+        (izz + d * c2g) * t.cb,
+        0.0,
+        (d * c2g - izz) * t.cb,
+        d * s2g,
+        (izz - d * c2g) * t.cb,
+        0.0,
+        0.0,
+    )
+}
+
+/// Centrifugal matrix C(q), the coefficients of the squared rates v_c = [α̇², β̇², γ̇²].
+pub fn centrifugal_matrix(q: &Vec3, inertia: &Inertia) -> Mat3 {
+    let t = Trig::of(q);
+    let d = inertia.ixx - inertia.iyy;
+    let i1 = inertia.ixx * t.cg * t.cg + inertia.iyy * t.sg * t.sg;
+    let sgcg = t.sg * t.cg;
+    Mat3::new(
+        0.0,
+        -d * t.sb * sgcg,
+        0.0,
+        (i1 - inertia.izz) * t.sb * t.cb,
+        0.0,
+        0.0,
+        d * t.cb * t.cb * sgcg,
+        -d * sgcg,
+        0.0,
+    )
+}
+
+/// The rate products of the paper's eq. (1): v_b = [α̇β̇, α̇γ̇, β̇γ̇] and v_c = [α̇², β̇², γ̇²].
+#[inline]
+pub fn rate_products(qd: &Vec3) -> (Vec3, Vec3) {
+    (
+        Vec3::new(qd.x * qd.y, qd.x * qd.z, qd.y * qd.z),
+        Vec3::new(qd.x * qd.x, qd.y * qd.y, qd.z * qd.z),
+    )
+}
+
+/// Velocity term B(q)·v_b + C(q)·v_c (Coriolis and centrifugal torques), N·m.
+pub fn velocity_term(q: &Vec3, qd: &Vec3, inertia: &Inertia) -> Vec3 {
+    let (vb, vc) = rate_products(qd);
+    coriolis_matrix(q, inertia) * vb + centrifugal_matrix(q, inertia) * vc
+}
+
+/// The same velocity term by Newton–Euler, Eᵀ(J·Ė·q̇ + ω × Jω): the independent reference that
+/// the exact B/C split is tested against.
+pub fn velocity_term_newton_euler(q: &Vec3, qd: &Vec3, inertia: &Inertia) -> Vec3 {
+    let e = body_rate_matrix(q);
+    let j = inertia.matrix();
+    let omega = e * qd;
+    e.transpose() * (j * (body_rate_matrix_derivative(q, qd) * qd) + omega.cross(&(j * omega)))
+}
+
+/// Kinetic energy T = ½·ωᵀJω, J.
+pub fn kinetic_energy(q: &Vec3, qd: &Vec3, inertia: &Inertia) -> f64 {
+    let w = body_angular_velocity(q, qd);
+    0.5 * (inertia.ixx * w.x * w.x + inertia.iyy * w.y * w.y + inertia.izz * w.z * w.z)
+}
+
+/// Forward dynamics of the ideal rotor (paper eq. 2): q̈ = H⁻¹(τ − B·v_b − C·v_c).
+///
+/// `tau` is the total generalized torque (actuation, friction, gravity, disturbance already
+/// summed). Returns NaN components where H is singular (|β| = π/2), which the environment's
+/// non-finite guard catches.
+pub fn forward_dynamics(q: &Vec3, qd: &Vec3, tau: &Vec3, inertia: &Inertia) -> Vec3 {
+    let rhs = tau - velocity_term(q, qd, inertia);
+    solve_spd(&mass_matrix(q, inertia), &rhs)
+}
+
+/// Solves H·x = b for a symmetric positive-definite 3×3 H by its Cholesky factor, on the stack.
+#[inline]
+pub fn solve_spd(h: &Mat3, b: &Vec3) -> Vec3 {
+    match h.cholesky() {
+        Some(chol) => chol.solve(b),
+        None => Vec3::repeat(f64::NAN),
+    }
+}
+
+/// Generalized gravity torque of a centre-of-mass offset along the shaft, N·m.
+///
+/// With the shaft up at q = 0 and the centre of mass at distance d on the shaft, the potential is
+/// U = m·g·d·cα·cβ; `unbalance_nm` is m·g·d. The returned torque is −∂U/∂q.
+pub fn unbalance_torque(q: &Vec3, unbalance_nm: f64) -> Vec3 {
+    let (sa, ca) = q.x.sin_cos();
+    let (sb, cb) = q.y.sin_cos();
+    Vec3::new(unbalance_nm * sa * cb, unbalance_nm * ca * sb, 0.0)
+}
+
+/// Potential energy U = m·g·d·cα·cβ of the unbalance, J.
+pub fn unbalance_potential(q: &Vec3, unbalance_nm: f64) -> f64 {
+    unbalance_nm * q.x.cos() * q.y.cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random_case(rng: &mut ChaCha8Rng) -> (Vec3, Vec3, Inertia) {
+        let q = Vec3::new(rng.gen_range(-3.0..3.0), rng.gen_range(-1.3..1.3), rng.gen_range(-6.0..6.0));
+        let qd = Vec3::new(rng.gen_range(-10.0..10.0), rng.gen_range(-10.0..10.0), rng.gen_range(-30.0..30.0));
+        let inertia = Inertia { ixx: rng.gen_range(1e-3..1e-2), iyy: rng.gen_range(1e-3..1e-2), izz: rng.gen_range(1e-3..1e-2) };
+        (q, qd, inertia)
+    }
+
+    #[test]
+    fn bc_split_is_exact_for_asymmetric_inertia() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..10_000 {
+            let (q, qd, inertia) = random_case(&mut rng);
+            let split = velocity_term(&q, &qd, &inertia);
+            let reference = velocity_term_newton_euler(&q, &qd, &inertia);
+            let scale = 1.0 + reference.norm();
+            assert!((split - reference).norm() <= 1e-12 * scale, "{split} vs {reference}");
+        }
+    }
+
+    #[test]
+    fn mass_matrix_is_ejte_symmetric_positive_definite() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        for _ in 0..10_000 {
+            let (q, _, inertia) = random_case(&mut rng);
+            let h = mass_matrix(&q, &inertia);
+            let e = body_rate_matrix(&q);
+            assert!((h - e.transpose() * inertia.matrix() * e).norm() < 1e-15);
+            assert!((h - h.transpose()).norm() == 0.0);
+            let eig = h.symmetric_eigenvalues();
+            assert!(eig.iter().all(|&l| l > 0.0), "not PD at {q}: {eig}");
+        }
+    }
+
+    #[test]
+    fn symmetric_rotor_closed_forms() {
+        let inertia = Inertia::DEFAULT;
+        let (ia, ic) = (inertia.ixx, inertia.izz);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..1000 {
+            let (q, _, _) = random_case(&mut rng);
+            let (s, c) = q.y.sin_cos();
+            let h = Mat3::new(ia * c * c + ic * s * s, 0.0, ic * s, 0.0, ia, 0.0, ic * s, 0.0, ic);
+            let b = Mat3::new(2.0 * (ic - ia) * s * c, 0.0, ic * c, 0.0, -ic * c, 0.0, ic * c, 0.0, 0.0);
+            let cm = Mat3::new(0.0, 0.0, 0.0, (ia - ic) * s * c, 0.0, 0.0, 0.0, 0.0, 0.0);
+            assert!((mass_matrix(&q, &inertia) - h).norm() < 1e-15);
+            assert!((coriolis_matrix(&q, &inertia) - b).norm() < 1e-15);
+            assert!((centrifugal_matrix(&q, &inertia) - cm).norm() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn mass_matrix_rate_matches_finite_difference_of_velocity_term_identity() {
+        // Ḣ q̇ − ∂T/∂q = B v_b + C v_c (Euler–Lagrange), checked with finite differences of H and T.
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for _ in 0..200 {
+            let (q, qd, inertia) = random_case(&mut rng);
+            let h = 1e-6;
+            let hdot = (mass_matrix(&(q + qd * h), &inertia) - mass_matrix(&(q - qd * h), &inertia)) / (2.0 * h);
+            let mut grad_t = Vec3::zeros();
+            for i in 0..3 {
+                let mut dq = Vec3::zeros();
+                dq[i] = h;
+                grad_t[i] = (kinetic_energy(&(q + dq), &qd, &inertia) - kinetic_energy(&(q - dq), &qd, &inertia)) / (2.0 * h);
+            }
+            let lagrange = hdot * qd - grad_t;
+            let v = velocity_term(&q, &qd, &inertia);
+            assert!((lagrange - v).norm() < 1e-6 * (1.0 + v.norm()), "{lagrange} vs {v}");
+        }
+    }
+
+    #[test]
+    fn unbalance_torque_is_minus_gradient_of_potential() {
+        let q = Vec3::new(0.3, -0.4, 1.0);
+        let h = 1e-6;
+        for i in 0..3 {
+            let mut dq = Vec3::zeros();
+            dq[i] = h;
+            let grad = (unbalance_potential(&(q + dq), 0.05) - unbalance_potential(&(q - dq), 0.05)) / (2.0 * h);
+            assert!((unbalance_torque(&q, 0.05)[i] + grad).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn forward_dynamics_inverts_equation_of_motion() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..1000 {
+            let (q, qd, inertia) = random_case(&mut rng);
+            let tau = Vec3::new(rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0));
+            let qdd = forward_dynamics(&q, &qd, &tau, &inertia);
+            let back = mass_matrix(&q, &inertia) * qdd + velocity_term(&q, &qd, &inertia);
+            assert!((back - tau).norm() < 1e-9 * (1.0 + tau.norm() + velocity_term(&q, &qd, &inertia).norm()));
+        }
+    }
+}

@@ -1,0 +1,272 @@
+//! One environment: a sampled plant tracking a reference trajectory, stepped at the control rate.
+
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::config::EnvConfig;
+use crate::metrics::{EpisodeMetrics, MetricsAccumulator};
+use crate::observation::{angle_error, encode, OBS_DIM};
+use crate::plant::{advance, saturate, PlantState};
+use crate::reward::RewardTerms;
+use crate::scenario::SampledScenario;
+use crate::sensor::Sensor;
+use crate::trajectory::{Reference, Trajectory};
+use crate::Vec3;
+
+/// Why an episode ended early.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Termination {
+    /// |β| left the workspace.
+    Workspace,
+    /// A rate exceeded the rate guard (divergence).
+    RateLimit,
+    /// The state became non-finite.
+    NonFinite,
+}
+
+impl Termination {
+    /// Stable name, as reported in `info["termination"]`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Termination::Workspace => "workspace",
+            Termination::RateLimit => "rate_limit",
+            Termination::NonFinite => "non_finite",
+        }
+    }
+
+    /// Small integer code (0 = none) for batched outputs.
+    pub fn code(termination: Option<Termination>) -> u8 {
+        match termination {
+            None => 0,
+            Some(Termination::Workspace) => 1,
+            Some(Termination::RateLimit) => 2,
+            Some(Termination::NonFinite) => 3,
+        }
+    }
+}
+
+/// What one step returns besides the observation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepOutcome {
+    /// Total reward.
+    pub reward: f64,
+    /// Its terms.
+    pub terms: RewardTerms,
+    /// The episode ended early (see `termination`).
+    pub terminated: bool,
+    /// The episode reached its horizon.
+    pub truncated: bool,
+    /// Why it ended early.
+    pub termination: Option<Termination>,
+}
+
+/// Stepping an environment whose episode is over.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EpisodeOver;
+
+impl std::fmt::Display for EpisodeOver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "the episode is over (terminated or truncated): call reset() first")
+    }
+}
+
+impl std::error::Error for EpisodeOver {}
+
+/// A single spherical-actuator environment.
+///
+/// All randomness comes from one ChaCha8 generator: [`Env::reset`] with a seed reseeds it, so the
+/// same seed gives the same episode bit for bit; without a seed the generator continues.
+#[derive(Clone, Debug)]
+pub struct Env {
+    config: Arc<EnvConfig>,
+    rng: ChaCha8Rng,
+    sampled: SampledScenario,
+    sensor: Sensor,
+    trajectory: Trajectory,
+    state: PlantState,
+    reference: Reference,
+    step_index: u32,
+    prev_action: Vec3,
+    applied_torque: Vec3,
+    obs: [f32; OBS_DIM],
+    metrics: MetricsAccumulator,
+    last_metrics: Option<EpisodeMetrics>,
+    done: bool,
+    episode_seed: Option<u64>,
+}
+
+impl Env {
+    /// A new environment, reset with `seed`.
+    pub fn new(config: Arc<EnvConfig>, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let sampled = config.scenario.sample(&mut rng);
+        let trajectory = config.trajectory.instantiate(&mut rng, &config.trajectory_limits);
+        let metrics = MetricsAccumulator::new(&config.metrics, config.dt_s);
+        let mut env = Env {
+            sensor: sampled.sensor,
+            sampled,
+            trajectory,
+            state: PlantState::at(Vec3::zeros(), Vec3::zeros()),
+            reference: Reference { q: Vec3::zeros(), qd: Vec3::zeros(), qdd: Vec3::zeros() },
+            step_index: 0,
+            prev_action: Vec3::zeros(),
+            applied_torque: Vec3::zeros(),
+            obs: [0.0; OBS_DIM],
+            metrics,
+            last_metrics: None,
+            done: false,
+            episode_seed: None,
+            rng,
+            config,
+        };
+        env.reset(Some(seed));
+        env
+    }
+
+    /// Starts a new episode: draws the true plant, the disturbance, the sensors, the trajectory
+    /// and the initial offset from the reference. Returns the first observation.
+    pub fn reset(&mut self, seed: Option<u64>) -> &[f32; OBS_DIM] {
+        if let Some(seed) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(seed);
+        }
+        self.episode_seed = seed;
+        let config = Arc::clone(&self.config);
+        self.sampled = config.scenario.sample(&mut self.rng);
+        self.sensor = self.sampled.sensor;
+        self.trajectory = config.trajectory.instantiate(&mut self.rng, &config.trajectory_limits);
+        self.reference = self.trajectory.sample(0.0);
+        let (da, dr) = (config.scenario.initial_angle_offset_rad, config.scenario.initial_rate_offset_rad_s);
+        let mut offset = |half: f64| Vec3::from_fn(|_, _| half * (2.0 * self.rng.gen::<f64>() - 1.0));
+        let q0 = self.reference.q + offset(da);
+        let qd0 = self.reference.qd + offset(dr);
+        self.state = PlantState::at(q0, qd0);
+        self.step_index = 0;
+        self.prev_action = Vec3::zeros();
+        self.applied_torque = Vec3::zeros();
+        self.metrics.reset();
+        self.done = false;
+        let (qm, qdm) = self.sensor.reset(&q0, &qd0, config.dt_s, &mut self.rng);
+        encode(&mut self.obs, &config.observation, &qm, &qdm, &self.reference, &self.prev_action);
+        &self.obs
+    }
+
+    /// Applies normalized action `action` plus a torque `offset_nm` for one control period.
+    ///
+    /// The command is τ_cmd = offset + a·τ_max (per axis), saturated at ±τ_max; `offset_nm` is the
+    /// built-in controller's torque in residual mode and zero otherwise. The action is expected in
+    /// [−1, 1]³ (the Python layer validates it); the saturation models the actuator.
+    pub fn step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<StepOutcome, EpisodeOver> {
+        if self.done {
+            return Err(EpisodeOver);
+        }
+        let config = &*self.config;
+        let plant = &self.sampled.plant;
+        let t0 = f64::from(self.step_index) * config.dt_s;
+        let tau_cmd = offset_nm + Vec3::from_fn(|i, _| action[i] * plant.torque_limit_nm[i]);
+        let tau_sat = saturate(&tau_cmd, plant);
+        let disturbance = self.sampled.disturbance.torque(t0);
+        advance(&mut self.state, &tau_sat, &disturbance, plant, config.dt_s, config.substeps);
+        self.sampled.disturbance.advance(config.dt_s, &mut self.rng);
+        self.step_index += 1;
+        self.applied_torque = tau_sat;
+
+        let termination = if !self.state.is_finite() {
+            Some(crate::env::Termination::NonFinite)
+        } else if self.state.q.y.abs() > config.workspace_beta_rad {
+            Some(Termination::Workspace)
+        } else if self.state.qd.amax() > config.max_rate_rad_s {
+            Some(Termination::RateLimit)
+        } else {
+            None
+        };
+        let terminated = termination.is_some();
+        let truncated = !terminated && self.step_index >= config.horizon_steps;
+
+        let terms = if termination == Some(Termination::NonFinite) {
+            // Keep the last finite observation; the reward is the penalty alone.
+            RewardTerms { termination: -config.reward.termination_penalty, ..RewardTerms::default() }
+        } else {
+            self.reference = self.trajectory.sample(f64::from(self.step_index) * config.dt_s);
+            let e = angle_error(&self.state.q, &self.reference.q);
+            let ed = self.state.qd - self.reference.qd;
+            self.metrics.push(&e, &tau_sat, &self.state.qd, &plant.torque_limit_nm);
+            let (qm, qdm) = self.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
+            let terms = config.reward.terms(&config.observation, &e, &ed, action, &self.prev_action, terminated);
+            encode(&mut self.obs, &config.observation, &qm, &qdm, &self.reference, action);
+            terms
+        };
+        self.prev_action = *action;
+        if terminated {
+            self.metrics.mark_failed();
+        }
+        if terminated || truncated {
+            self.done = true;
+            self.last_metrics = Some(self.metrics.finish());
+        }
+        Ok(StepOutcome { reward: terms.total(), terms, terminated, truncated, termination })
+    }
+
+    /// The current observation.
+    pub fn observation(&self) -> &[f32; OBS_DIM] {
+        &self.obs
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &Arc<EnvConfig> {
+        &self.config
+    }
+
+    /// True plant, disturbance and sensors of the current episode (never in the observation).
+    pub fn sampled(&self) -> &SampledScenario {
+        &self.sampled
+    }
+
+    /// True state of the plant.
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    /// Reference at the current time.
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+
+    /// Torque command applied in the last step (after saturation), N·m.
+    pub fn applied_torque(&self) -> &Vec3 {
+        &self.applied_torque
+    }
+
+    /// Control steps taken in this episode.
+    pub fn step_index(&self) -> u32 {
+        self.step_index
+    }
+
+    /// Simulated time of this episode, s.
+    pub fn time_s(&self) -> f64 {
+        f64::from(self.step_index) * self.config.dt_s
+    }
+
+    /// The episode is over (terminated or truncated).
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// Metrics of the running episode so far.
+    pub fn running_metrics(&self) -> EpisodeMetrics {
+        self.metrics.finish()
+    }
+
+    /// Metrics of the last finished episode.
+    pub fn last_episode_metrics(&self) -> Option<&EpisodeMetrics> {
+        self.last_metrics.as_ref()
+    }
+
+    /// The seed passed to the last reset, if any.
+    pub fn episode_seed(&self) -> Option<u64> {
+        self.episode_seed
+    }
+}

@@ -1,0 +1,176 @@
+//! Sensors: angle noise, encoder quantization, velocity measurement and an optional delay.
+
+use rand::Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check_range, ConfigError};
+use crate::interval::Interval;
+use crate::Vec3;
+
+/// How the rate q̇ is measured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VelocitySource {
+    /// A rate sensor: true q̇ plus Gaussian noise.
+    Noisy,
+    /// Backward difference of the measured angles, (q_m[k] − q_m[k−1]) / dt.
+    FiniteDifference,
+}
+
+/// Randomization ranges of the sensors.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSpec {
+    /// Standard deviation of the angle noise, rad.
+    pub angle_noise_rad: Interval,
+    /// Standard deviation of the rate noise, rad/s (used with `velocity = "noisy"`).
+    pub rate_noise_rad_s: Interval,
+    /// Encoder resolution (one count), rad; 0 disables quantization.
+    pub encoder_resolution_rad: f64,
+    /// Rate measurement.
+    pub velocity: VelocitySource,
+    /// Measurement delay in control steps (0 or 1).
+    pub delay_steps: u32,
+}
+
+impl SensorSpec {
+    /// Perfect sensors.
+    pub const PERFECT: SensorSpec = SensorSpec {
+        angle_noise_rad: Interval::fixed(0.0),
+        rate_noise_rad_s: Interval::fixed(0.0),
+        encoder_resolution_rad: 0.0,
+        velocity: VelocitySource::Noisy,
+        delay_steps: 0,
+    };
+
+    /// Validates every field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.angle_noise_rad.validate("angle_noise_rad", 0.0, 0.1, "rad")?;
+        self.rate_noise_rad_s.validate("rate_noise_rad_s", 0.0, 10.0, "rad/s")?;
+        check_range("encoder_resolution_rad", self.encoder_resolution_rad, 0.0, 0.1, "rad")?;
+        if self.delay_steps > 1 {
+            return Err(ConfigError::new("delay_steps", self.delay_steps, "0 or 1 control steps"));
+        }
+        Ok(())
+    }
+
+    /// Draws the sensor parameters of one episode.
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> Sensor {
+        Sensor {
+            angle_noise_rad: self.angle_noise_rad.sample(rng),
+            rate_noise_rad_s: self.rate_noise_rad_s.sample(rng),
+            encoder_resolution_rad: self.encoder_resolution_rad,
+            velocity: self.velocity,
+            delay_steps: self.delay_steps,
+            previous_angles: Vec3::zeros(),
+            delayed: (Vec3::zeros(), Vec3::zeros()),
+        }
+    }
+}
+
+/// The sensors of one episode with their memory (previous angles, delayed sample).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Sensor {
+    /// Angle noise standard deviation, rad.
+    pub angle_noise_rad: f64,
+    /// Rate noise standard deviation, rad/s.
+    pub rate_noise_rad_s: f64,
+    /// Encoder resolution, rad (0 = off).
+    pub encoder_resolution_rad: f64,
+    /// Rate measurement.
+    pub velocity: VelocitySource,
+    /// Delay, control steps.
+    pub delay_steps: u32,
+    #[serde(skip)]
+    previous_angles: Vec3,
+    #[serde(skip)]
+    delayed: (Vec3, Vec3),
+}
+
+impl Sensor {
+    fn measure_angles<R: Rng + ?Sized>(&self, q: &Vec3, rng: &mut R) -> Vec3 {
+        Vec3::from_fn(|i, _| {
+            let noisy = if self.angle_noise_rad > 0.0 {
+                q[i] + self.angle_noise_rad * rng.sample::<f64, _>(StandardNormal)
+            } else {
+                q[i]
+            };
+            if self.encoder_resolution_rad > 0.0 {
+                (noisy / self.encoder_resolution_rad).round() * self.encoder_resolution_rad
+            } else {
+                noisy
+            }
+        })
+    }
+
+    fn measure_rates<R: Rng + ?Sized>(&self, angles: &Vec3, qd: &Vec3, dt_s: f64, rng: &mut R) -> Vec3 {
+        match self.velocity {
+            VelocitySource::Noisy if self.rate_noise_rad_s > 0.0 => {
+                Vec3::from_fn(|i, _| qd[i] + self.rate_noise_rad_s * rng.sample::<f64, _>(StandardNormal))
+            }
+            VelocitySource::Noisy => *qd,
+            VelocitySource::FiniteDifference => (angles - self.previous_angles) / dt_s,
+        }
+    }
+
+    /// Starts an episode at the true state: the finite difference is primed as if the rotor had
+    /// been moving at q̇ for one period, and the delay line holds the first measurement.
+    pub fn reset<R: Rng + ?Sized>(&mut self, q: &Vec3, qd: &Vec3, dt_s: f64, rng: &mut R) -> (Vec3, Vec3) {
+        let angles = self.measure_angles(q, rng);
+        self.previous_angles = angles - qd * dt_s;
+        let rates = self.measure_rates(&angles, qd, dt_s, rng);
+        self.previous_angles = angles;
+        self.delayed = (angles, rates);
+        (angles, rates)
+    }
+
+    /// Measures the true state (q, q̇) at the end of a control period; returns the (possibly
+    /// delayed) measured angles and rates.
+    pub fn measure<R: Rng + ?Sized>(&mut self, q: &Vec3, qd: &Vec3, dt_s: f64, rng: &mut R) -> (Vec3, Vec3) {
+        let angles = self.measure_angles(q, rng);
+        let rates = self.measure_rates(&angles, qd, dt_s, rng);
+        self.previous_angles = angles;
+        if self.delay_steps == 0 {
+            (angles, rates)
+        } else {
+            std::mem::replace(&mut self.delayed, (angles, rates))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn quantization_rounds_to_counts() {
+        let spec = SensorSpec { encoder_resolution_rad: 0.01, ..SensorSpec::PERFECT };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut s = spec.sample(&mut rng);
+        let (q, _) = s.reset(&Vec3::new(0.123, -0.456, 0.0), &Vec3::zeros(), 1e-3, &mut rng);
+        assert!((q - Vec3::new(0.12, -0.46, 0.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn finite_difference_and_delay() {
+        let spec = SensorSpec { velocity: VelocitySource::FiniteDifference, delay_steps: 1, ..SensorSpec::PERFECT };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut s = spec.sample(&mut rng);
+        let qd = Vec3::new(1.0, 2.0, 3.0);
+        let (_, r0) = s.reset(&Vec3::zeros(), &qd, 1e-3, &mut rng);
+        assert!((r0 - qd).norm() < 1e-9);
+        let (q1, _) = s.measure(&(qd * 1e-3), &qd, 1e-3, &mut rng);
+        assert_eq!(q1, Vec3::zeros(), "one-step delay returns the previous sample");
+        let (q2, r2) = s.measure(&(qd * 2e-3), &qd, 1e-3, &mut rng);
+        assert!((q2 - qd * 1e-3).norm() < 1e-15 && (r2 - qd).norm() < 1e-9);
+    }
+
+    #[test]
+    fn delay_above_one_is_rejected() {
+        let spec = SensorSpec { delay_steps: 2, ..SensorSpec::PERFECT };
+        assert_eq!(spec.validate().unwrap_err().field, "delay_steps");
+    }
+}

@@ -1,0 +1,184 @@
+//! Episode-level behaviour: seeding, batching, validation and guards.
+
+use std::sync::Arc;
+
+use env_core::batch::{AutoresetMode, BatchEnv, StepBuffers};
+use env_core::config::EnvConfig;
+use env_core::env::{Env, Termination};
+use env_core::observation::OBS_DIM;
+use env_core::scenario::SCENARIO_PRESETS;
+use env_core::Vec3;
+
+fn config(name: &str) -> Arc<EnvConfig> {
+    Arc::new(EnvConfig::preset(name).unwrap())
+}
+
+/// A deterministic open-loop action sequence that excites all axes without leaving the workspace.
+fn action(k: u32, i: usize) -> Vec3 {
+    let t = f64::from(k) * 1e-3 + i as f64;
+    Vec3::new(0.05 * (7.0 * t).sin(), 0.05 * (5.0 * t).cos(), 0.1 * (3.0 * t).sin())
+}
+
+fn run_episode(env: &mut Env, seed: u64, steps: u32) -> Vec<[f32; OBS_DIM]> {
+    let mut trace = vec![*env.reset(Some(seed))];
+    for k in 0..steps {
+        if env.is_done() {
+            break;
+        }
+        env.step(&action(k, 0), &Vec3::zeros()).unwrap();
+        trace.push(*env.observation());
+    }
+    trace
+}
+
+#[test]
+fn same_seed_gives_bit_identical_episodes() {
+    for name in SCENARIO_PRESETS {
+        let mut a = Env::new(config(name), 0);
+        let mut b = Env::new(config(name), 99);
+        let ta = run_episode(&mut a, 42, 500);
+        let tb = run_episode(&mut b, 42, 500);
+        assert_eq!(ta, tb, "{name}");
+        assert_eq!(a.running_metrics(), b.running_metrics(), "{name}");
+        let tc = run_episode(&mut b, 43, 500);
+        if name != "nominal" {
+            assert_ne!(ta, tc, "{name}: different seeds must differ");
+            assert_ne!(a.sampled().plant, b.sampled().plant, "{name}");
+        }
+    }
+}
+
+#[test]
+fn batch_equals_sequential_for_any_thread_count() {
+    let cfg = config("noisy");
+    let n = 37;
+    let steps = 300;
+    let mut reference = Vec::new();
+    for i in 0..n {
+        let mut env = Env::new(Arc::clone(&cfg), 1000 + i as u64);
+        let mut trace = Vec::new();
+        for k in 0..steps {
+            let out = env.step(&action(k, i), &Vec3::zeros()).unwrap();
+            trace.push((*env.observation(), out.reward as f32));
+        }
+        reference.push(trace);
+    }
+    for threads in [1, 2, 3] {
+        let mut batch = BatchEnv::new(Arc::clone(&cfg), n, 1000, AutoresetMode::NextStep, threads);
+        let mut obs = vec![0.0f32; n * OBS_DIM];
+        let (mut rew, mut term, mut trunc, mut terms, mut codes) =
+            (vec![0.0f32; n], vec![false; n], vec![false; n], vec![0.0f32; 5 * n], vec![0u8; n]);
+        for k in 0..steps {
+            let actions: Vec<f64> = (0..n).flat_map(|i| action(k, i).iter().copied().collect::<Vec<_>>()).collect();
+            batch.step(&actions, None).unwrap();
+            batch
+                .write_step(StepBuffers {
+                    obs: &mut obs,
+                    rewards: &mut rew,
+                    terminated: &mut term,
+                    truncated: &mut trunc,
+                    reward_terms: &mut terms,
+                    termination: &mut codes,
+                })
+                .unwrap();
+            for i in 0..n {
+                assert_eq!(&obs[i * OBS_DIM..(i + 1) * OBS_DIM], &reference[i][k as usize].0[..], "threads {threads} env {i} step {k}");
+                assert_eq!(rew[i], reference[i][k as usize].1);
+            }
+        }
+    }
+}
+
+#[test]
+fn truncation_at_horizon_and_autoreset_modes() {
+    let mut cfg = EnvConfig::preset("uncertain").unwrap();
+    cfg.horizon_steps = 10;
+    let cfg = Arc::new(cfg);
+    let zeros = vec![0.0; 6];
+    let mut next = BatchEnv::new(Arc::clone(&cfg), 2, 5, AutoresetMode::NextStep, 1);
+    for _ in 0..9 {
+        next.step(&zeros, None).unwrap();
+    }
+    assert!(!next.env(0).is_done());
+    next.step(&zeros, None).unwrap();
+    assert!(next.env(0).is_done() && next.final_metrics(0).is_some());
+    assert_eq!(next.final_metrics(0).unwrap().steps, 10);
+    next.step(&zeros, None).unwrap();
+    assert!(next.was_reset(0) && next.env(0).step_index() == 0);
+
+    let mut same = BatchEnv::new(Arc::clone(&cfg), 2, 5, AutoresetMode::SameStep, 1);
+    for _ in 0..10 {
+        same.step(&zeros, None).unwrap();
+    }
+    assert!(same.final_observation(1).is_some());
+    assert_eq!(same.env(1).step_index(), 0, "same-step mode resets at once");
+
+    let mut off = BatchEnv::new(cfg, 2, 5, AutoresetMode::Disabled, 1);
+    for _ in 0..10 {
+        off.step(&zeros, None).unwrap();
+    }
+    assert!(off.step(&zeros, None).is_err());
+    assert!(off.step(&zeros[..3], None).is_err(), "wrong action length is rejected");
+}
+
+#[test]
+fn leaving_the_workspace_terminates_with_reason() {
+    let mut env = Env::new(config("nominal"), 3);
+    let mut reason = None;
+    for _ in 0..5000 {
+        let out = env.step(&Vec3::new(0.0, 1.0, 0.0), &Vec3::zeros()).unwrap();
+        if out.terminated {
+            reason = out.termination;
+            break;
+        }
+    }
+    assert_eq!(reason, Some(Termination::Workspace));
+    assert!(env.last_episode_metrics().unwrap().failed);
+    assert!(env.step(&Vec3::zeros(), &Vec3::zeros()).is_err(), "stepping a finished episode is an error");
+    assert!(env.observation().iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn non_finite_action_ends_with_non_finite_reason_and_finite_observation() {
+    let mut env = Env::new(config("nominal"), 3);
+    let out = env.step(&Vec3::new(f64::NAN, 0.0, 0.0), &Vec3::zeros()).unwrap();
+    // NaN saturates to NaN and makes the state non-finite: the guard must catch it.
+    assert!(out.terminated);
+    assert_eq!(out.termination, Some(Termination::NonFinite));
+    assert!(env.observation().iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn invalid_configs_name_the_field() {
+    let base = EnvConfig::preset("disturbed").unwrap();
+    let cases: Vec<(Box<dyn Fn(&mut EnvConfig)>, &str)> = vec![
+        (Box::new(|c| c.dt_s = 0.0), "dt_s"),
+        (Box::new(|c| c.dt_s = f64::NAN), "dt_s"),
+        (Box::new(|c| c.substeps = 0), "substeps"),
+        (Box::new(|c| c.horizon_steps = 0), "horizon_steps"),
+        (Box::new(|c| c.workspace_beta_rad = 1.6), "workspace_beta_rad"),
+        (Box::new(|c| c.scenario.nominal.inertia.izz = -1.0), "scenario.nominal.inertia.izz"),
+        (Box::new(|c| c.scenario.nominal.torque_limit_nm[2] = 0.0), "scenario.nominal.torque_limit_nm[2]"),
+        (Box::new(|c| c.scenario.friction_scale = env_core::interval::Interval(2.0, 1.0)), "scenario.friction_scale"),
+        (Box::new(|c| c.scenario.disturbance.noise_std_nm = env_core::interval::Interval(-1.0, 1.0)), "scenario.disturbance.noise_std_nm"),
+        (Box::new(|c| c.scenario.sensor.delay_steps = 3), "scenario.sensor.delay_steps"),
+        (Box::new(|c| c.reward.tracking = -1.0), "reward.tracking"),
+        (Box::new(|c| c.metrics.hf_cutoff_hz = 900.0), "metrics.hf_cutoff_hz"),
+        (Box::new(|c| c.observation.rate_rad_s = 0.0), "observation.rate_rad_s"),
+    ];
+    for (mutate, field) in cases {
+        let mut c = base.clone();
+        mutate(&mut c);
+        let err = c.validate().unwrap_err();
+        assert_eq!(err.field, field, "{err}");
+        assert!(!err.allowed.is_empty());
+    }
+    let err = EnvConfig::from_json("{\"dt_s\": 0.001}").unwrap_err();
+    assert!(err.value.contains("missing field"), "{err}");
+    let mut json: serde_json::Value = serde_json::from_str(&base.to_json()).unwrap();
+    json["substepz"] = serde_json::json!(2);
+    let err = EnvConfig::from_json(&json.to_string()).unwrap_err();
+    assert!(err.value.contains("unknown field `substepz`"), "{err}");
+    assert!(err.value.contains("substeps"), "the message lists the allowed fields: {err}");
+    assert_eq!(EnvConfig::from_json(&base.to_json()).unwrap(), base);
+}
