@@ -36,7 +36,11 @@ impl AutoresetMode {
             "next_step" => Ok(Self::NextStep),
             "same_step" => Ok(Self::SameStep),
             "disabled" => Ok(Self::Disabled),
-            other => Err(crate::ConfigError::new("autoreset_mode", format!("{other:?}"), "one of: next_step, same_step, disabled")),
+            other => Err(crate::ConfigError::new(
+                "autoreset_mode",
+                format!("{other:?}"),
+                "one of: next_step, same_step, disabled",
+            )),
         }
     }
 }
@@ -63,7 +67,9 @@ pub enum BatchError {
 impl std::fmt::Display for BatchError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            BatchError::Shape { name, expected, got } => write!(f, "`{name}` has {got} elements, expected {expected}"),
+            BatchError::Shape { name, expected, got } => {
+                write!(f, "`{name}` has {got} elements, expected {expected}")
+            }
             BatchError::EpisodeOver { index } => {
                 write!(f, "environment {index} was stepped after its episode ended (autoreset disabled): reset it first")
             }
@@ -86,8 +92,13 @@ struct Slot {
     was_reset: bool,
 }
 
-const NO_OUTCOME: StepOutcome =
-    StepOutcome { reward: 0.0, terms: RewardTerms { tracking: 0.0, rate: 0.0, effort: 0.0, smoothness: 0.0, termination: 0.0 }, terminated: false, truncated: false, termination: None };
+const NO_OUTCOME: StepOutcome = StepOutcome {
+    reward: 0.0,
+    terms: RewardTerms { tracking: 0.0, rate: 0.0, effort: 0.0, smoothness: 0.0, termination: 0.0 },
+    terminated: false,
+    truncated: false,
+    termination: None,
+};
 
 impl Slot {
     fn step(&mut self, action: &Vec3, offset: &Vec3, mode: AutoresetMode) -> Result<(), usize> {
@@ -221,7 +232,9 @@ impl BatchEnv {
         };
         let result = match (&self.pool, self.threads) {
             (_, 1) => self.slots.iter_mut().enumerate().try_for_each(work),
-            (Some(pool), _) => pool.install(|| self.slots.par_iter_mut().enumerate().with_min_len(64).try_for_each(work)),
+            (Some(pool), _) => {
+                pool.install(|| self.slots.par_iter_mut().enumerate().with_min_len(64).try_for_each(work))
+            }
             (None, _) => self.slots.par_iter_mut().enumerate().with_min_len(64).try_for_each(work),
         };
         result.map_err(|index| BatchError::EpisodeOver { index })

@@ -70,7 +70,8 @@ impl EnvConfig {
 
     /// Parses and validates a JSON document; unknown or missing fields are errors.
     pub fn from_json(json: &str) -> Result<EnvConfig, ConfigError> {
-        let config: EnvConfig = serde_json::from_str(json).map_err(|e| ConfigError::new("config", e, "a valid EnvConfig JSON document"))?;
+        let config: EnvConfig = serde_json::from_str(json)
+            .map_err(|e| ConfigError::new("config", e, "a valid EnvConfig JSON document"))?;
         config.validate()?;
         Ok(config)
     }
@@ -88,9 +89,19 @@ impl EnvConfig {
             return Err(ConfigError::new("substeps", self.substeps, "an integer in [1, 1000]"));
         }
         if !(1..=100_000_000).contains(&self.horizon_steps) {
-            return Err(ConfigError::new("horizon_steps", self.horizon_steps, "an integer in [1, 100000000]"));
+            return Err(ConfigError::new(
+                "horizon_steps",
+                self.horizon_steps,
+                "an integer in [1, 100000000]",
+            ));
         }
-        check_range("workspace_beta_rad", self.workspace_beta_rad, 0.01, 1.45, "rad (|β| must stay away from π/2)")?;
+        check_range(
+            "workspace_beta_rad",
+            self.workspace_beta_rad,
+            0.01,
+            1.45,
+            "rad (|β| must stay away from π/2)",
+        )?;
         check_positive("max_rate_rad_s", self.max_rate_rad_s, 1e4, "rad/s")?;
         self.trajectory_limits.validate().map_err(|e| e.within("trajectory_limits"))?;
         if self.trajectory_limits.angle_rad >= self.workspace_beta_rad {

@@ -74,7 +74,8 @@ impl DisturbanceSpec {
         let sine_amplitude = per_axis(&self.sine_amplitude_nm, false);
         let step = per_axis(&self.step_amplitude_nm, true);
         let impulse = per_axis(&self.impulse_amplitude_nm, true);
-        let sine_omega = Vec3::from_fn(|_, _| 2.0 * std::f64::consts::PI * self.sine_frequency_hz.sample(rng));
+        let sine_omega =
+            Vec3::from_fn(|_, _| 2.0 * std::f64::consts::PI * self.sine_frequency_hz.sample(rng));
         let sine_phase = Vec3::from_fn(|_, _| rng.gen_range(0.0..2.0 * std::f64::consts::PI));
         let noise_std = self.noise_std_nm.sample(rng);
         let noise = Vec3::from_fn(|_, _| noise_std * rng.sample::<f64, _>(StandardNormal));
@@ -128,7 +129,9 @@ impl Disturbance {
     pub fn torque(&self, t_s: f64) -> Vec3 {
         let mut tau = self.noise;
         if self.sine_amplitude != Vec3::zeros() {
-            tau += Vec3::from_fn(|i, _| self.sine_amplitude[i] * (self.sine_omega[i] * t_s + self.sine_phase[i]).sin());
+            tau += Vec3::from_fn(|i, _| {
+                self.sine_amplitude[i] * (self.sine_omega[i] * t_s + self.sine_phase[i]).sin()
+            });
         }
         if t_s >= self.step_time_s {
             tau += self.step;
@@ -186,7 +189,9 @@ mod tests {
         let d = spec.sample(&mut ChaCha8Rng::seed_from_u64(1));
         assert_eq!(d.torque(0.999), Vec3::zeros());
         assert!((d.torque(1.0).abs() - Vec3::repeat(0.2)).norm() < 1e-15);
-        assert!((d.torque(2.005).abs() - Vec3::repeat(0.7)).norm() < 1e-12 || d.torque(2.005).abs().max() <= 0.7);
+        assert!(
+            (d.torque(2.005).abs() - Vec3::repeat(0.7)).norm() < 1e-12 || d.torque(2.005).abs().max() <= 0.7
+        );
         assert!((d.torque(2.02).abs() - Vec3::repeat(0.2)).norm() < 1e-15);
     }
 

@@ -132,17 +132,7 @@ pub fn mass_matrix(q: &Vec3, inertia: &Inertia) -> Mat3 {
     let i2 = inertia.ixx * t.sg * t.sg + inertia.iyy * t.cg * t.cg;
     let h01 = d * t.cb * t.sg * t.cg;
     let h02 = inertia.izz * t.sb;
-    Mat3::new(
-        t.cb * t.cb * i1 + inertia.izz * t.sb * t.sb,
-        h01,
-        h02,
-        h01,
-        i2,
-        0.0,
-        h02,
-        0.0,
-        inertia.izz,
-    )
+    Mat3::new(t.cb * t.cb * i1 + inertia.izz * t.sb * t.sb, h01, h02, h01, i2, 0.0, h02, 0.0, inertia.izz)
 }
 
 /// Coriolis matrix B(q), the coefficients of the rate products v_b = [α̇β̇, α̇γ̇, β̇γ̇].
@@ -188,10 +178,7 @@ pub fn centrifugal_matrix(q: &Vec3, inertia: &Inertia) -> Mat3 {
 /// The rate products of the paper's eq. (1): v_b = [α̇β̇, α̇γ̇, β̇γ̇] and v_c = [α̇², β̇², γ̇²].
 #[inline]
 pub fn rate_products(qd: &Vec3) -> (Vec3, Vec3) {
-    (
-        Vec3::new(qd.x * qd.y, qd.x * qd.z, qd.y * qd.z),
-        Vec3::new(qd.x * qd.x, qd.y * qd.y, qd.z * qd.z),
-    )
+    (Vec3::new(qd.x * qd.y, qd.x * qd.z, qd.y * qd.z), Vec3::new(qd.x * qd.x, qd.y * qd.y, qd.z * qd.z))
 }
 
 /// Velocity term B(q)·v_b + C(q)·v_c (Coriolis and centrifugal torques), N·m.
@@ -257,8 +244,13 @@ mod tests {
 
     fn random_case(rng: &mut ChaCha8Rng) -> (Vec3, Vec3, Inertia) {
         let q = Vec3::new(rng.gen_range(-3.0..3.0), rng.gen_range(-1.3..1.3), rng.gen_range(-6.0..6.0));
-        let qd = Vec3::new(rng.gen_range(-10.0..10.0), rng.gen_range(-10.0..10.0), rng.gen_range(-30.0..30.0));
-        let inertia = Inertia { ixx: rng.gen_range(1e-3..1e-2), iyy: rng.gen_range(1e-3..1e-2), izz: rng.gen_range(1e-3..1e-2) };
+        let qd =
+            Vec3::new(rng.gen_range(-10.0..10.0), rng.gen_range(-10.0..10.0), rng.gen_range(-30.0..30.0));
+        let inertia = Inertia {
+            ixx: rng.gen_range(1e-3..1e-2),
+            iyy: rng.gen_range(1e-3..1e-2),
+            izz: rng.gen_range(1e-3..1e-2),
+        };
         (q, qd, inertia)
     }
 
@@ -312,12 +304,15 @@ mod tests {
         for _ in 0..200 {
             let (q, qd, inertia) = random_case(&mut rng);
             let h = 1e-6;
-            let hdot = (mass_matrix(&(q + qd * h), &inertia) - mass_matrix(&(q - qd * h), &inertia)) / (2.0 * h);
+            let hdot =
+                (mass_matrix(&(q + qd * h), &inertia) - mass_matrix(&(q - qd * h), &inertia)) / (2.0 * h);
             let mut grad_t = Vec3::zeros();
             for i in 0..3 {
                 let mut dq = Vec3::zeros();
                 dq[i] = h;
-                grad_t[i] = (kinetic_energy(&(q + dq), &qd, &inertia) - kinetic_energy(&(q - dq), &qd, &inertia)) / (2.0 * h);
+                grad_t[i] = (kinetic_energy(&(q + dq), &qd, &inertia)
+                    - kinetic_energy(&(q - dq), &qd, &inertia))
+                    / (2.0 * h);
             }
             let lagrange = hdot * qd - grad_t;
             let v = velocity_term(&q, &qd, &inertia);
@@ -332,7 +327,8 @@ mod tests {
         for i in 0..3 {
             let mut dq = Vec3::zeros();
             dq[i] = h;
-            let grad = (unbalance_potential(&(q + dq), 0.05) - unbalance_potential(&(q - dq), 0.05)) / (2.0 * h);
+            let grad =
+                (unbalance_potential(&(q + dq), 0.05) - unbalance_potential(&(q - dq), 0.05)) / (2.0 * h);
             assert!((unbalance_torque(&q, 0.05)[i] + grad).abs() < 1e-9);
         }
     }
@@ -345,7 +341,9 @@ mod tests {
             let tau = Vec3::new(rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0));
             let qdd = forward_dynamics(&q, &qd, &tau, &inertia);
             let back = mass_matrix(&q, &inertia) * qdd + velocity_term(&q, &qd, &inertia);
-            assert!((back - tau).norm() < 1e-9 * (1.0 + tau.norm() + velocity_term(&q, &qd, &inertia).norm()));
+            assert!(
+                (back - tau).norm() < 1e-9 * (1.0 + tau.norm() + velocity_term(&q, &qd, &inertia).norm())
+            );
         }
     }
 }

@@ -195,7 +195,8 @@ impl Env {
             let ed = self.state.qd - self.reference.qd;
             self.metrics.push(&e, &tau_sat, &self.state.qd, &plant.torque_limit_nm);
             let (qm, qdm) = self.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
-            let terms = config.reward.terms(&config.observation, &e, &ed, action, &self.prev_action, terminated);
+            let terms =
+                config.reward.terms(&config.observation, &e, &ed, action, &self.prev_action, terminated);
             encode(&mut self.obs, &config.observation, &qm, &qdm, &self.reference, action);
             terms
         };

@@ -44,7 +44,11 @@ impl MetricsConfig {
     pub fn validate(&self, dt_s: f64) -> Result<(), ConfigError> {
         let nyquist = 0.5 / dt_s;
         if !(self.hf_cutoff_hz.is_finite() && self.hf_cutoff_hz > 0.0 && self.hf_cutoff_hz < nyquist) {
-            return Err(ConfigError::new("hf_cutoff_hz", self.hf_cutoff_hz, format!("in (0, {nyquist}) Hz (below Nyquist)")));
+            return Err(ConfigError::new(
+                "hf_cutoff_hz",
+                self.hf_cutoff_hz,
+                format!("in (0, {nyquist}) Hz (below Nyquist)"),
+            ));
         }
         check_range("copper_loss_w_per_nm2", self.copper_loss_w_per_nm2, 0.0, 1e6, "W/(N·m)²")?;
         check_positive("dt_s", dt_s, 1.0, "s")
@@ -76,8 +80,17 @@ pub struct EpisodeMetrics {
 
 impl EpisodeMetrics {
     /// Names of the numeric fields, in the order of [`EpisodeMetrics::to_array`].
-    pub const NAMES: [&'static str; 9] =
-        ["rmse_deg", "max_err_deg", "iae", "chattering", "hf_power", "energy_j", "saturation", "failed", "steps"];
+    pub const NAMES: [&'static str; 9] = [
+        "rmse_deg",
+        "max_err_deg",
+        "iae",
+        "chattering",
+        "hf_power",
+        "energy_j",
+        "saturation",
+        "failed",
+        "steps",
+    ];
 
     /// All fields as f64, in the order of [`EpisodeMetrics::NAMES`].
     pub fn to_array(&self) -> [f64; 9] {
@@ -107,7 +120,11 @@ impl HighPass {
     fn butterworth(cutoff_hz: f64, dt_s: f64) -> Self {
         let k = (std::f64::consts::PI * cutoff_hz * dt_s).tan();
         let norm = 1.0 / (1.0 + std::f64::consts::SQRT_2 * k + k * k);
-        Self { b0: norm, a1: 2.0 * (k * k - 1.0) * norm, a2: (1.0 - std::f64::consts::SQRT_2 * k + k * k) * norm }
+        Self {
+            b0: norm,
+            a1: 2.0 * (k * k - 1.0) * norm,
+            a2: (1.0 - std::f64::consts::SQRT_2 * k + k * k) * norm,
+        }
     }
 }
 

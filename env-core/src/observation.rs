@@ -27,9 +27,31 @@ pub const OBS_DIM: usize = 26;
 
 /// Names of the observation components, in order (for docs, info dicts and plots).
 pub const OBS_NAMES: [&str; OBS_DIM] = [
-    "e_alpha", "e_beta", "e_gamma", "ed_alpha", "ed_beta", "ed_gamma", "alpha", "beta", "sin_gamma", "cos_gamma",
-    "qd_alpha", "qd_beta", "qd_gamma", "ref_alpha", "ref_beta", "ref_sin_gamma", "ref_cos_gamma", "ref_qd_alpha",
-    "ref_qd_beta", "ref_qd_gamma", "ref_qdd_alpha", "ref_qdd_beta", "ref_qdd_gamma", "prev_a_alpha", "prev_a_beta",
+    "e_alpha",
+    "e_beta",
+    "e_gamma",
+    "ed_alpha",
+    "ed_beta",
+    "ed_gamma",
+    "alpha",
+    "beta",
+    "sin_gamma",
+    "cos_gamma",
+    "qd_alpha",
+    "qd_beta",
+    "qd_gamma",
+    "ref_alpha",
+    "ref_beta",
+    "ref_sin_gamma",
+    "ref_cos_gamma",
+    "ref_qd_alpha",
+    "ref_qd_beta",
+    "ref_qd_gamma",
+    "ref_qdd_alpha",
+    "ref_qdd_beta",
+    "ref_qdd_gamma",
+    "prev_a_alpha",
+    "prev_a_beta",
     "prev_a_gamma",
 ];
 
@@ -51,7 +73,13 @@ pub struct ObservationScales {
 
 impl Default for ObservationScales {
     fn default() -> Self {
-        Self { angle_error_rad: 0.1, rate_error_rad_s: 1.0, angle_rad: 1.0, rate_rad_s: 5.0, accel_rad_s2: 50.0 }
+        Self {
+            angle_error_rad: 0.1,
+            rate_error_rad_s: 1.0,
+            angle_rad: 1.0,
+            rate_rad_s: 5.0,
+            accel_rad_s2: 50.0,
+        }
     }
 }
 
@@ -141,7 +169,9 @@ pub fn encode(
 
 /// Recovers the physical quantities from an observation: the documented de-scaling.
 pub fn decode(obs: &[f32], scales: &ObservationScales) -> DecodedObservation {
-    let v = |at: usize, scale: f64| Vec3::new(f64::from(obs[at]) * scale, f64::from(obs[at + 1]) * scale, f64::from(obs[at + 2]) * scale);
+    let v = |at: usize, scale: f64| {
+        Vec3::new(f64::from(obs[at]) * scale, f64::from(obs[at + 1]) * scale, f64::from(obs[at + 2]) * scale)
+    };
     let angles = |at: usize| {
         Vec3::new(
             f64::from(obs[at]) * scales.angle_rad,
@@ -163,11 +193,18 @@ pub fn decode(obs: &[f32], scales: &ObservationScales) -> DecodedObservation {
 
 /// Bounds of every observation component given the workspace and rate guards; the environment
 /// terminates before a true value leaves them, with margin for sensor noise.
-pub fn bounds(scales: &ObservationScales, angle_limit_rad: f64, rate_limit_rad_s: f64, accel_limit_rad_s2: f64) -> ([f32; OBS_DIM], [f32; OBS_DIM]) {
+pub fn bounds(
+    scales: &ObservationScales,
+    angle_limit_rad: f64,
+    rate_limit_rad_s: f64,
+    accel_limit_rad_s2: f64,
+) -> ([f32; OBS_DIM], [f32; OBS_DIM]) {
     use std::f64::consts::PI;
     let mut high = [0.0f32; OBS_DIM];
     let margin = 1.5;
-    let set = |high: &mut [f32; OBS_DIM], at: usize, n: usize, v: f64| high[at..at + n].iter_mut().for_each(|h| *h = v as f32);
+    let set = |high: &mut [f32; OBS_DIM], at: usize, n: usize, v: f64| {
+        high[at..at + n].iter_mut().for_each(|h| *h = v as f32)
+    };
     set(&mut high, 0, 3, PI / scales.angle_error_rad);
     set(&mut high, 3, 3, 2.0 * margin * rate_limit_rad_s / scales.rate_error_rad_s);
     set(&mut high, 6, 2, margin * PI / scales.angle_rad);
@@ -197,8 +234,13 @@ mod tests {
     #[test]
     fn decode_inverts_encode() {
         let scales = ObservationScales::default();
-        let reference = Reference { q: Vec3::new(0.2, -0.3, 2.5), qd: Vec3::new(1.0, -2.0, 3.0), qdd: Vec3::new(10.0, 0.0, -5.0) };
-        let (q, qd, prev) = (Vec3::new(0.21, -0.29, 2.52), Vec3::new(1.1, -1.9, 2.9), Vec3::new(0.5, -0.25, 1.0));
+        let reference = Reference {
+            q: Vec3::new(0.2, -0.3, 2.5),
+            qd: Vec3::new(1.0, -2.0, 3.0),
+            qdd: Vec3::new(10.0, 0.0, -5.0),
+        };
+        let (q, qd, prev) =
+            (Vec3::new(0.21, -0.29, 2.52), Vec3::new(1.1, -1.9, 2.9), Vec3::new(0.5, -0.25, 1.0));
         let mut obs = [0.0; OBS_DIM];
         encode(&mut obs, &scales, &q, &qd, &reference, &prev);
         let d = decode(&obs, &scales);
@@ -206,6 +248,10 @@ mod tests {
         assert!(close(&d.e, &(q - reference.q)));
         assert!(close(&d.ed, &(qd - reference.qd)));
         assert!(close(&d.q, &q) && close(&d.qd, &qd) && close(&d.q_ref, &reference.q));
-        assert!(close(&d.qd_ref, &reference.qd) && close(&d.qdd_ref, &reference.qdd) && close(&d.prev_action, &prev));
+        assert!(
+            close(&d.qd_ref, &reference.qd)
+                && close(&d.qdd_ref, &reference.qdd)
+                && close(&d.prev_action, &prev)
+        );
     }
 }

@@ -44,7 +44,13 @@ impl PlantParams {
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.inertia.validate().map_err(|e| e.within("inertia"))?;
         for i in 0..3 {
-            check_range(&format!("viscous_nms_per_rad[{i}]"), self.viscous_nms_per_rad[i], 0.0, 10.0, "N·m·s/rad")?;
+            check_range(
+                &format!("viscous_nms_per_rad[{i}]"),
+                self.viscous_nms_per_rad[i],
+                0.0,
+                10.0,
+                "N·m·s/rad",
+            )?;
             check_range(&format!("coulomb_nm[{i}]"), self.coulomb_nm[i], 0.0, 10.0, "N·m")?;
             check_range(&format!("torque_gain[{i}]"), self.torque_gain[i], 0.1, 10.0, "")?;
             check_positive(&format!("torque_limit_nm[{i}]"), self.torque_limit_nm[i], 1000.0, "N·m")?;

@@ -32,7 +32,8 @@ impl PlantState {
 #[inline]
 pub fn friction_torque(qd: &Vec3, params: &PlantParams) -> Vec3 {
     Vec3::from_fn(|i, _| {
-        params.viscous_nms_per_rad[i] * qd[i] + params.coulomb_nm[i] * (qd[i] / params.coulomb_velocity_rad_s).tanh()
+        params.viscous_nms_per_rad[i] * qd[i]
+            + params.coulomb_nm[i] * (qd[i] / params.coulomb_velocity_rad_s).tanh()
     })
 }
 
@@ -44,7 +45,13 @@ pub fn saturate(tau_cmd: &Vec3, params: &PlantParams) -> Vec3 {
 
 /// q̈ of the true plant: H⁻¹(τ_a + τ_d + τ_g(q) − τ_f(q̇) − B·v_b − C·v_c).
 #[inline]
-pub fn acceleration(q: &Vec3, qd: &Vec3, actuator_torque: &Vec3, disturbance: &Vec3, params: &PlantParams) -> Vec3 {
+pub fn acceleration(
+    q: &Vec3,
+    qd: &Vec3,
+    actuator_torque: &Vec3,
+    disturbance: &Vec3,
+    params: &PlantParams,
+) -> Vec3 {
     let mut tau = actuator_torque + disturbance - friction_torque(qd, params);
     if params.unbalance_nm != 0.0 {
         tau += unbalance_torque(q, params.unbalance_nm);
@@ -57,7 +64,14 @@ pub fn acceleration(q: &Vec3, qd: &Vec3, actuator_torque: &Vec3, disturbance: &V
 /// The saturated command `tau_sat` and the disturbance are held constant over the period (zero-order
 /// hold). The actuator output follows gain·τ_sat through a first-order lag discretized exactly per
 /// substep, τ_a ← g·τ_sat + (τ_a − g·τ_sat)·exp(−h/T), and is held within the substep.
-pub fn advance(state: &mut PlantState, tau_sat: &Vec3, disturbance: &Vec3, params: &PlantParams, dt_s: f64, substeps: u32) {
+pub fn advance(
+    state: &mut PlantState,
+    tau_sat: &Vec3,
+    disturbance: &Vec3,
+    params: &PlantParams,
+    dt_s: f64,
+    substeps: u32,
+) {
     let h = dt_s / f64::from(substeps);
     let target = Vec3::from_fn(|i, _| params.torque_gain[i] * tau_sat[i]);
     let lag_keep = if params.actuator_lag_s > 0.0 { (-h / params.actuator_lag_s).exp() } else { 0.0 };
@@ -126,7 +140,8 @@ mod tests {
     fn total_energy_is_conserved_with_unbalance() {
         let params = PlantParams { unbalance_nm: 0.02, ..frictionless() };
         let mut state = PlantState::at(Vec3::new(0.05, 0.02, 0.0), Vec3::new(0.0, 0.0, 1.0));
-        let energy = |s: &PlantState| kinetic_energy(&s.q, &s.qd, &params.inertia) + unbalance_potential(&s.q, 0.02);
+        let energy =
+            |s: &PlantState| kinetic_energy(&s.q, &s.qd, &params.inertia) + unbalance_potential(&s.q, 0.02);
         let e0 = energy(&state);
         for _ in 0..2_000 {
             advance(&mut state, &Vec3::zeros(), &Vec3::zeros(), &params, 1e-3, 2);

@@ -43,7 +43,15 @@ impl RewardWeights {
     }
 
     /// The signed reward terms of one step (each ≤ 0).
-    pub fn terms(&self, scales: &ObservationScales, e: &Vec3, ed: &Vec3, action: &Vec3, prev_action: &Vec3, terminated: bool) -> RewardTerms {
+    pub fn terms(
+        &self,
+        scales: &ObservationScales,
+        e: &Vec3,
+        ed: &Vec3,
+        action: &Vec3,
+        prev_action: &Vec3,
+        terminated: bool,
+    ) -> RewardTerms {
         RewardTerms {
             tracking: -self.tracking * (e / scales.angle_error_rad).norm_squared(),
             rate: -self.rate * (ed / scales.rate_error_rad_s).norm_squared(),

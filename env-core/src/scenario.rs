@@ -135,7 +135,11 @@ impl ScenarioSpec {
             "disturbed" => Ok(disturbed),
             "noisy" => Ok(noisy),
             "stress" => Ok(stress),
-            other => Err(ConfigError::new("scenario", format!("{other:?}"), format!("one of: {}", SCENARIO_PRESETS.join(", ")))),
+            other => Err(ConfigError::new(
+                "scenario",
+                format!("{other:?}"),
+                format!("one of: {}", SCENARIO_PRESETS.join(", ")),
+            )),
         }
     }
 
@@ -161,7 +165,11 @@ impl ScenarioSpec {
     /// the same stream of episodes whatever the preset's widths.
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> SampledScenario {
         let n = &self.nominal;
-        let scale = [self.inertia_scale[0].sample(rng), self.inertia_scale[1].sample(rng), self.inertia_scale[2].sample(rng)];
+        let scale = [
+            self.inertia_scale[0].sample(rng),
+            self.inertia_scale[1].sample(rng),
+            self.inertia_scale[2].sample(rng),
+        ];
         let friction = self.friction_scale.sample(rng);
         let gain = [self.torque_gain.sample(rng), self.torque_gain.sample(rng), self.torque_gain.sample(rng)];
         let plant = PlantParams {

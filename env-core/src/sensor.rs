@@ -156,7 +156,8 @@ mod tests {
 
     #[test]
     fn finite_difference_and_delay() {
-        let spec = SensorSpec { velocity: VelocitySource::FiniteDifference, delay_steps: 1, ..SensorSpec::PERFECT };
+        let spec =
+            SensorSpec { velocity: VelocitySource::FiniteDifference, delay_steps: 1, ..SensorSpec::PERFECT };
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let mut s = spec.sample(&mut rng);
         let qd = Vec3::new(1.0, 2.0, 3.0);

@@ -65,11 +65,7 @@ pub struct Reference {
 impl Reference {
     /// A reference at rest at `q` (zero rate and acceleration).
     pub fn at_rest(q: Vec3) -> Self {
-        Self {
-            q,
-            qd: Vec3::zeros(),
-            qdd: Vec3::zeros(),
-        }
+        Self { q, qd: Vec3::zeros(), qdd: Vec3::zeros() }
     }
 }
 
@@ -90,22 +86,14 @@ pub struct TrajectoryLimits {
 
 impl Default for TrajectoryLimits {
     fn default() -> Self {
-        Self {
-            angle_rad: 1.0,
-            rate_rad_s: 5.0,
-            accel_rad_s2: 60.0,
-        }
+        Self { angle_rad: 1.0, rate_rad_s: 5.0, accel_rad_s2: 60.0 }
     }
 }
 
 impl TrajectoryLimits {
     /// Checked constructor.
     pub fn new(angle_rad: f64, rate_rad_s: f64, accel_rad_s2: f64) -> Result<Self, ConfigError> {
-        let limits = Self {
-            angle_rad,
-            rate_rad_s,
-            accel_rad_s2,
-        };
+        let limits = Self { angle_rad, rate_rad_s, accel_rad_s2 };
         limits.validate()?;
         Ok(limits)
     }
@@ -113,11 +101,7 @@ impl TrajectoryLimits {
     /// Limits of the stress scenario: angle 1.1 rad (0.9 × the 70° workspace), rate 8 rad/s,
     /// acceleration 120 rad/s². The `aggressive` preset is designed against these.
     pub fn stress() -> Self {
-        Self {
-            angle_rad: 1.1,
-            rate_rad_s: 8.0,
-            accel_rad_s2: 120.0,
-        }
+        Self { angle_rad: 1.1, rate_rad_s: 8.0, accel_rad_s2: 120.0 }
     }
 
     /// Checks the limits themselves: angle in (0, 1.5] rad (below the β = ±π/2 singularity),
@@ -311,14 +295,7 @@ impl Default for TrajectorySpec {
 }
 
 /// Names accepted by [`TrajectorySpec::preset`].
-pub const PRESET_NAMES: [&str; 6] = [
-    "multi_sine",
-    "steps",
-    "cone",
-    "lissajous",
-    "aggressive",
-    "constant",
-];
+pub const PRESET_NAMES: [&str; 6] = ["multi_sine", "steps", "cone", "lissajous", "aggressive", "constant"];
 
 fn preset_multi_sine() -> TrajectorySpec {
     TrajectorySpec::MultiSine {
@@ -347,14 +324,7 @@ fn field_ik(name: &str, i: usize, k: usize) -> String {
 }
 
 /// Error for a peak `quantity` of axis `axis` above its limit.
-fn peak_error(
-    field: String,
-    quantity: &str,
-    axis: usize,
-    peak: f64,
-    limit: f64,
-    unit: &str,
-) -> ConfigError {
+fn peak_error(field: String, quantity: &str, axis: usize, peak: f64, limit: f64, unit: &str) -> ConfigError {
     ConfigError::new(
         field,
         format!("peak {} {quantity} {peak:.6} {unit}", AXIS[axis]),
@@ -390,13 +360,7 @@ fn angle_bound(i: usize, limits: &TrajectoryLimits) -> f64 {
 
 fn check_scale(scale: &[f64; 2]) -> Result<(), ConfigError> {
     check_range(&field_i("amplitude_scale", 0), scale[0], 0.0, MAX_SCALE, "")?;
-    check_range(
-        &field_i("amplitude_scale", 1),
-        scale[1],
-        scale[0],
-        MAX_SCALE,
-        "",
-    )?;
+    check_range(&field_i("amplitude_scale", 1), scale[1], scale[0], MAX_SCALE, "")?;
     Ok(())
 }
 
@@ -472,20 +436,13 @@ impl TrajectorySpec {
                     vec![0.55, 0.22, 0.09, 0.045],
                     vec![0.8, 0.3, 0.1, 0.04],
                 ],
-                frequency_hz: [
-                    vec![0.5, 1.5, 3.0, 5.0],
-                    vec![0.4, 1.3, 2.7, 4.6],
-                    vec![0.3, 1.1, 2.5, 4.2],
-                ],
+                frequency_hz: [vec![0.5, 1.5, 3.0, 5.0], vec![0.4, 1.3, 2.7, 4.6], vec![0.3, 1.1, 2.5, 4.2]],
                 phase_rad: Default::default(),
                 random_phase: true,
                 amplitude_scale: [0.85, 1.0],
                 spin_rate_rad_s: 0.5,
             },
-            "constant" => Self::Constant {
-                q_rad: [0.0; 3],
-                spread_rad: [0.5; 3],
-            },
+            "constant" => Self::Constant { q_rad: [0.0; 3], spread_rad: [0.5; 3] },
             _ => {
                 return Err(ConfigError::new(
                     "trajectory.preset",
@@ -500,9 +457,7 @@ impl TrajectorySpec {
     /// `trajectory_limits.*`). Errors name the field as `trajectory.<field>[axis][component]`,
     /// e.g. `trajectory.amplitude_rad[1]`.
     pub fn validate(&self, limits: &TrajectoryLimits) -> Result<(), ConfigError> {
-        limits
-            .validate()
-            .map_err(|e| e.within("trajectory_limits"))?;
+        limits.validate().map_err(|e| e.within("trajectory_limits"))?;
         match self {
             Self::MultiSine {
                 offset_rad,
@@ -524,15 +479,8 @@ impl TrajectorySpec {
                 let s_max = amplitude_scale[1];
                 for i in 0..3 {
                     let bound = angle_bound(i, limits);
-                    check_range(
-                        &field_i("offset_rad", i),
-                        offset_rad[i],
-                        -bound,
-                        bound,
-                        "rad",
-                    )?;
-                    let (amps, freqs, phases) =
-                        (&amplitude_rad[i], &frequency_hz[i], &phase_rad[i]);
+                    check_range(&field_i("offset_rad", i), offset_rad[i], -bound, bound, "rad")?;
+                    let (amps, freqs, phases) = (&amplitude_rad[i], &frequency_hz[i], &phase_rad[i]);
                     if amps.len() > MAX_COMPONENTS {
                         return Err(ConfigError::new(
                             field_i("amplitude_rad", i),
@@ -551,21 +499,13 @@ impl TrajectorySpec {
                         return Err(ConfigError::new(
                             field_i("phase_rad", i),
                             format!("{} entries", phases.len()),
-                            format!(
-                                "empty or as many entries as amplitude_rad[{i}] ({})",
-                                amps.len()
-                            ),
+                            format!("empty or as many entries as amplitude_rad[{i}] ({})", amps.len()),
                         ));
                     }
                     let (mut sum_a, mut sum_rate, mut sum_accel) = (0.0, 0.0, 0.0);
                     for k in 0..amps.len() {
                         check_range(&field_ik("amplitude_rad", i, k), amps[k], 0.0, bound, "rad")?;
-                        check_positive(
-                            &field_ik("frequency_hz", i, k),
-                            freqs[k],
-                            MAX_FREQUENCY_HZ,
-                            "Hz",
-                        )?;
+                        check_positive(&field_ik("frequency_hz", i, k), freqs[k], MAX_FREQUENCY_HZ, "Hz")?;
                         if let Some(&p) = phases.get(k) {
                             check_range(
                                 &field_ik("phase_rad", i, k),
@@ -613,36 +553,13 @@ impl TrajectorySpec {
                 }
                 Ok(())
             }
-            Self::SmoothSteps {
-                offset_rad,
-                amplitude_rad,
-                period_s,
-                transition_s,
-                start_at_offset: _,
-            } => {
+            Self::SmoothSteps { offset_rad, amplitude_rad, period_s, transition_s, start_at_offset: _ } => {
                 check_positive(&field("period_s"), *period_s, 1.0e4, "s")?;
-                check_positive(
-                    &field("transition_s"),
-                    *transition_s,
-                    *period_s,
-                    "s (at most period_s)",
-                )?;
+                check_positive(&field("transition_s"), *transition_s, *period_s, "s (at most period_s)")?;
                 for i in 0..3 {
                     let bound = angle_bound(i, limits);
-                    check_range(
-                        &field_i("offset_rad", i),
-                        offset_rad[i],
-                        -bound,
-                        bound,
-                        "rad",
-                    )?;
-                    check_range(
-                        &field_i("amplitude_rad", i),
-                        amplitude_rad[i],
-                        0.0,
-                        bound,
-                        "rad",
-                    )?;
+                    check_range(&field_i("offset_rad", i), offset_rad[i], -bound, bound, "rad")?;
+                    check_range(&field_i("amplitude_rad", i), amplitude_rad[i], 0.0, bound, "rad")?;
                     if i < 2 {
                         let peak = offset_rad[i].abs() + amplitude_rad[i];
                         check_peak(
@@ -686,20 +603,8 @@ impl TrajectorySpec {
                 random_direction: _,
                 ramp_s,
             } => {
-                check_range(
-                    &field("half_angle_rad"),
-                    *half_angle_rad,
-                    0.0,
-                    limits.angle_rad,
-                    "rad",
-                )?;
-                check_range(
-                    &field("frequency_hz"),
-                    *frequency_hz,
-                    0.0,
-                    MAX_FREQUENCY_HZ,
-                    "Hz",
-                )?;
+                check_range(&field("half_angle_rad"), *half_angle_rad, 0.0, limits.angle_rad, "rad")?;
+                check_range(&field("frequency_hz"), *frequency_hz, 0.0, MAX_FREQUENCY_HZ, "Hz")?;
                 check_range(
                     &field("spin_rate_rad_s"),
                     *spin_rate_rad_s,
@@ -708,63 +613,26 @@ impl TrajectorySpec {
                     "rad/s",
                 )?;
                 check_scale(amplitude_scale)?;
-                check_range(
-                    &field("phase_rad"),
-                    *phase_rad,
-                    -MAX_PHASE_RAD,
-                    MAX_PHASE_RAD,
-                    "rad",
-                )?;
+                check_range(&field("phase_rad"), *phase_rad, -MAX_PHASE_RAD, MAX_PHASE_RAD, "rad")?;
                 check_range(&field("ramp_s"), *ramp_s, 0.0, 1.0e4, "s")?;
                 let theta = amplitude_scale[1] * half_angle_rad;
                 let w = TAU * frequency_hz;
-                let (inv, inv2) = if *ramp_s > 0.0 {
-                    (1.0 / ramp_s, 1.0 / (ramp_s * ramp_s))
-                } else {
-                    (0.0, 0.0)
-                };
-                check_peak(
-                    || field("half_angle_rad"),
-                    "angle",
-                    0,
-                    theta,
-                    limits.angle_rad,
-                    "rad",
-                )?;
+                let (inv, inv2) =
+                    if *ramp_s > 0.0 { (1.0 / ramp_s, 1.0 / (ramp_s * ramp_s)) } else { (0.0, 0.0) };
+                check_peak(|| field("half_angle_rad"), "angle", 0, theta, limits.angle_rad, "rad")?;
                 // First without the ramp terms (blames the frequency), then with them (the ramp).
                 for (name, ramp_factor) in [("frequency_hz", 0.0), ("ramp_s", 1.0)] {
                     let (inv, inv2) = (inv * ramp_factor, inv2 * ramp_factor);
                     let peak_rate = theta * (w + MIN_JERK_PEAK_RATE * inv);
-                    check_peak(
-                        || field(name),
-                        "rate",
-                        0,
-                        peak_rate,
-                        limits.rate_rad_s,
-                        "rad/s",
-                    )?;
-                    let peak_accel = theta
-                        * (w * w + 2.0 * MIN_JERK_PEAK_RATE * w * inv + MIN_JERK_PEAK_ACCEL * inv2);
+                    check_peak(|| field(name), "rate", 0, peak_rate, limits.rate_rad_s, "rad/s")?;
+                    let peak_accel =
+                        theta * (w * w + 2.0 * MIN_JERK_PEAK_RATE * w * inv + MIN_JERK_PEAK_ACCEL * inv2);
                     let accel_limit = limits.accel_rad_s2;
-                    check_peak(
-                        || field(name),
-                        "acceleration",
-                        0,
-                        peak_accel,
-                        accel_limit,
-                        "rad/s^2",
-                    )?;
+                    check_peak(|| field(name), "acceleration", 0, peak_accel, accel_limit, "rad/s^2")?;
                 }
                 let spin_accel = spin_rate_rad_s.abs() * MIN_JERK_PEAK_RATE * inv;
                 let accel_limit = limits.accel_rad_s2;
-                check_peak(
-                    || field("ramp_s"),
-                    "acceleration",
-                    2,
-                    spin_accel,
-                    accel_limit,
-                    "rad/s^2",
-                )?;
+                check_peak(|| field("ramp_s"), "acceleration", 2, spin_accel, accel_limit, "rad/s^2")?;
                 Ok(())
             }
             Self::Lissajous {
@@ -774,19 +642,8 @@ impl TrajectorySpec {
                 delta_rad,
                 random_delta: _,
             } => {
-                check_positive(
-                    &field("base_frequency_hz"),
-                    *base_frequency_hz,
-                    MAX_FREQUENCY_HZ,
-                    "Hz",
-                )?;
-                check_range(
-                    &field("delta_rad"),
-                    *delta_rad,
-                    -MAX_PHASE_RAD,
-                    MAX_PHASE_RAD,
-                    "rad",
-                )?;
+                check_positive(&field("base_frequency_hz"), *base_frequency_hz, MAX_FREQUENCY_HZ, "Hz")?;
+                check_range(&field("delta_rad"), *delta_rad, -MAX_PHASE_RAD, MAX_PHASE_RAD, "rad")?;
                 for i in 0..3 {
                     check_range(
                         &field_i("amplitude_rad", i),
@@ -795,12 +652,7 @@ impl TrajectorySpec {
                         angle_bound(i, limits),
                         "rad",
                     )?;
-                    check_positive(
-                        &field_i("frequency_ratio", i),
-                        frequency_ratio[i],
-                        MAX_RATIO,
-                        "",
-                    )?;
+                    check_positive(&field_i("frequency_ratio", i), frequency_ratio[i], MAX_RATIO, "")?;
                     let f = frequency_ratio[i] * base_frequency_hz;
                     check_positive(
                         &field_i("frequency_ratio", i),
@@ -830,10 +682,7 @@ impl TrajectorySpec {
                 }
                 Ok(())
             }
-            Self::Waypoints {
-                points_rad,
-                times_s,
-            } => validate_waypoints(points_rad, times_s, limits),
+            Self::Waypoints { points_rad, times_s } => validate_waypoints(points_rad, times_s, limits),
             Self::Constant { q_rad, spread_rad } => {
                 for i in 0..3 {
                     let bound = angle_bound(i, limits);
@@ -841,14 +690,7 @@ impl TrajectorySpec {
                     check_range(&field_i("spread_rad", i), spread_rad[i], 0.0, bound, "rad")?;
                     if i < 2 {
                         let peak = q_rad[i].abs() + spread_rad[i];
-                        check_peak(
-                            || field_i("spread_rad", i),
-                            "angle",
-                            i,
-                            peak,
-                            limits.angle_rad,
-                            "rad",
-                        )?;
+                        check_peak(|| field_i("spread_rad", i), "angle", i, peak, limits.angle_rad, "rad")?;
                     }
                 }
                 Ok(())
@@ -860,11 +702,7 @@ impl TrajectorySpec {
     /// returns the concrete trajectory. The spec must have passed [`TrajectorySpec::validate`]
     /// with `limits` (checked by a debug assertion); on an unvalidated spec the result is
     /// unspecified (it never panics in release builds, but may violate the limits).
-    pub fn instantiate<R: Rng + ?Sized>(
-        &self,
-        rng: &mut R,
-        limits: &TrajectoryLimits,
-    ) -> Trajectory {
+    pub fn instantiate<R: Rng + ?Sized>(&self, rng: &mut R, limits: &TrajectoryLimits) -> Trajectory {
         debug_assert!(
             self.validate(limits).is_ok(),
             "instantiate on an invalid spec: {:?}",
@@ -890,18 +728,11 @@ impl TrajectorySpec {
                 };
                 for i in 0..3 {
                     let scale = uniform(rng, amplitude_scale[0], amplitude_scale[1]);
-                    let n = amplitude_rad[i]
-                        .len()
-                        .min(frequency_hz[i].len())
-                        .min(MAX_COMPONENTS);
+                    let n = amplitude_rad[i].len().min(frequency_hz[i].len()).min(MAX_COMPONENTS);
                     traj.count[i] = n;
                     for k in 0..n {
                         let base = phase_rad[i].get(k).copied().unwrap_or(0.0);
-                        let random = if *random_phase {
-                            uniform(rng, 0.0, TAU)
-                        } else {
-                            0.0
-                        };
+                        let random = if *random_phase { uniform(rng, 0.0, TAU) } else { 0.0 };
                         traj.amplitude[i][k] = scale * amplitude_rad[i][k];
                         traj.omega[i][k] = TAU * frequency_hz[i][k];
                         traj.phase[i][k] = base + random;
@@ -909,20 +740,16 @@ impl TrajectorySpec {
                 }
                 Trajectory::MultiSine(traj)
             }
-            Self::SmoothSteps {
-                offset_rad,
-                amplitude_rad,
-                period_s,
-                transition_s,
-                start_at_offset,
-            } => Trajectory::SmoothSteps(SmoothStepsTrajectory {
-                offset: Vec3::from(*offset_rad),
-                amplitude: Vec3::from(*amplitude_rad),
-                period: *period_s,
-                transition: transition_s.min(*period_s),
-                seed: rng.gen(),
-                start_at_offset: *start_at_offset,
-            }),
+            Self::SmoothSteps { offset_rad, amplitude_rad, period_s, transition_s, start_at_offset } => {
+                Trajectory::SmoothSteps(SmoothStepsTrajectory {
+                    offset: Vec3::from(*offset_rad),
+                    amplitude: Vec3::from(*amplitude_rad),
+                    period: *period_s,
+                    transition: transition_s.min(*period_s),
+                    seed: rng.gen(),
+                    start_at_offset: *start_at_offset,
+                })
+            }
             Self::Cone {
                 half_angle_rad,
                 frequency_hz,
@@ -934,17 +761,8 @@ impl TrajectorySpec {
                 ramp_s,
             } => {
                 let scale = uniform(rng, amplitude_scale[0], amplitude_scale[1]);
-                let phase = phase_rad
-                    + if *random_phase {
-                        uniform(rng, 0.0, TAU)
-                    } else {
-                        0.0
-                    };
-                let direction = if *random_direction && rng.gen::<bool>() {
-                    -1.0
-                } else {
-                    1.0
-                };
+                let phase = phase_rad + if *random_phase { uniform(rng, 0.0, TAU) } else { 0.0 };
+                let direction = if *random_direction && rng.gen::<bool>() { -1.0 } else { 1.0 };
                 Trajectory::Cone(ConeTrajectory {
                     half_angle: scale * half_angle_rad,
                     omega: TAU * frequency_hz,
@@ -961,12 +779,7 @@ impl TrajectorySpec {
                 delta_rad,
                 random_delta,
             } => {
-                let delta = delta_rad
-                    + if *random_delta {
-                        uniform(rng, 0.0, TAU)
-                    } else {
-                        0.0
-                    };
+                let delta = delta_rad + if *random_delta { uniform(rng, 0.0, TAU) } else { 0.0 };
                 let w = TAU * base_frequency_hz;
                 Trajectory::Lissajous(LissajousTrajectory {
                     amplitude: Vec3::from(*amplitude_rad),
@@ -974,10 +787,9 @@ impl TrajectorySpec {
                     phase: Vec3::new(delta, 0.0, 0.0),
                 })
             }
-            Self::Waypoints {
-                points_rad,
-                times_s,
-            } => Trajectory::Waypoints(WaypointsTrajectory::new(points_rad, times_s)),
+            Self::Waypoints { points_rad, times_s } => {
+                Trajectory::Waypoints(WaypointsTrajectory::new(points_rad, times_s))
+            }
             Self::Constant { q_rad, spread_rad } => {
                 let mut q = Vec3::from(*q_rad);
                 for i in 0..3 {
@@ -1055,23 +867,13 @@ fn validate_waypoints(
             candidates[2..4].copy_from_slice(&r1);
             candidates[4..6].copy_from_slice(&r2);
             let (mut peak_rate, mut peak_accel) = (0.0_f64, 0.0_f64);
-            for &tau in candidates
-                .iter()
-                .filter(|tau| tau.is_finite() && **tau >= 0.0 && **tau <= dur)
-            {
+            for &tau in candidates.iter().filter(|tau| tau.is_finite() && **tau >= 0.0 && **tau <= dur) {
                 let (_, qd, qdd) = quintic_eval(&c, tau);
                 peak_rate = peak_rate.max(qd.abs());
                 peak_accel = peak_accel.max(qdd.abs());
             }
             check_peak(seg_field, "rate", i, peak_rate, limits.rate_rad_s, "rad/s")?;
-            check_peak(
-                seg_field,
-                "acceleration",
-                i,
-                peak_accel,
-                limits.accel_rad_s2,
-                "rad/s^2",
-            )?;
+            check_peak(seg_field, "acceleration", i, peak_accel, limits.accel_rad_s2, "rad/s^2")?;
             if i < 2 {
                 let mut peak = 0.0_f64;
                 for n in 0..=WAYPOINT_CHECK_SAMPLES {
@@ -1190,8 +992,7 @@ impl SmoothStepsTrajectory {
         let h = splitmix64(self.seed ^ splitmix64(k));
         let mut p = self.offset;
         for i in 0..3 {
-            let u =
-                (splitmix64(h.wrapping_add(i as u64)) >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+            let u = (splitmix64(h.wrapping_add(i as u64)) >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
             p[i] += self.amplitude[i] * (2.0 * u - 1.0);
         }
         p
@@ -1212,11 +1013,7 @@ impl SmoothStepsTrajectory {
         let delta = p1 - p0;
         let (s, ds, dds) = min_jerk((tau - hold) / self.transition);
         let inv = 1.0 / self.transition;
-        Reference {
-            q: p0 + delta * s,
-            qd: delta * (ds * inv),
-            qdd: delta * (dds * inv * inv),
-        }
+        Reference { q: p0 + delta * s, qd: delta * (ds * inv), qdd: delta * (dds * inv * inv) }
     }
 }
 
@@ -1255,11 +1052,7 @@ impl ConeTrajectory {
         let (sn, cs) = (w * t + self.phase).sin_cos();
         let d = self.direction;
         let q = Vec3::new(d * th * r * sn, th * r * cs, self.spin_rate * g);
-        let qd = Vec3::new(
-            d * th * (dr * sn + r * w * cs),
-            th * (dr * cs - r * w * sn),
-            self.spin_rate * r,
-        );
+        let qd = Vec3::new(d * th * (dr * sn + r * w * cs), th * (dr * cs - r * w * sn), self.spin_rate * r);
         let qdd = Vec3::new(
             d * th * (ddr * sn + 2.0 * dr * w * cs - r * w * w * sn),
             th * (ddr * cs - 2.0 * dr * w * sn - r * w * w * cs),
@@ -1335,18 +1128,10 @@ impl WaypointsTrajectory {
                 let c3 = (d * 10.0 - (v0 * 6.0 + v1 * 4.0) * dt) / dt.powi(3);
                 let c4 = (d * -15.0 + (v0 * 8.0 + v1 * 7.0) * dt) / dt.powi(4);
                 let c5 = (d * 6.0 - (v0 + v1) * (3.0 * dt)) / dt.powi(5);
-                QuinticSegment {
-                    t0,
-                    t1,
-                    c: [p0, v0, Vec3::zeros(), c3, c4, c5],
-                }
+                QuinticSegment { t0, t1, c: [p0, v0, Vec3::zeros(), c3, c4, c5] }
             })
             .collect();
-        Self {
-            segments,
-            first,
-            last,
-        }
+        Self { segments, first, last }
     }
 
     /// Evaluates the spline (binary search of the segment; holds the end points outside).
@@ -1466,11 +1251,8 @@ mod tests {
         let mut v: Vec<_> = PRESET_NAMES
             .iter()
             .map(|n| {
-                let limits = if *n == "aggressive" {
-                    TrajectoryLimits::stress()
-                } else {
-                    TrajectoryLimits::default()
-                };
+                let limits =
+                    if *n == "aggressive" { TrajectoryLimits::stress() } else { TrajectoryLimits::default() };
                 (TrajectorySpec::preset(n).unwrap(), limits)
             })
             .collect();
@@ -1492,28 +1274,20 @@ mod tests {
     #[test]
     fn presets_and_generators_validate_with_margin() {
         for (spec, limits) in all_specs() {
-            spec.validate(&limits)
-                .unwrap_or_else(|e| panic!("{}: {e}", spec.name()));
+            spec.validate(&limits).unwrap_or_else(|e| panic!("{}: {e}", spec.name()));
         }
         for name in PRESET_NAMES {
             let spec = TrajectorySpec::preset(name).unwrap();
-            let limits = if name == "aggressive" {
-                TrajectoryLimits::stress()
-            } else {
-                TrajectoryLimits::default()
-            };
-            spec.validate(&limits.scaled(0.9))
-                .unwrap_or_else(|e| panic!("{name} lacks 10% margin: {e}"));
+            let limits =
+                if name == "aggressive" { TrajectoryLimits::stress() } else { TrajectoryLimits::default() };
+            spec.validate(&limits.scaled(0.9)).unwrap_or_else(|e| panic!("{name} lacks 10% margin: {e}"));
         }
         // The aggressive preset is really aggressive: it does not fit the default limits.
         assert!(TrajectorySpec::preset("aggressive")
             .unwrap()
             .validate(&TrajectoryLimits::default())
             .is_err());
-        assert_eq!(
-            TrajectorySpec::default(),
-            TrajectorySpec::preset("multi_sine").unwrap()
-        );
+        assert_eq!(TrajectorySpec::default(), TrajectorySpec::preset("multi_sine").unwrap());
         let err = TrajectorySpec::preset("zigzag").unwrap_err();
         assert_eq!(err.field, "trajectory.preset");
         assert!(err.allowed.contains("aggressive"));
@@ -1572,39 +1346,20 @@ mod tests {
                 }
             }
             let name = spec.name();
-            assert!(
-                peak[0] <= limits.angle_rad + tol,
-                "{name}: angle {}",
-                peak[0]
-            );
-            assert!(
-                peak[1] <= limits.rate_rad_s + tol,
-                "{name}: rate {}",
-                peak[1]
-            );
-            assert!(
-                peak[2] <= limits.accel_rad_s2 + tol,
-                "{name}: accel {}",
-                peak[2]
-            );
+            assert!(peak[0] <= limits.angle_rad + tol, "{name}: angle {}", peak[0]);
+            assert!(peak[1] <= limits.rate_rad_s + tol, "{name}: rate {}", peak[1]);
+            assert!(peak[2] <= limits.accel_rad_s2 + tol, "{name}: accel {}", peak[2]);
         }
     }
 
     #[test]
     fn far_future_samples_stay_finite_and_bounded() {
         let limits = TrajectoryLimits::default();
-        let traj = TrajectorySpec::preset("steps")
-            .unwrap()
-            .instantiate(&mut ChaCha8Rng::seed_from_u64(3), &limits);
+        let traj =
+            TrajectorySpec::preset("steps").unwrap().instantiate(&mut ChaCha8Rng::seed_from_u64(3), &limits);
         for t in [1e5, 1e6 + 0.37, 1e7 + 1.9] {
             let r = traj.sample(t);
-            assert!(
-                r.q.iter()
-                    .zip([0.5, 0.5, 0.6])
-                    .all(|(q, a)| q.abs() <= a + 1e-12),
-                "{t}: {:?}",
-                r.q
-            );
+            assert!(r.q.iter().zip([0.5, 0.5, 0.6]).all(|(q, a)| q.abs() <= a + 1e-12), "{t}: {:?}", r.q);
         }
     }
 
@@ -1622,25 +1377,15 @@ mod tests {
                 differs |= a.sample(t) != c.sample(t);
             }
             let randomized = !matches!(spec, TrajectorySpec::Waypoints { .. });
-            assert_eq!(
-                differs,
-                randomized,
-                "{}: seeds 7 and 8 differ = {differs}",
-                spec.name()
-            );
+            assert_eq!(differs, randomized, "{}: seeds 7 and 8 differ = {differs}", spec.name());
         }
     }
 
     #[test]
     fn smooth_steps_structure() {
         let spec = TrajectorySpec::preset("steps").unwrap();
-        let traj = spec.instantiate(
-            &mut ChaCha8Rng::seed_from_u64(1),
-            &TrajectoryLimits::default(),
-        );
-        let Trajectory::SmoothSteps(s) = &traj else {
-            panic!("not steps")
-        };
+        let traj = spec.instantiate(&mut ChaCha8Rng::seed_from_u64(1), &TrajectoryLimits::default());
+        let Trajectory::SmoothSteps(s) = &traj else { panic!("not steps") };
         assert_eq!(traj.sample(0.0), Reference::at_rest(Vec3::zeros()));
         assert_eq!(traj.sample(-1.0), Reference::at_rest(Vec3::zeros()));
         for k in 0..20u64 {
@@ -1659,17 +1404,8 @@ mod tests {
     #[test]
     fn waypoints_interpolate_and_hold() {
         let spec = waypoint_spec();
-        let traj = spec.instantiate(
-            &mut ChaCha8Rng::seed_from_u64(0),
-            &TrajectoryLimits::default(),
-        );
-        let TrajectorySpec::Waypoints {
-            points_rad,
-            times_s,
-        } = &spec
-        else {
-            unreachable!()
-        };
+        let traj = spec.instantiate(&mut ChaCha8Rng::seed_from_u64(0), &TrajectoryLimits::default());
+        let TrajectorySpec::Waypoints { points_rad, times_s } = &spec else { unreachable!() };
         for (p, &t) in points_rad.iter().zip(times_s) {
             assert!((traj.sample(t).q - Vec3::from(*p)).norm() < 1e-12, "at {t}");
             assert!(traj.sample(t).qdd.norm() < 1e-9, "knot acceleration at {t}");
@@ -1686,12 +1422,8 @@ mod tests {
             points_rad: vec![[0.2, 0.0, 0.0], [0.0; 3]],
             times_s: vec![1.0, 3.0],
         };
-        let tr = late
-            .try_instantiate(
-                &mut ChaCha8Rng::seed_from_u64(0),
-                &TrajectoryLimits::default(),
-            )
-            .unwrap();
+        let tr =
+            late.try_instantiate(&mut ChaCha8Rng::seed_from_u64(0), &TrajectoryLimits::default()).unwrap();
         assert_eq!(tr.sample(0.5), Reference::at_rest(Vec3::new(0.2, 0.0, 0.0)));
     }
 
@@ -1700,9 +1432,8 @@ mod tests {
         let limits = TrajectoryLimits::default();
         let traj = ramped_cone().instantiate(&mut ChaCha8Rng::seed_from_u64(4), &limits);
         assert_eq!(traj.sample(0.0), Reference::at_rest(Vec3::zeros()));
-        let traj = TrajectorySpec::preset("cone")
-            .unwrap()
-            .instantiate(&mut ChaCha8Rng::seed_from_u64(4), &limits);
+        let traj =
+            TrajectorySpec::preset("cone").unwrap().instantiate(&mut ChaCha8Rng::seed_from_u64(4), &limits);
         let r0 = traj.sample(0.0).q;
         let theta = (r0[0] * r0[0] + r0[1] * r0[1]).sqrt();
         assert!((0.3..=0.5).contains(&theta));
@@ -1732,42 +1463,23 @@ mod tests {
                 expect_field(&s, &l, $field);
             }};
         }
-        multi_sine_case!("trajectory.amplitude_rad[1]", |amplitude_rad| {
-            amplitude_rad[1][0] = 0.9
-        });
-        multi_sine_case!("trajectory.amplitude_rad[0][1]", |amplitude_rad| {
-            amplitude_rad[0][1] = -0.1
-        });
-        multi_sine_case!("trajectory.frequency_hz[2]", |frequency_hz| frequency_hz
-            [2][1] =
-            3.0);
-        multi_sine_case!("trajectory.frequency_hz[0]", |frequency_hz| frequency_hz[0]
-            .pop());
-        multi_sine_case!("trajectory.frequency_hz[0][0]", |frequency_hz| {
-            frequency_hz[0][0] = f64::NAN
-        });
-        multi_sine_case!("trajectory.phase_rad[1]", |phase_rad| phase_rad[1] =
-            vec![0.0]);
-        multi_sine_case!("trajectory.amplitude_rad[0]", |offset_rad| offset_rad[0] =
-            0.5);
-        multi_sine_case!("trajectory.offset_rad[1]", |offset_rad| offset_rad[1] =
-            -1.5);
+        multi_sine_case!("trajectory.amplitude_rad[1]", |amplitude_rad| { amplitude_rad[1][0] = 0.9 });
+        multi_sine_case!("trajectory.amplitude_rad[0][1]", |amplitude_rad| { amplitude_rad[0][1] = -0.1 });
+        multi_sine_case!("trajectory.frequency_hz[2]", |frequency_hz| frequency_hz[2][1] = 3.0);
+        multi_sine_case!("trajectory.frequency_hz[0]", |frequency_hz| frequency_hz[0].pop());
+        multi_sine_case!("trajectory.frequency_hz[0][0]", |frequency_hz| { frequency_hz[0][0] = f64::NAN });
+        multi_sine_case!("trajectory.phase_rad[1]", |phase_rad| phase_rad[1] = vec![0.0]);
+        multi_sine_case!("trajectory.amplitude_rad[0]", |offset_rad| offset_rad[0] = 0.5);
+        multi_sine_case!("trajectory.offset_rad[1]", |offset_rad| offset_rad[1] = -1.5);
         multi_sine_case!("trajectory.amplitude_scale[1]", |amplitude_scale| {
             *amplitude_scale = [1.0, 0.5]
         });
-        multi_sine_case!("trajectory.frequency_hz[2]", |spin_rate_rad_s| {
-            *spin_rate_rad_s = 4.5
+        multi_sine_case!("trajectory.frequency_hz[2]", |spin_rate_rad_s| { *spin_rate_rad_s = 4.5 });
+        multi_sine_case!("trajectory.spin_rate_rad_s", |spin_rate_rad_s| { *spin_rate_rad_s = 6.0 });
+        multi_sine_case!("trajectory.amplitude_rad[0]", |amplitude_rad, frequency_hz| {
+            amplitude_rad[0] = vec![0.01; 5];
+            frequency_hz[0] = vec![0.1; 5];
         });
-        multi_sine_case!("trajectory.spin_rate_rad_s", |spin_rate_rad_s| {
-            *spin_rate_rad_s = 6.0
-        });
-        multi_sine_case!(
-            "trajectory.amplitude_rad[0]",
-            |amplitude_rad, frequency_hz| {
-                amplitude_rad[0] = vec![0.01; 5];
-                frequency_hz[0] = vec![0.1; 5];
-            }
-        );
 
         let steps = |amp: [f64; 3], period: f64, transition: f64| TrajectorySpec::SmoothSteps {
             offset_rad: [0.0; 3],
@@ -1776,27 +1488,11 @@ mod tests {
             transition_s: transition,
             start_at_offset: true,
         };
-        expect_field(
-            &steps([0.5, 1.2, 0.5], 2.0, 0.6),
-            &l,
-            "trajectory.amplitude_rad[1]",
-        );
-        expect_field(
-            &steps([0.5, 0.5, 1.5], 2.0, 0.6),
-            &l,
-            "trajectory.amplitude_rad[2]",
-        ); // rate
-        expect_field(
-            &steps([0.5, 0.5, 0.5], 2.0, 3.0),
-            &l,
-            "trajectory.transition_s",
-        );
+        expect_field(&steps([0.5, 1.2, 0.5], 2.0, 0.6), &l, "trajectory.amplitude_rad[1]");
+        expect_field(&steps([0.5, 0.5, 1.5], 2.0, 0.6), &l, "trajectory.amplitude_rad[2]"); // rate
+        expect_field(&steps([0.5, 0.5, 0.5], 2.0, 3.0), &l, "trajectory.transition_s");
         expect_field(&steps([0.5, 0.5, 0.5], 0.0, 0.0), &l, "trajectory.period_s");
-        expect_field(
-            &steps([0.5, 0.5, 0.5], 2.0, 0.3),
-            &l,
-            "trajectory.amplitude_rad[0]",
-        ); // accel
+        expect_field(&steps([0.5, 0.5, 0.5], 2.0, 0.3), &l, "trajectory.amplitude_rad[0]"); // accel
 
         let cone = |theta: f64, f: f64, spin: f64, ramp: f64| TrajectorySpec::Cone {
             half_angle_rad: theta,
@@ -1821,94 +1517,38 @@ mod tests {
             delta_rad: 0.0,
             random_delta: false,
         };
-        expect_field(
-            &liss([0.5, 1.5, 0.5], [1.0; 3]),
-            &l,
-            "trajectory.amplitude_rad[1]",
-        );
-        expect_field(
-            &liss([0.5, 0.5, 0.5], [1.0, 0.0, 1.0]),
-            &l,
-            "trajectory.frequency_ratio[1]",
-        );
-        expect_field(
-            &liss([0.5, 0.5, 0.5], [1.0, 1.0, 30.0]),
-            &l,
-            "trajectory.frequency_ratio[2]",
-        );
+        expect_field(&liss([0.5, 1.5, 0.5], [1.0; 3]), &l, "trajectory.amplitude_rad[1]");
+        expect_field(&liss([0.5, 0.5, 0.5], [1.0, 0.0, 1.0]), &l, "trajectory.frequency_ratio[1]");
+        expect_field(&liss([0.5, 0.5, 0.5], [1.0, 1.0, 30.0]), &l, "trajectory.frequency_ratio[2]");
 
         let wp = |points: Vec<[f64; 3]>, times: Vec<f64>| TrajectorySpec::Waypoints {
             points_rad: points,
             times_s: times,
         };
         expect_field(&wp(vec![[0.0; 3]], vec![0.0]), &l, "trajectory.points_rad");
-        expect_field(
-            &wp(vec![[0.0; 3]; 3], vec![0.0, 1.0]),
-            &l,
-            "trajectory.times_s",
-        );
-        expect_field(
-            &wp(vec![[0.0; 3]; 3], vec![0.0, 1.0, 1.0]),
-            &l,
-            "trajectory.times_s[2]",
-        );
-        expect_field(
-            &wp(vec![[0.0; 3]; 2], vec![-1.0, 1.0]),
-            &l,
-            "trajectory.times_s[0]",
-        );
-        expect_field(
-            &wp(vec![[0.0; 3], [0.0, 1.2, 0.0]], vec![0.0, 1.0]),
-            &l,
-            "trajectory.points_rad[1][1]",
-        );
+        expect_field(&wp(vec![[0.0; 3]; 3], vec![0.0, 1.0]), &l, "trajectory.times_s");
+        expect_field(&wp(vec![[0.0; 3]; 3], vec![0.0, 1.0, 1.0]), &l, "trajectory.times_s[2]");
+        expect_field(&wp(vec![[0.0; 3]; 2], vec![-1.0, 1.0]), &l, "trajectory.times_s[0]");
+        expect_field(&wp(vec![[0.0; 3], [0.0, 1.2, 0.0]], vec![0.0, 1.0]), &l, "trajectory.points_rad[1][1]");
         // Too fast: 0.9 rad in 0.2 s (peak rate 1.875 × 0.9 / 0.2 = 8.4 rad/s) on segment 1.
-        expect_field(
-            &wp(vec![[0.0; 3], [0.9, 0.0, 0.0]], vec![0.0, 0.2]),
-            &l,
-            "trajectory.times_s[1]",
-        );
+        expect_field(&wp(vec![[0.0; 3], [0.9, 0.0, 0.0]], vec![0.0, 0.2]), &l, "trajectory.times_s[1]");
         // Overshoot between knots of a spline whose points are all inside the limit: the
         // plateau 0.98 → 0.98 in 0.5 s with knot velocities ±0.392 rad/s peaks near 1.04 rad.
-        let overshoot = wp(
-            vec![[0.0; 3], [0.98, 0.0, 0.0], [0.98, 0.0, 0.0], [0.0; 3]],
-            vec![0.0, 2.0, 2.5, 4.5],
-        );
+        let overshoot =
+            wp(vec![[0.0; 3], [0.98, 0.0, 0.0], [0.98, 0.0, 0.0], [0.0; 3]], vec![0.0, 2.0, 2.5, 4.5]);
         let e = overshoot.validate(&l).unwrap_err();
         assert_eq!(e.field, "trajectory.times_s[2]", "{e}");
         assert!(e.value.contains("angle"), "{e}");
-        overshoot
-            .validate(&TrajectoryLimits {
-                angle_rad: 1.05,
-                ..l
-            })
-            .unwrap();
+        overshoot.validate(&TrajectoryLimits { angle_rad: 1.05, ..l }).unwrap();
 
-        let constant = |q: [f64; 3], spread: [f64; 3]| TrajectorySpec::Constant {
-            q_rad: q,
-            spread_rad: spread,
-        };
-        expect_field(
-            &constant([0.0, 1.1, 0.0], [0.0; 3]),
-            &l,
-            "trajectory.q_rad[1]",
-        );
-        expect_field(
-            &constant([0.8, 0.0, 0.0], [0.3, 0.0, 0.0]),
-            &l,
-            "trajectory.spread_rad[0]",
-        );
-        expect_field(
-            &constant([0.0; 3], [0.0, 0.0, -0.1]),
-            &l,
-            "trajectory.spread_rad[2]",
-        );
+        let constant =
+            |q: [f64; 3], spread: [f64; 3]| TrajectorySpec::Constant { q_rad: q, spread_rad: spread };
+        expect_field(&constant([0.0, 1.1, 0.0], [0.0; 3]), &l, "trajectory.q_rad[1]");
+        expect_field(&constant([0.8, 0.0, 0.0], [0.3, 0.0, 0.0]), &l, "trajectory.spread_rad[0]");
+        expect_field(&constant([0.0; 3], [0.0, 0.0, -0.1]), &l, "trajectory.spread_rad[2]");
 
         // The limits are validated too.
-        let bad = TrajectoryLimits {
-            rate_rad_s: 0.0,
-            ..l
-        };
+        let bad = TrajectoryLimits { rate_rad_s: 0.0, ..l };
         expect_field(&preset_multi_sine(), &bad, "trajectory_limits.rate_rad_s");
         assert!(TrajectoryLimits::new(2.0, 5.0, 60.0).is_err());
         assert_eq!(TrajectoryLimits::new(1.0, 5.0, 60.0).unwrap(), l);
@@ -1918,10 +1558,7 @@ mod tests {
     fn serde_round_trip_and_defaults() {
         for (spec, _) in all_specs() {
             let json = serde_json::to_string(&spec).unwrap();
-            assert!(
-                json.contains(&format!("\"kind\":\"{}\"", spec.name())),
-                "{json}"
-            );
+            assert!(json.contains(&format!("\"kind\":\"{}\"", spec.name())), "{json}");
             let back: TrajectorySpec = serde_json::from_str(&json).unwrap();
             assert_eq!(back, spec);
         }
@@ -1929,39 +1566,19 @@ mod tests {
             r#"{"kind": "multi_sine", "amplitude_rad": [[0.3], [0.2], []], "frequency_hz": [[0.5], [0.4], []]}"#,
         )
         .unwrap();
-        let TrajectorySpec::MultiSine {
-            random_phase,
-            amplitude_scale,
-            spin_rate_rad_s,
-            offset_rad,
-            ..
-        } = &spec
+        let TrajectorySpec::MultiSine { random_phase, amplitude_scale, spin_rate_rad_s, offset_rad, .. } =
+            &spec
         else {
             panic!("{spec:?}")
         };
         assert!(*random_phase);
-        assert_eq!(
-            (*amplitude_scale, *spin_rate_rad_s, *offset_rad),
-            ([1.0, 1.0], 0.0, [0.0; 3])
-        );
+        assert_eq!((*amplitude_scale, *spin_rate_rad_s, *offset_rad), ([1.0, 1.0], 0.0, [0.0; 3]));
         spec.validate(&TrajectoryLimits::default()).unwrap();
         let c: TrajectorySpec =
             serde_json::from_str(r#"{"kind": "constant", "q_rad": [0.1, 0.2, 0.3]}"#).unwrap();
-        assert_eq!(
-            c,
-            TrajectorySpec::Constant {
-                q_rad: [0.1, 0.2, 0.3],
-                spread_rad: [0.0; 3]
-            }
-        );
-        let traj = c.instantiate(
-            &mut ChaCha8Rng::seed_from_u64(0),
-            &TrajectoryLimits::default(),
-        );
-        assert_eq!(
-            traj.sample(3.0),
-            Reference::at_rest(Vec3::new(0.1, 0.2, 0.3))
-        );
+        assert_eq!(c, TrajectorySpec::Constant { q_rad: [0.1, 0.2, 0.3], spread_rad: [0.0; 3] });
+        let traj = c.instantiate(&mut ChaCha8Rng::seed_from_u64(0), &TrajectoryLimits::default());
+        assert_eq!(traj.sample(3.0), Reference::at_rest(Vec3::new(0.1, 0.2, 0.3)));
         // Unknown fields and kinds are rejected.
         assert!(serde_json::from_str::<TrajectorySpec>(
             r#"{"kind": "constant", "q_rad": [0, 0, 0], "typo": 1}"#
@@ -1970,17 +1587,10 @@ mod tests {
         assert!(serde_json::from_str::<TrajectorySpec>(r#"{"kind": "spiral"}"#).is_err());
         // Limits: round trip and partial JSON with defaults.
         let limits = TrajectoryLimits::stress();
-        let back: TrajectoryLimits =
-            serde_json::from_str(&serde_json::to_string(&limits).unwrap()).unwrap();
+        let back: TrajectoryLimits = serde_json::from_str(&serde_json::to_string(&limits).unwrap()).unwrap();
         assert_eq!(back, limits);
         let partial: TrajectoryLimits = serde_json::from_str(r#"{"rate_rad_s": 7.0}"#).unwrap();
-        assert_eq!(
-            partial,
-            TrajectoryLimits {
-                rate_rad_s: 7.0,
-                ..TrajectoryLimits::default()
-            }
-        );
+        assert_eq!(partial, TrajectoryLimits { rate_rad_s: 7.0, ..TrajectoryLimits::default() });
     }
 
     #[test]

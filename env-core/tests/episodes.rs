@@ -69,7 +69,8 @@ fn batch_equals_sequential_for_any_thread_count() {
         let (mut rew, mut term, mut trunc, mut terms, mut codes) =
             (vec![0.0f32; n], vec![false; n], vec![false; n], vec![0.0f32; 5 * n], vec![0u8; n]);
         for k in 0..steps {
-            let actions: Vec<f64> = (0..n).flat_map(|i| action(k, i).iter().copied().collect::<Vec<_>>()).collect();
+            let actions: Vec<f64> =
+                (0..n).flat_map(|i| action(k, i).iter().copied().collect::<Vec<_>>()).collect();
             batch.step(&actions, None).unwrap();
             batch
                 .write_step(StepBuffers {
@@ -82,7 +83,11 @@ fn batch_equals_sequential_for_any_thread_count() {
                 })
                 .unwrap();
             for i in 0..n {
-                assert_eq!(&obs[i * OBS_DIM..(i + 1) * OBS_DIM], &reference[i][k as usize].0[..], "threads {threads} env {i} step {k}");
+                assert_eq!(
+                    &obs[i * OBS_DIM..(i + 1) * OBS_DIM],
+                    &reference[i][k as usize].0[..],
+                    "threads {threads} env {i} step {k}"
+                );
                 assert_eq!(rew[i], reference[i][k as usize].1);
             }
         }
@@ -151,7 +156,8 @@ fn non_finite_action_ends_with_non_finite_reason_and_finite_observation() {
 #[test]
 fn invalid_configs_name_the_field() {
     let base = EnvConfig::preset("disturbed").unwrap();
-    let cases: Vec<(Box<dyn Fn(&mut EnvConfig)>, &str)> = vec![
+    type Mutation = Box<dyn Fn(&mut EnvConfig)>;
+    let cases: Vec<(Mutation, &str)> = vec![
         (Box::new(|c| c.dt_s = 0.0), "dt_s"),
         (Box::new(|c| c.dt_s = f64::NAN), "dt_s"),
         (Box::new(|c| c.substeps = 0), "substeps"),
@@ -159,8 +165,14 @@ fn invalid_configs_name_the_field() {
         (Box::new(|c| c.workspace_beta_rad = 1.6), "workspace_beta_rad"),
         (Box::new(|c| c.scenario.nominal.inertia.izz = -1.0), "scenario.nominal.inertia.izz"),
         (Box::new(|c| c.scenario.nominal.torque_limit_nm[2] = 0.0), "scenario.nominal.torque_limit_nm[2]"),
-        (Box::new(|c| c.scenario.friction_scale = env_core::interval::Interval(2.0, 1.0)), "scenario.friction_scale"),
-        (Box::new(|c| c.scenario.disturbance.noise_std_nm = env_core::interval::Interval(-1.0, 1.0)), "scenario.disturbance.noise_std_nm"),
+        (
+            Box::new(|c| c.scenario.friction_scale = env_core::interval::Interval(2.0, 1.0)),
+            "scenario.friction_scale",
+        ),
+        (
+            Box::new(|c| c.scenario.disturbance.noise_std_nm = env_core::interval::Interval(-1.0, 1.0)),
+            "scenario.disturbance.noise_std_nm",
+        ),
         (Box::new(|c| c.scenario.sensor.delay_steps = 3), "scenario.sensor.delay_steps"),
         (Box::new(|c| c.reward.tracking = -1.0), "reward.tracking"),
         (Box::new(|c| c.metrics.hf_cutoff_hz = 900.0), "metrics.hf_cutoff_hz"),

@@ -7,9 +7,14 @@ use std::sync::Arc;
 use env_core::batch::{AutoresetMode, BatchEnv};
 use env_core::config::EnvConfig;
 use env_core::env::Env;
+use env_core::observation::OBS_DIM;
 use env_core::scenario::SCENARIO_PRESETS;
 use env_core::Vec3;
 
+/// Normalized PD action on the scaled error and rate error of the observation.
+fn pd(obs: &[f32]) -> Vec3 {
+    Vec3::from_fn(|i, _| (-0.5 * f64::from(obs[i]) - 0.05 * f64::from(obs[3 + i])).clamp(-1.0, 1.0))
+}
 
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
@@ -33,13 +38,21 @@ fn stepping_does_not_allocate() {
         let config = Arc::new(EnvConfig::preset(name).unwrap());
         let mut env = Env::new(Arc::clone(&config), 1);
         let mut batch = BatchEnv::new(config, 8, 1, AutoresetMode::SameStep, 1);
-        let actions = vec![0.01; 24];
+        let mut actions = vec![0.0; 24];
+        let mut obs = vec![0.0f32; 8 * OBS_DIM];
         let before = ALLOCATIONS.load(Ordering::SeqCst);
         // Within one 5000-step episode: resets may allocate (a waypoint spline is built there).
+        // A PD law on the observation keeps every episode alive, so no autoreset happens.
         for _ in 0..4000 {
-            env.step(&Vec3::new(0.01, -0.01, 0.02), &Vec3::zeros()).unwrap();
+            let a = pd(env.observation());
+            env.step(&a, &Vec3::zeros()).unwrap();
+            batch.write_observations(&mut obs).unwrap();
+            for (row, act) in obs.chunks_exact(OBS_DIM).zip(actions.chunks_exact_mut(3)) {
+                act.copy_from_slice(pd(row).as_slice());
+            }
             batch.step(&actions, None).unwrap();
         }
+        assert!(!env.is_done());
         let after = ALLOCATIONS.load(Ordering::SeqCst);
         assert_eq!(after - before, 0, "{name}: {} allocations in the step loop", after - before);
     }

@@ -73,10 +73,10 @@ pub fn bisector(points: &[f64], membership: &[f64]) -> f64 {
         _ => {}
     }
     let from_left = bisect_forward(n, |i| points[i], |i| membership[i]);
-    let from_right = -bisect_forward(n, |i| -points[n - 1 - i], |i| membership[n - 1 - i]);
+    let from_right = bisect_forward(n, |i| -points[n - 1 - i], |i| membership[n - 1 - i]);
     match (from_left, from_right) {
-        (Some(l), r) => 0.5 * (l + r),
-        (None, _) => 0.0,
+        (Some(l), Some(r)) => 0.5 * (l - r),
+        _ => 0.0,
     }
 }
 
