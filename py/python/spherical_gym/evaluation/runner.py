@@ -1,0 +1,112 @@
+"""Runs policies over suites: reference controllers in the Rust closed loop, every other policy
+through the native batch with batched inference. Both paths score with the same Rust metrics."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+
+from .policies import BuiltinPolicy, Policy
+from .suites import Episode, Suite
+
+__all__ = ["suite_config", "evaluate_policy", "record_trace"]
+
+
+def suite_config(suite: Suite, scenario: str, trajectory: str) -> Any:
+    """The native environment configuration of one (scenario, trajectory) group of a suite."""
+    from spherical_gym.config import make_config
+
+    return make_config(scenario=scenario, trajectory=trajectory, horizon=suite.horizon_steps, dt=suite.dt_s)
+
+
+def _row(ep: Episode, metrics: dict[str, Any], termination: str | None) -> dict[str, Any]:
+    row: dict[str, Any] = {"scenario": ep.scenario, "trajectory": ep.trajectory, "seed": ep.seed}
+    for key, value in metrics.items():
+        row[key] = bool(value) if key == "failed" else (int(value) if key == "steps" else float(value))
+    row["termination"] = termination or ""
+    return row
+
+
+def _closed_loop_rust(policy: BuiltinPolicy, config: Any, episodes: list[Episode], threads: int) -> list[dict]:
+    from spherical_gym import baselines
+
+    results = baselines.evaluate(policy.name, config, [e.seed for e in episodes], threads=threads, **policy.gains)
+    return [_row(ep, r["metrics"], r.get("termination")) for ep, r in zip(episodes, results)]
+
+
+def _closed_loop_batched(policy: Policy, config: Any, episodes: list[Episode], threads: int) -> list[dict]:
+    """Steps all episodes of a group together in the native batch; the policy acts on the batch."""
+    from spherical_gym.vector import SphericalVectorEnv
+
+    n = len(episodes)
+    venv = SphericalVectorEnv(num_envs=n, config=config, threads=threads, **policy.env_options)
+    try:
+        obs, _ = venv.reset(seed=[e.seed for e in episodes])
+        done = np.zeros(n, dtype=bool)
+        episode_start = np.ones(n, dtype=bool)
+        results: list[dict | None] = [None] * n
+        while not done.all():
+            actions = np.clip(policy.act(obs, episode_start), -1.0, 1.0).astype(np.float32)
+            obs, _, terminated, truncated, info = venv.step(actions)
+            ended = (terminated | truncated) & ~done
+            for i in np.flatnonzero(ended):
+                metrics = {k: info["episode_metrics"][k][i] for k in info["episode_metrics"] if not k.startswith("_")}
+                reason = info["termination"][i] if "termination" in info and terminated[i] else None
+                results[i] = _row(episodes[i], metrics, reason)
+            done |= ended
+            episode_start = np.zeros(n, dtype=bool)
+        return [r for r in results if r is not None]
+    finally:
+        venv.close()
+
+
+def evaluate_policy(
+    policy: Policy, suite: Suite, threads: int = 0, on_group: Callable[[int], None] | None = None
+) -> list[dict[str, Any]]:
+    """Per-episode metric rows of ``policy`` on every episode of ``suite``, in suite order."""
+    rows: dict[tuple[str, str, int], dict] = {}
+    for (scenario, trajectory), episodes in suite.groups().items():
+        config = suite_config(suite, scenario, trajectory)
+        if isinstance(policy, BuiltinPolicy):
+            group_rows = _closed_loop_rust(policy, config, episodes, threads)
+        else:
+            group_rows = _closed_loop_batched(policy, config, episodes, threads)
+        for ep, row in zip(episodes, group_rows):
+            rows[(ep.scenario, ep.trajectory, ep.seed)] = row
+        if on_group:
+            on_group(len(episodes))
+    return [rows[(e.scenario, e.trajectory, e.seed)] for e in suite.episodes]
+
+
+def record_trace(policy: Policy, suite: Suite, episode: Episode) -> dict[str, np.ndarray]:
+    """One episode through the single Python environment, recording true angles, reference and torque."""
+    from spherical_gym.env import SphericalActuatorEnv
+
+    config = suite_config(suite, episode.scenario, episode.trajectory)
+    env = SphericalActuatorEnv(config=config, **policy.env_options)
+    predictor = policy.predictor(config) if isinstance(policy, BuiltinPolicy) else None
+    obs, _ = env.reset(seed=episode.seed)
+    t, q, q_ref, tau = [], [], [], []
+    start = np.ones(1, dtype=bool)
+    while True:
+        if predictor is not None:
+            action, _ = predictor.predict(obs, episode_start=start, deterministic=True)
+        else:
+            action = policy.act(obs[None, :], start)[0]
+        obs, _, terminated, truncated, _ = env.step(np.clip(action, -1.0, 1.0).astype(np.float32))
+        state = env.true_state()
+        t.append(state["t"])
+        q.append(state["q"])
+        q_ref.append(state["q_ref"])
+        tau.append(state["tau"])
+        start = np.zeros(1, dtype=bool)
+        if terminated or truncated:
+            break
+    env.close()
+    return {
+        "t": np.asarray(t, dtype=np.float32),
+        "q": np.asarray(q, dtype=np.float32),
+        "q_ref": np.asarray(q_ref, dtype=np.float32),
+        "tau": np.asarray(tau, dtype=np.float32),
+    }
