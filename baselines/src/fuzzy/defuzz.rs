@@ -114,7 +114,7 @@ mod tests {
     const EPS: f64 = 1e-12;
 
     fn paper_points() -> Vec<f64> {
-        (0..13).map(|i| (2 * i as i32 - 12) as f64 / 12.0).collect()
+        (0..13).map(|i: i32| (2 * i - 12) as f64 / 12.0).collect()
     }
 
     #[test]

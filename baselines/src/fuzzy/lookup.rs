@@ -16,13 +16,20 @@ pub const MAX_LOOKUP_RESOLUTION: usize = 4097;
 /// saturate (the shoulders of [`LinguisticVariable::seven_terms`](super::LinguisticVariable::seven_terms)),
 /// and otherwise holds the boundary value.
 ///
-/// **Accuracy.** The surface is piecewise smooth with kinks (from `min` and `max`), so the
-/// interpolation error falls roughly like the grid spacing. For
-/// [`MamdaniEngine::paper_default`] on `[−1, 1]²`, measured with [`max_deviation`](Self::max_deviation)
-/// on a 601 × 601 grid (see the tests): the default resolution
-/// [`DEFAULT_RESOLUTION`](Self::DEFAULT_RESOLUTION) = 121 points per axis (spacing 1/60, every
-/// membership breakpoint k/3 on a grid line) deviates by at most **1.2 × 10⁻²** (≈ 0.6 % of
-/// the output range 2); 61 points give 2.4 × 10⁻², 241 points 6 × 10⁻³.
+/// **Accuracy.** The exact surface is piecewise smooth with kinks (from `min` and `max`) inside
+/// the cells, so the interpolation error falls like the grid spacing (first order). Maximum
+/// deviation `|eval − infer|` on `[−1, 1]²`, measured with [`max_deviation`](Self::max_deviation)
+/// on 997 × 997 and 2003 × 2003 sample grids:
+///
+/// | engine (paper variables and rules) | 61 points | **121 (default)** | 241 points |
+/// |---|---|---|---|
+/// | max-min, centroid ([`MamdaniEngine::paper_default`]) | 1.13 × 10⁻² | **5.5 × 10⁻³** | 2.8 × 10⁻³ |
+/// | max-min, centre of area | 1.04 × 10⁻² | 5.3 × 10⁻³ | 2.6 × 10⁻³ |
+/// | sum-min, centroid | 2.9 × 10⁻² | 1.5 × 10⁻² | 7.5 × 10⁻³ |
+///
+/// The default resolution [`DEFAULT_RESOLUTION`](Self::DEFAULT_RESOLUTION) = 121 points per axis
+/// (spacing 1/60, so every membership breakpoint k/3 lies on a grid line) keeps the paper
+/// engine within **6 × 10⁻³** (0.3 % of the output range 2), which a test asserts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "LookupRepr", into = "LookupRepr")]
 pub struct LookupSurface {
@@ -84,7 +91,11 @@ impl LookupSurface {
             }
         }
         if values.len() != nx * ny {
-            return Err(ConfigError::new("values", format!("{} values", values.len()), format!("nx·ny = {}", nx * ny)));
+            return Err(ConfigError::new(
+                "values",
+                format!("{} values", values.len()),
+                format!("nx·ny = {}", nx * ny),
+            ));
         }
         if let Some(p) = values.iter().position(|v| !v.is_finite()) {
             return Err(ConfigError::new(format!("values[{p}]"), values[p], "a finite number"));
@@ -192,6 +203,71 @@ impl TryFrom<LookupRepr> for LookupSurface {
 
 impl From<LookupSurface> for LookupRepr {
     fn from(l: LookupSurface) -> Self {
-        LookupRepr { x_min: l.x_min, x_max: l.x_max, y_min: l.y_min, y_max: l.y_max, nx: l.nx, ny: l.ny, values: l.values }
+        LookupRepr {
+            x_min: l.x_min,
+            x_max: l.x_max,
+            y_min: l.y_min,
+            y_max: l.y_max,
+            nx: l.nx,
+            ny: l.ny,
+            values: l.values,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fuzzy::Aggregation;
+
+    #[test]
+    fn default_resolution_meets_the_documented_bound() {
+        let e = MamdaniEngine::paper_default();
+        let lut = LookupSurface::build_default(&e);
+        assert_eq!((lut.nx(), lut.ny()), (121, 121));
+        let dev = lut.max_deviation(&e, 997);
+        assert!(dev < 6e-3, "deviation {dev}");
+        assert!(dev > 1e-3, "suspiciously exact: {dev}");
+        // Coarser tables deviate more (first-order convergence).
+        let coarse = LookupSurface::build(&e, 61, 61).unwrap().max_deviation(&e, 601);
+        assert!(coarse > dev && coarse < 1.2e-2, "{coarse}");
+        let sum = e.with_aggregation(Aggregation::SumMin);
+        let dev = LookupSurface::build_default(&sum).max_deviation(&sum, 601);
+        assert!(dev < 1.6e-2, "sum-min deviation {dev}");
+    }
+
+    #[test]
+    fn eval_is_exact_on_grid_nodes_and_clamps_outside() {
+        let e = MamdaniEngine::paper_default();
+        let lut = LookupSurface::build(&e, 13, 25).unwrap();
+        for (i, x) in grid(-1.0, 1.0, 13).into_iter().enumerate() {
+            for (j, y) in grid(-1.0, 1.0, 25).into_iter().enumerate() {
+                assert!((lut.eval(x, y) - e.infer(x, y)).abs() < 1e-12);
+                assert_eq!(lut.values()[i * 25 + j], e.infer(x, y));
+            }
+        }
+        assert_eq!(lut.eval(-5.0, -5.0), lut.eval(-1.0, -1.0));
+        assert!((lut.eval(-5.0, -5.0) - e.infer(-5.0, -5.0)).abs() < 1e-12);
+        assert!(lut.eval(f64::NAN, 0.0).is_nan());
+        assert_eq!(lut.bounds(), (-1.0, 1.0, -1.0, 1.0));
+    }
+
+    #[test]
+    fn validation_and_serde() {
+        let e = MamdaniEngine::paper_default();
+        assert_eq!(LookupSurface::build(&e, 1, 10).unwrap_err().field, "nx");
+        assert_eq!(LookupSurface::build(&e, 10, 100_000).unwrap_err().field, "ny");
+        let lut = LookupSurface::build(&e, 9, 9).unwrap();
+        let json = serde_json::to_string(&lut).unwrap();
+        let back: LookupSurface = serde_json::from_str(&json).unwrap();
+        // serde_json without its `float_roundtrip` feature may move the last bit on parsing.
+        assert_eq!((back.nx(), back.ny(), back.bounds()), (9, 9, lut.bounds()));
+        for (a, b) in back.values().iter().zip(lut.values()) {
+            assert!((a - b).abs() <= 1e-15, "{a} {b}");
+        }
+        let mut v = serde_json::to_value(&lut).unwrap();
+        v["values"].as_array_mut().unwrap().pop();
+        let err = serde_json::from_value::<LookupSurface>(v).unwrap_err().to_string();
+        assert!(err.contains("`values`"), "{err}");
     }
 }

@@ -93,12 +93,7 @@ impl MembershipFunction {
     }
 
     /// Triangle with an optional saturated side (see [`Shoulder`]).
-    pub fn triangle_with_shoulder(
-        a: f64,
-        b: f64,
-        c: f64,
-        shoulder: Shoulder,
-    ) -> Result<Self, ConfigError> {
+    pub fn triangle_with_shoulder(a: f64, b: f64, c: f64, shoulder: Shoulder) -> Result<Self, ConfigError> {
         let mf = MembershipFunction::Triangle { a, b, c, shoulder };
         mf.validate()?;
         Ok(mf)
@@ -153,11 +148,7 @@ impl MembershipFunction {
             if v > first {
                 Ok(())
             } else {
-                Err(ConfigError::new(
-                    field,
-                    v,
-                    format!("> {first_name} = {first} (non-empty support)"),
-                ))
+                Err(ConfigError::new(field, v, format!("> {first_name} = {first} (non-empty support)")))
             }
         }
         match *self {
@@ -284,12 +275,8 @@ impl MembershipFunctionRepr {
             MembershipFunctionRepr::Triangle { a, b, c, shoulder } => {
                 MembershipFunction::Triangle { a, b, c, shoulder }
             }
-            MembershipFunctionRepr::Trapezoid { a, b, c, d } => {
-                MembershipFunction::Trapezoid { a, b, c, d }
-            }
-            MembershipFunctionRepr::Gaussian { mean, sigma } => {
-                MembershipFunction::Gaussian { mean, sigma }
-            }
+            MembershipFunctionRepr::Trapezoid { a, b, c, d } => MembershipFunction::Trapezoid { a, b, c, d },
+            MembershipFunctionRepr::Gaussian { mean, sigma } => MembershipFunction::Gaussian { mean, sigma },
         }
     }
 }
@@ -342,7 +329,13 @@ mod tests {
         assert_eq!(nb.degree(-1.0), 1.0);
         assert!((nb.degree(-5.0 / 6.0) - 0.5).abs() < EPS);
         assert_eq!(nb.degree(-0.5), 0.0);
-        assert_eq!(nb, MembershipFunction::Triangle { a: -4.0 / 3.0, b: -1.0, c: -2.0 / 3.0, shoulder: Shoulder::Left });
+        match nb {
+            MembershipFunction::Triangle { a, b, c, shoulder } => {
+                assert!((a + 4.0 / 3.0).abs() < EPS && b == -1.0 && c == -2.0 / 3.0);
+                assert_eq!(shoulder, Shoulder::Left);
+            }
+            other => panic!("{other:?}"),
+        }
 
         let pb = MembershipFunction::right_shoulder(2.0 / 3.0, 1.0).unwrap();
         assert_eq!(pb.degree(5.0), 1.0);
@@ -405,10 +398,9 @@ mod tests {
         let g: MembershipFunction =
             serde_json::from_str(r#"{"type":"gaussian","mean":0.0,"sigma":0.2}"#).unwrap();
         assert_eq!(g, MembershipFunction::Gaussian { mean: 0.0, sigma: 0.2 });
-        let err = serde_json::from_str::<MembershipFunction>(
-            r#"{"type":"trapezoid","a":0,"b":2,"c":1,"d":3}"#,
-        )
-        .unwrap_err();
+        let err =
+            serde_json::from_str::<MembershipFunction>(r#"{"type":"trapezoid","a":0,"b":2,"c":1,"d":3}"#)
+                .unwrap_err();
         assert!(err.to_string().contains("`c`"), "{err}");
     }
 }

@@ -35,7 +35,7 @@
 //! assert_eq!(engine.infer(0.0, 0.0), 0.0);
 //! assert!(engine.infer(-1.0, -1.0) > 0.9); // NB, NB → PB
 //! let lut = LookupSurface::build_default(&engine);
-//! assert!((lut.eval(0.3, -0.2) - engine.infer(0.3, -0.2)).abs() < 0.012);
+//! assert!((lut.eval(0.3, -0.2) - engine.infer(0.3, -0.2)).abs() < 6e-3);
 //! ```
 
 pub mod defuzz;

@@ -53,7 +53,7 @@ impl RuleTable {
     /// The anti-diagonal table of size `n × n` over `n` output terms (`n` odd, 1 to
     /// [`MAX_TERMS`]): `out[i][j] = clamp(c − ((i − c) + (j − c)), 0, n − 1)`, `c = (n − 1)/2`.
     pub fn anti_diagonal(n: usize) -> Result<Self, ConfigError> {
-        if !(1..=MAX_TERMS).contains(&n) || n % 2 == 0 {
+        if !(1..=MAX_TERMS).contains(&n) || n % 2 != 1 {
             return Err(ConfigError::new("n", n, format!("an odd number from 1 to {MAX_TERMS}")));
         }
         let (m, c) = (n as isize, (n as isize - 1) / 2);
@@ -190,9 +190,8 @@ impl RuleTable {
 
     /// `true` if the table is odd: `out(n_x−1−i, n_y−1−j) = n_out−1−out(i, j)` for all rules.
     pub fn is_odd_symmetric(&self, n_out: usize) -> bool {
-        self.iter().all(|(i, j, k)| {
-            k < n_out && self.get(self.n_x - 1 - i, self.n_y - 1 - j) == n_out - 1 - k
-        })
+        self.iter()
+            .all(|(i, j, k)| k < n_out && self.get(self.n_x - 1 - i, self.n_y - 1 - j) == n_out - 1 - k)
     }
 
     /// A display adapter printing the grid with the terms' labels.
@@ -301,13 +300,9 @@ impl fmt::Display for NamedRuleTable<'_> {
             v.terms().get(k).map_or_else(|| format!("#{k}"), |t| t.name.clone())
         };
         let corner = format!("{}\\{}", self.input_x.name(), self.input_y.name());
-        self.rules.write_grid(
-            f,
-            &corner,
-            &|i| label(self.input_x, i),
-            &|j| label(self.input_y, j),
-            &|k| label(self.output, k),
-        )
+        self.rules.write_grid(f, &corner, &|i| label(self.input_x, i), &|j| label(self.input_y, j), &|k| {
+            label(self.output, k)
+        })
     }
 }
 
@@ -368,8 +363,8 @@ mod tests {
         let out = LinguisticVariable::seven_terms_output(-1.0, 1.0).unwrap().with_name("u");
         let s = t.named(&e, &de, &out).to_string();
         assert!(s.starts_with("e\\de |"), "{s}");
-        assert!(s.contains("NB | PB PB PB PB PM PS  Z"), "{s}");
-        assert!(s.contains("PB |  Z NS NM NB NB NB NB"), "{s}");
+        assert!(s.contains("\nNB   | PB PB PB PB PM PS  Z\n"), "{s}");
+        assert!(s.ends_with("\nPB   |  Z NS NM NB NB NB NB\n"), "{s}");
     }
 
     #[test]

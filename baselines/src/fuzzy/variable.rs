@@ -41,12 +41,7 @@ pub struct LinguisticVariable {
 impl LinguisticVariable {
     /// Builds a variable; requires finite `min < max`, 1 to [`MAX_TERMS`] terms with non-empty,
     /// unique names and valid membership functions.
-    pub fn new(
-        name: impl Into<String>,
-        min: f64,
-        max: f64,
-        terms: Vec<Term>,
-    ) -> Result<Self, ConfigError> {
+    pub fn new(name: impl Into<String>, min: f64, max: f64, terms: Vec<Term>) -> Result<Self, ConfigError> {
         let v = LinguisticVariable { name: name.into(), min, max, terms };
         v.validate()?;
         Ok(v)
@@ -100,12 +95,7 @@ impl LinguisticVariable {
                 };
                 Term {
                     name: (*term).to_string(),
-                    mf: MembershipFunction::Triangle {
-                        a: peak(k - 1),
-                        b: peak(k),
-                        c: peak(k + 1),
-                        shoulder,
-                    },
+                    mf: MembershipFunction::Triangle { a: peak(k - 1), b: peak(k), c: peak(k + 1), shoulder },
                 }
             })
             .collect();
@@ -243,11 +233,7 @@ impl TryFrom<LinguisticVariableRepr> for LinguisticVariable {
     type Error = ConfigError;
 
     fn try_from(r: LinguisticVariableRepr) -> Result<Self, ConfigError> {
-        let terms = r
-            .terms
-            .into_iter()
-            .map(|t| Term { name: t.name, mf: t.mf.unchecked() })
-            .collect();
+        let terms = r.terms.into_iter().map(|t| Term { name: t.name, mf: t.mf.unchecked() }).collect();
         LinguisticVariable::new(r.name, r.min, r.max, terms)
     }
 }
