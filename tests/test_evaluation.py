@@ -53,10 +53,26 @@ def test_t_quantile_matches_tables():
 
 def test_aggregate_and_score_by_hand():
     eps = [
-        {"rmse_deg": 0.1, "max_err_deg": 1, "iae": 0, "chattering": 100, "hf_power": 0, "energy_j": 1,
-         "saturation": 0, "failed": False},
-        {"rmse_deg": 0.3, "max_err_deg": 3, "iae": 0, "chattering": 300, "hf_power": 0, "energy_j": 3,
-         "saturation": 0.5, "failed": True},
+        {
+            "rmse_deg": 0.1,
+            "max_err_deg": 1,
+            "iae": 0,
+            "chattering": 100,
+            "hf_power": 0,
+            "energy_j": 1,
+            "saturation": 0,
+            "failed": False,
+        },
+        {
+            "rmse_deg": 0.3,
+            "max_err_deg": 3,
+            "iae": 0,
+            "chattering": 300,
+            "hf_power": 0,
+            "energy_j": 3,
+            "saturation": 0.5,
+            "failed": True,
+        },
     ]
     row = aggregate("p", "s", eps)
     assert row.rmse_deg == pytest.approx(0.2)
@@ -71,7 +87,12 @@ def _run_cli(*args: str) -> int:
 
 def test_cli_end_to_end_on_smoke_suite(tmp_path: Path, capsys):
     out = tmp_path / "board"
-    assert _run_cli("leaderboard", "--suite", "smoke-v1", "--policy", "smc", "--policy", "pid", "--out", str(out)) == 0
+    assert (
+        _run_cli(
+            "leaderboard", "--suite", "smoke-v1", "--policy", "smc", "--policy", "pid", "--out", str(out)
+        )
+        == 0
+    )
     table = (out / "leaderboard.md").read_text()
     assert "| smoke-v1 | 1 |" in table and "smc" in table and "pid" in table
     doc = json.loads((out / "results.json").read_text())
@@ -81,7 +102,9 @@ def test_cli_end_to_end_on_smoke_suite(tmp_path: Path, capsys):
     for run in doc["runs"]:
         assert len(run["episodes"]) == 2
         for ep in run["episodes"]:
-            assert {"scenario", "trajectory", "seed", "rmse_deg", "chattering", "energy_j", "failed"} <= set(ep)
+            assert {"scenario", "trajectory", "seed", "rmse_deg", "chattering", "energy_j", "failed"} <= set(
+                ep
+            )
     csv_lines = (out / "results.csv").read_text().strip().splitlines()
     assert len(csv_lines) == 1 + 2 * 2
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
@@ -96,8 +119,19 @@ def test_cli_end_to_end_on_smoke_suite(tmp_path: Path, capsys):
 def test_same_command_gives_same_results(tmp_path: Path):
     docs = []
     for name in ("a", "b"):
-        main(["evaluate", "--suite", "smoke-v1", "--policy", "aflsmc", "--out", str(tmp_path / name), "--quiet",
-              "--no-figures"])
+        main(
+            [
+                "evaluate",
+                "--suite",
+                "smoke-v1",
+                "--policy",
+                "aflsmc",
+                "--out",
+                str(tmp_path / name),
+                "--quiet",
+                "--no-figures",
+            ]
+        )
         doc = json.loads((tmp_path / name / "results.json").read_text())
         doc.pop("created_utc")
         docs.append(doc)
@@ -108,7 +142,7 @@ def test_adding_a_policy_reuses_cached_runs(tmp_path: Path):
     suite = get_suite("smoke-v1")
     _, _, first = run_leaderboard([resolve_policy("smc")], [suite], tmp_path, progress=False, figures=False)
     assert first == [("builtin:smc", "smoke-v1")]
-    doc, rows, second = run_leaderboard(
+    _doc, rows, second = run_leaderboard(
         [resolve_policy("smc"), resolve_policy("ctc")], [suite], tmp_path, progress=False, figures=False
     )
     assert second == [("builtin:ctc", "smoke-v1")]
@@ -129,7 +163,7 @@ def test_rust_and_batched_paths_agree(tmp_path: Path):
     wrapped.obj, wrapped._state, wrapped.env_options = config_policy, None, {}
     wrapped.id, wrapped.label = "callable:test", "aflsmc-python"
     batched = evaluate_policy(wrapped, suite)
-    for a, b in zip(rust, batched):
+    for a, b in zip(rust, batched, strict=False):
         for key in ("rmse_deg", "max_err_deg", "chattering", "energy_j", "saturation", "failed", "steps"):
             assert a[key] == pytest.approx(b[key], rel=1e-12, abs=1e-12), key
 
@@ -144,7 +178,10 @@ def test_rust_and_batched_paths_agree(tmp_path: Path):
     ],
 )
 def test_cli_errors_are_clear(tmp_path: Path, capsys, policy: str, message: str):
-    assert _run_cli("evaluate", "--suite", "smoke-v1", "--policy", policy, "--out", str(tmp_path), "--quiet") == 2
+    assert (
+        _run_cli("evaluate", "--suite", "smoke-v1", "--policy", policy, "--out", str(tmp_path), "--quiet")
+        == 2
+    )
     assert message in capsys.readouterr().err
 
 
@@ -195,7 +232,21 @@ def test_sb3_model_file_is_evaluated_with_vecnormalize(tmp_path: Path):
     policy = resolve_policy(str(tmp_path / "ppo_tiny.zip"))
     assert policy.describe()["algorithm"] == "ppo" and policy.describe()["vecnormalize"]
     out = tmp_path / "board"
-    assert main(["evaluate", "--suite", "smoke-v1", "--policy", str(tmp_path / "ppo_tiny.zip"), "--out", str(out),
-                 "--quiet", "--no-figures"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--suite",
+                "smoke-v1",
+                "--policy",
+                str(tmp_path / "ppo_tiny.zip"),
+                "--out",
+                str(out),
+                "--quiet",
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
     doc = json.loads((out / "results.json").read_text())
     assert len(doc["runs"][0]["episodes"]) == 2

@@ -27,7 +27,7 @@ import numpy as np
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
-__all__ = ["TrainConfig", "load_config", "train", "train_from_cli", "main"]
+__all__ = ["TrainConfig", "load_config", "main", "train", "train_from_cli"]
 
 
 @dataclass
@@ -102,7 +102,9 @@ def make_training_env(cfg: TrainConfig, seed: int) -> Any:
 
     venv = SphericalVecEnv(num_envs=cfg.num_envs, seed=seed, **cfg.env)
     venv = VecMonitor(venv)
-    return VecNormalize(venv, norm_obs=True, norm_reward=cfg.norm_reward, gamma=cfg.hyperparams.get("gamma", 0.99))
+    return VecNormalize(
+        venv, norm_obs=True, norm_reward=cfg.norm_reward, gamma=cfg.hyperparams.get("gamma", 0.99)
+    )
 
 
 class _SnapshotPolicy:
@@ -119,9 +121,12 @@ class _SnapshotPolicy:
         return {"kind": "snapshot"}
 
     def act(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
-        norm = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.eps), -self.clip, self.clip)
-        actions, self._state = self.model.predict(norm.astype(np.float32), state=self._state,
-                                                  episode_start=episode_start, deterministic=True)
+        norm = np.clip(
+            (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.eps), -self.clip, self.clip
+        )
+        actions, self._state = self.model.predict(
+            norm.astype(np.float32), state=self._state, episode_start=episode_start, deterministic=True
+        )
         return np.asarray(actions, dtype=np.float32)
 
 
@@ -161,8 +166,13 @@ def _callback(cfg: TrainConfig, out: Path, progress: bool) -> Any:
             self.started = time.time()
 
         def _on_training_start(self) -> None:
-            self.bar = tqdm(total=cfg.total_timesteps, initial=self.num_timesteps, disable=not progress,
-                            unit="step", desc=cfg.name)
+            self.bar = tqdm(
+                total=cfg.total_timesteps,
+                initial=self.num_timesteps,
+                disable=not progress,
+                unit="step",
+                desc=cfg.name,
+            )
             self.next_eval = self.num_timesteps
             curve = out / "validation.csv"
             if curve.exists():
@@ -182,8 +192,17 @@ def _callback(cfg: TrainConfig, out: Path, progress: bool) -> Any:
             self.logger.record("validation/rmse_deg", rmse)
             if score < self.best:
                 self.best = score
-                _save(self.model, venv, out / "best_model", cfg,
-                      {"timesteps": self.num_timesteps, "validation_score": score, "validation_suite": cfg.validation_suite})
+                _save(
+                    self.model,
+                    venv,
+                    out / "best_model",
+                    cfg,
+                    {
+                        "timesteps": self.num_timesteps,
+                        "validation_score": score,
+                        "validation_suite": cfg.validation_suite,
+                    },
+                )
             if self.bar is not None:
                 self.bar.set_postfix(score=f"{score:.3g}", best=f"{self.best:.3g}")
 
@@ -195,7 +214,12 @@ def _callback(cfg: TrainConfig, out: Path, progress: bool) -> Any:
                 self._validate()
                 self.next_eval = self.num_timesteps + cfg.eval_every
             if self.num_timesteps >= self.next_checkpoint:
-                _save(self.model, self.model.get_vec_normalize_env(), out / "checkpoints" / f"step_{self.num_timesteps}", cfg)
+                _save(
+                    self.model,
+                    self.model.get_vec_normalize_env(),
+                    out / "checkpoints" / f"step_{self.num_timesteps}",
+                    cfg,
+                )
                 self.next_checkpoint = self.num_timesteps + cfg.checkpoint_every
             return True
 
@@ -229,11 +253,23 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     else:
         if resume:
             print(f"no checkpoint in {out}/checkpoints: starting fresh", file=sys.stderr)
-        model = algo("MlpPolicy", venv, seed=cfg.seed, device="cpu", tensorboard_log=str(out / "tb"),
-                     policy_kwargs=cfg.policy_kwargs or None, verbose=0, **cfg.hyperparams)
+        model = algo(
+            "MlpPolicy",
+            venv,
+            seed=cfg.seed,
+            device="cpu",
+            tensorboard_log=str(out / "tb"),
+            policy_kwargs=cfg.policy_kwargs or None,
+            verbose=0,
+            **cfg.hyperparams,
+        )
     remaining = max(0, cfg.total_timesteps - model.num_timesteps)
-    model.learn(remaining, callback=_callback(cfg, out, progress), reset_num_timesteps=checkpoint is None,
-                tb_log_name=cfg.name)
+    model.learn(
+        remaining,
+        callback=_callback(cfg, out, progress),
+        reset_num_timesteps=checkpoint is None,
+        tb_log_name=cfg.name,
+    )
     _save(model, venv, out / "final_model", cfg, {"timesteps": model.num_timesteps})
     venv.close()
     return out / "best_model.zip"
@@ -254,8 +290,11 @@ def train_from_cli(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m training.train``."""
-    parser = argparse.ArgumentParser(prog="python -m training.train", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m training.train",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("config")
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--timesteps", type=int, default=None)

@@ -199,18 +199,19 @@ impl BatchEnv {
 
     /// Resets every environment; with `seed`, environment i is reseeded with `seed + i`.
     pub fn reset(&mut self, seed: Option<u64>) {
-        for (i, slot) in self.slots.iter_mut().enumerate() {
-            slot.env.reset(seed.map(|s| s.wrapping_add(i as u64)));
-            slot.outcome = NO_OUTCOME;
-            slot.final_obs = None;
-            slot.final_metrics = None;
-            slot.was_reset = false;
+        for i in 0..self.slots.len() {
+            self.reset_one(i, seed.map(|s| s.wrapping_add(i as u64)));
         }
     }
 
     /// Resets environment `i` (optionally reseeding it).
     pub fn reset_one(&mut self, i: usize, seed: Option<u64>) {
-        self.slots[i].env.reset(seed);
+        let slot = &mut self.slots[i];
+        slot.env.reset(seed);
+        slot.outcome = NO_OUTCOME;
+        slot.final_obs = None;
+        slot.final_metrics = None;
+        slot.was_reset = false;
     }
 
     /// Steps every environment with normalized actions (N×3) and optional torque offsets (N×3, N·m).

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check_positive, check_range, ConfigError};
 use crate::metrics::MetricsConfig;
-use crate::observation::ObservationScales;
+use crate::observation::{bounds, ObservationScales, OBS_DIM};
 use crate::reward::RewardWeights;
 use crate::scenario::ScenarioSpec;
 use crate::trajectory::{TrajectoryLimits, TrajectorySpec};
@@ -122,6 +122,16 @@ impl EnvConfig {
         self.observation.validate().map_err(|e| e.within("observation"))?;
         self.reward.validate().map_err(|e| e.within("reward"))?;
         self.metrics.validate(self.dt_s).map_err(|e| e.within("metrics"))
+    }
+
+    /// Lower and upper bounds of every observation component under this configuration.
+    pub fn observation_bounds(&self) -> ([f32; OBS_DIM], [f32; OBS_DIM]) {
+        bounds(
+            &self.observation,
+            self.trajectory_limits.angle_rad,
+            self.max_rate_rad_s,
+            self.trajectory_limits.accel_rad_s2,
+        )
     }
 
     /// Episode duration, s.

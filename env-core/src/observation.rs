@@ -4,17 +4,18 @@
 //! |---|---|---|---|
 //! | 0–2 | tracking error e = wrap(q_m − q_d) | rad | ÷ `angle_error_rad` |
 //! | 3–5 | rate error ė = q̇_m − q̇_d | rad/s | ÷ `rate_error_rad_s` |
-//! | 6–7 | measured α, β | rad | ÷ `angle_rad` |
+//! | 6–7 | measured α (wrapped), β | rad | ÷ `angle_rad` |
 //! | 8–9 | sin γ_m, cos γ_m | – | none |
 //! | 10–12 | measured rates q̇_m | rad/s | ÷ `rate_rad_s` |
-//! | 13–14 | reference α_d, β_d | rad | ÷ `angle_rad` |
+//! | 13–14 | reference α_d (wrapped), β_d | rad | ÷ `angle_rad` |
 //! | 15–16 | sin γ_d, cos γ_d | – | none |
 //! | 17–19 | reference rates q̇_d | rad/s | ÷ `rate_rad_s` |
 //! | 20–22 | reference accelerations q̈_d | rad/s² | ÷ `accel_rad_s2` |
 //! | 23–25 | previous action a_{k−1} | – | none (already in [−1, 1]) |
 //!
-//! Angle differences are wrapped to (−π, π]: the kinematics are 2π-periodic in every angle, and γ
-//! may spin without bound.
+//! Angle differences and α are wrapped to (−π, π]: the kinematics are 2π-periodic in every angle,
+//! nothing limits α (only β has a workspace limit), and γ may spin without bound. Every component
+//! therefore stays inside [`bounds`].
 
 use serde::{Deserialize, Serialize};
 
@@ -151,13 +152,13 @@ pub fn encode(
     };
     put(out, 0, &e, scales.angle_error_rad);
     put(out, 3, &ed, scales.rate_error_rad_s);
-    out[6] = (q_meas.x / scales.angle_rad) as f32;
+    out[6] = (wrap_angle(q_meas.x) / scales.angle_rad) as f32;
     out[7] = (q_meas.y / scales.angle_rad) as f32;
     let (s, c) = q_meas.z.sin_cos();
     out[8] = s as f32;
     out[9] = c as f32;
     put(out, 10, qd_meas, scales.rate_rad_s);
-    out[13] = (reference.q.x / scales.angle_rad) as f32;
+    out[13] = (wrap_angle(reference.q.x) / scales.angle_rad) as f32;
     out[14] = (reference.q.y / scales.angle_rad) as f32;
     let (s, c) = reference.q.z.sin_cos();
     out[15] = s as f32;
@@ -191,8 +192,10 @@ pub fn decode(obs: &[f32], scales: &ObservationScales) -> DecodedObservation {
     }
 }
 
-/// Bounds of every observation component given the workspace and rate guards; the environment
-/// terminates before a true value leaves them, with margin for sensor noise.
+/// Bounds of every observation component given the reference angle limit, the rate guard and the
+/// reference acceleration limit (see [`crate::config::EnvConfig::observation_bounds`]). Wrapped
+/// angles are bounded by π; measured β by 1.5·π (the workspace guard ends the episode far
+/// earlier); rates by 1.5× the guard, rate errors by 3× (margin for sensor noise).
 pub fn bounds(
     scales: &ObservationScales,
     angle_limit_rad: f64,
@@ -207,10 +210,12 @@ pub fn bounds(
     };
     set(&mut high, 0, 3, PI / scales.angle_error_rad);
     set(&mut high, 3, 3, 2.0 * margin * rate_limit_rad_s / scales.rate_error_rad_s);
-    set(&mut high, 6, 2, margin * PI / scales.angle_rad);
+    set(&mut high, 6, 1, PI / scales.angle_rad);
+    set(&mut high, 7, 1, margin * PI / scales.angle_rad);
     set(&mut high, 8, 2, 1.0);
     set(&mut high, 10, 3, margin * rate_limit_rad_s / scales.rate_rad_s);
-    set(&mut high, 13, 2, margin * angle_limit_rad / scales.angle_rad);
+    set(&mut high, 13, 1, PI / scales.angle_rad);
+    set(&mut high, 14, 1, margin * angle_limit_rad / scales.angle_rad);
     set(&mut high, 15, 2, 1.0);
     set(&mut high, 17, 3, margin * rate_limit_rad_s / scales.rate_rad_s);
     set(&mut high, 20, 3, margin * accel_limit_rad_s2 / scales.accel_rad_s2);

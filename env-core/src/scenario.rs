@@ -97,7 +97,7 @@ impl ScenarioSpec {
             name: "noisy".into(),
             actuator_lag_s: Interval(0.5e-3, 2e-3),
             sensor: SensorSpec {
-                angle_noise_rad: Interval(1e-4, 5e-4),
+                angle_noise_rad: Interval(2e-5, 1e-4),
                 rate_noise_rad_s: Interval(0.0, 0.0),
                 encoder_resolution_rad: 2.0 * std::f64::consts::PI / 65_536.0,
                 velocity: VelocitySource::FiniteDifference,
@@ -122,7 +122,7 @@ impl ScenarioSpec {
                 ..disturbance
             },
             sensor: SensorSpec {
-                angle_noise_rad: Interval(3e-4, 1e-3),
+                angle_noise_rad: Interval(1e-4, 3e-4),
                 encoder_resolution_rad: 2.0 * std::f64::consts::PI / 16_384.0,
                 delay_steps: 1,
                 ..noisy.sensor

@@ -194,3 +194,29 @@ fn invalid_configs_name_the_field() {
     assert!(err.value.contains("substeps"), "the message lists the allowed fields: {err}");
     assert_eq!(EnvConfig::from_json(&base.to_json()).unwrap(), base);
 }
+
+#[test]
+fn observations_stay_inside_their_bounds_under_random_actions() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for name in SCENARIO_PRESETS {
+        let cfg = config(name);
+        let (low, high) = cfg.observation_bounds();
+        let mut env = Env::new(Arc::clone(&cfg), 5);
+        for _ in 0..20_000 {
+            if env.is_done() {
+                env.reset(None);
+            }
+            let a = Vec3::from_fn(|_, _| rng.gen_range(-1.0..1.0));
+            env.step(&a, &Vec3::zeros()).unwrap();
+            for (k, v) in env.observation().iter().enumerate() {
+                assert!(
+                    *v >= low[k] && *v <= high[k],
+                    "{name}: obs[{k}] = {v} outside [{}, {}]",
+                    low[k],
+                    high[k]
+                );
+            }
+        }
+    }
+}

@@ -1,6 +1,7 @@
 //! Steady-state stepping must not touch the heap (single and batched).
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
@@ -19,9 +20,16 @@ fn pd(obs: &[f32]) -> Vec3 {
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    // Only the measuring thread counts: the test harness allocates on its own threads at any time.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        if COUNTING.with(|c| c.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        }
         System.alloc(layout)
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -41,6 +49,7 @@ fn stepping_does_not_allocate() {
         let mut actions = vec![0.0; 24];
         let mut obs = vec![0.0f32; 8 * OBS_DIM];
         let before = ALLOCATIONS.load(Ordering::SeqCst);
+        COUNTING.with(|c| c.set(true));
         // Within one 5000-step episode: resets may allocate (a waypoint spline is built there).
         // A PD law on the observation keeps every episode alive, so no autoreset happens.
         for _ in 0..4000 {
@@ -53,6 +62,7 @@ fn stepping_does_not_allocate() {
             batch.step(&actions, None).unwrap();
         }
         assert!(!env.is_done());
+        COUNTING.with(|c| c.set(false));
         let after = ALLOCATIONS.load(Ordering::SeqCst);
         assert_eq!(after - before, 0, "{name}: {} allocations in the step loop", after - before);
     }

@@ -1,1 +1,61 @@
-pub fn placeholder_py() {}
+//! PyO3 bindings of spherical-gym: the native module `spherical_gym._native`.
+//!
+//! A thin layer, one module per concern: [`config`] (`EnvConfig`), [`env`] (`Env`), [`batch`]
+//! (`BatchEnv`), [`plant`] (dynamics functions and an open-loop simulator), [`baselines`]
+//! (reference controllers, closed-loop evaluation, the residual mode), [`fuzzy`] (the Mamdani
+//! engine), with the boundary
+//! checks in [`arrays`] and the error mapping in [`errors`]. No Rust panic crosses into Python:
+//! every input is validated (shape, dtype, finiteness, range) before it reaches env-core.
+
+use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+
+mod arrays;
+mod baselines;
+mod batch;
+mod config;
+mod convert;
+mod env;
+mod errors;
+mod fuzzy;
+mod plant;
+
+/// The native module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("OBS_DIM", env_core::observation::OBS_DIM)?;
+    m.add("OBS_NAMES", PyTuple::new(py, env_core::observation::OBS_NAMES)?)?;
+    m.add("REWARD_TERM_NAMES", PyTuple::new(py, env_core::reward::RewardTerms::NAMES)?)?;
+    m.add("METRIC_NAMES", PyTuple::new(py, env_core::metrics::EpisodeMetrics::NAMES)?)?;
+    m.add("SCENARIO_PRESETS", PyTuple::new(py, env_core::scenario::SCENARIO_PRESETS)?)?;
+    m.add("TRAJECTORY_PRESETS", PyTuple::new(py, env_core::trajectory::PRESET_NAMES)?)?;
+    m.add("TERMINATION_NAMES", PyTuple::new(py, (0u8..4).map(env::termination_name))?)?;
+    m.add("AUTORESET_MODES", PyTuple::new(py, ["next_step", "same_step", "disabled"])?)?;
+    m.add("EpisodeOverError", py.get_type::<errors::EpisodeOverError>())?;
+
+    m.add_class::<config::PyEnvConfig>()?;
+    m.add_class::<env::PyEnv>()?;
+    m.add_class::<batch::PyBatchEnv>()?;
+    m.add_function(wrap_pyfunction!(config::trajectory_preset_json, m)?)?;
+    m.add_function(wrap_pyfunction!(config::trajectory_limits_json, m)?)?;
+
+    m.add("CONTROLLER_PRESETS", PyTuple::new(py, ::baselines::controller::PRESET_NAMES)?)?;
+    m.add_class::<baselines::PyControllerSpec>()?;
+    m.add_class::<baselines::PyControllerBatch>()?;
+    m.add_function(wrap_pyfunction!(baselines::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(baselines::evaluate_trace, m)?)?;
+    m.add_class::<fuzzy::PyMamdaniEngine>()?;
+
+    m.add_function(wrap_pyfunction!(plant::mass_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::coriolis_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::centrifugal_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::body_rate_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::velocity_term, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::forward_dynamics, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::kinetic_energy, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::unbalance_potential, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::simulate, m)?)?;
+    Ok(())
+}

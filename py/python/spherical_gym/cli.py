@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-__all__ = ["main", "build_parser"]
+__all__ = ["build_parser", "main"]
 
 DEFAULT_POLICIES = ("smc", "smc_sat", "smc_tanh", "smc_integral", "aflsmc", "pid", "ctc")
 
@@ -36,7 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--policy", action="append", default=None, help=_POLICY_HELP + "; repeatable")
         else:
             p.add_argument("--policy", required=True, help=_POLICY_HELP)
-        p.add_argument("--out", type=Path, default=Path("results"), help="output directory (default: results)")
+        p.add_argument(
+            "--out", type=Path, default=Path("results"), help="output directory (default: results)"
+        )
         p.add_argument("--threads", type=int, default=0, help="worker threads (0 = all cores)")
         p.add_argument("--no-figures", action="store_true", help="skip traces and figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
@@ -63,16 +65,25 @@ def _cmd_suites(args: argparse.Namespace) -> int:
 
     names = suite_names(include_hidden=args.all)
     if args.json:
-        print(json.dumps({n: {**get_suite(n).definition(), "digest": get_suite(n).digest} for n in names}, indent=2))
+        print(
+            json.dumps(
+                {n: {**get_suite(n).definition(), "digest": get_suite(n).digest} for n in names}, indent=2
+            )
+        )
         return 0
     for name in names:
         suite = get_suite(name)
-        print(f"{suite.name}  ({len(suite.episodes)} episodes, {suite.horizon_steps} steps at "
-              f"{1 / suite.dt_s:.0f} Hz, digest {suite.digest})")
+        print(
+            f"{suite.name}  ({len(suite.episodes)} episodes, {suite.horizon_steps} steps at "
+            f"{1 / suite.dt_s:.0f} Hz, digest {suite.digest})"
+        )
         print(f"    {suite.description}")
         for (scenario, trajectory), eps in suite.groups().items():
             seeds = [e.seed for e in eps]
-            print(f"    - scenario {scenario:<9} trajectory {trajectory:<10} seeds {seeds[0]}..{seeds[-1]} ({len(seeds)})")
+            print(
+                f"    - scenario {scenario:<9} trajectory {trajectory:<10} "
+                f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)})"
+            )
     return 0
 
 
@@ -83,14 +94,17 @@ def _cmd_evaluate(args: argparse.Namespace, leaderboard: bool) -> int:
     specs = (args.policy or list(DEFAULT_POLICIES)) if leaderboard else [args.policy]
     suites = resolve_suites(args.suite)
     policies = [resolve_policy(s) for s in specs]
-    _, rows, evaluated = run_leaderboard(
+    _, _rows, evaluated = run_leaderboard(
         policies, suites, args.out, threads=args.threads, progress=not args.quiet, figures=not args.no_figures
     )
     if not args.quiet:
         print((args.out / "leaderboard.md").read_text())
         cached = len(policies) * len(suites) - len(evaluated)
-        print(f"wrote {args.out}/leaderboard.md, results.json, results.csv"
-              f"{', figures/' if not args.no_figures else ''} ({len(evaluated)} runs evaluated, {cached} cached)")
+        figures = ", figures/" if not args.no_figures else ""
+        print(
+            f"wrote {args.out}/leaderboard.md, results.json, results.csv{figures} "
+            f"({len(evaluated)} runs evaluated, {cached} cached)"
+        )
     return 0
 
 
@@ -116,8 +130,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
     try:
         from training.train import train_from_cli
     except ImportError:
-        raise ValueError("the training recipes live in the repository's training/ package: "
-                         "run from the repository root (python -m training.train)") from None
+        raise ValueError(
+            "the training recipes live in the repository's training/ package: "
+            "run from the repository root (python -m training.train)"
+        ) from None
     return train_from_cli(args)
 
 

@@ -30,7 +30,7 @@ from .report import LeaderboardRow, aggregate, episodes_csv, leaderboard_markdow
 from .runner import evaluate_policy, record_trace
 from .suites import Suite, get_suite
 
-__all__ = ["SCHEMA", "SCHEMA_VERSION", "run_leaderboard", "load_results", "write_outputs", "draw_figures"]
+__all__ = ["SCHEMA", "SCHEMA_VERSION", "draw_figures", "load_results", "run_leaderboard", "write_outputs"]
 
 SCHEMA = "spherical-gym/results"
 SCHEMA_VERSION = 1
@@ -39,7 +39,9 @@ SCHEMA_VERSION = 1
 def _git_commit() -> str:
     try:
         root = Path(__file__).resolve().parents[4]
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5
+        )
         return out.stdout.strip() if out.returncode == 0 else "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -64,7 +66,11 @@ def load_results(out: Path) -> dict[str, Any]:
     if not path.exists():
         return {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, "suites": {}, "policies": {}, "runs": []}
     doc = read_json(path)
-    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA or doc.get("schema_version") != SCHEMA_VERSION:
+    if (
+        not isinstance(doc, dict)
+        or doc.get("schema") != SCHEMA
+        or doc.get("schema_version") != SCHEMA_VERSION
+    ):
         raise ValueError(f"{path} is not a {SCHEMA} v{SCHEMA_VERSION} results file")
     return doc
 
@@ -114,7 +120,9 @@ def draw_figures(doc: dict[str, Any], traces: dict[str, dict[str, np.ndarray]], 
                 suite_traces[label] = traces[key]
                 path = figures / f"tracking_{suite}_{_slug(label)}.png"
                 ep = doc["suites"][suite]["definition"]["episodes"][0]
-                plot_tracking(traces[key], f"{label} on {suite} ({ep['trajectory']}, seed {ep['seed']})", path)
+                plot_tracking(
+                    traces[key], f"{label} on {suite} ({ep['trajectory']}, seed {ep['seed']})", path
+                )
                 written.append(path)
         if suite_traces:
             path = figures / f"torque_{suite}.png"
@@ -131,7 +139,10 @@ def write_outputs(doc: dict[str, Any], out: Path) -> str:
     """Writes results.json, results.csv and leaderboard.md; returns the Markdown table."""
     table = leaderboard_markdown(
         _rows(doc),
-        header=f"# Leaderboard\n\npackage {doc.get('package_version')} · commit {doc.get('git_commit', '')[:10]}\n",
+        header=(
+            f"# Leaderboard\n\npackage {doc.get('package_version')} · "
+            f"commit {doc.get('git_commit', '')[:10]}\n"
+        ),
     )
     atomic_write_json(out / "results.json", doc)
     atomic_write_text(out / "results.csv", episodes_csv(doc["runs"]))
@@ -164,20 +175,30 @@ def run_leaderboard(
         for policy, suite in todo:
             bar.set_postfix_str(f"{policy.label} on {suite.name}")
             episodes = evaluate_policy(policy, suite, threads=threads, on_group=bar.update)
-            doc["runs"] = [r for r in doc["runs"] if not (r["policy"] == policy.id and r["suite"] == suite.name)]
-            doc["runs"].append({"policy": policy.id, "suite": suite.name, "suite_digest": suite.digest, "episodes": episodes})
+            doc["runs"] = [
+                r for r in doc["runs"] if not (r["policy"] == policy.id and r["suite"] == suite.name)
+            ]
+            doc["runs"].append(
+                {"policy": policy.id, "suite": suite.name, "suite_digest": suite.digest, "episodes": episodes}
+            )
             doc["policies"][policy.id] = {"label": policy.label, **policy.describe()}
-            doc["suites"][suite.name] = {"version": suite.version, "digest": suite.digest, "definition": suite.definition()}
+            doc["suites"][suite.name] = {
+                "version": suite.version,
+                "digest": suite.digest,
+                "definition": suite.definition(),
+            }
             if figures:
                 traces[f"{policy.id}|{suite.name}"] = record_trace(policy, suite, suite.episodes[0])
             evaluated.append((policy.id, suite.name))
     for policy in policies:
         doc["policies"].setdefault(policy.id, {"label": policy.label, **policy.describe()})
     order = {(p.id, s.name): i for i, (p, s) in enumerate((p, s) for s in suites for p in policies)}
-    doc["runs"].sort(key=lambda r: (order.get((r["policy"], r["suite"]), len(order)), r["suite"], r["policy"]))
+    doc["runs"].sort(
+        key=lambda r: (order.get((r["policy"], r["suite"]), len(order)), r["suite"], r["policy"])
+    )
     doc["package_version"] = _package_version()
     doc["git_commit"] = _git_commit()
-    doc["created_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    doc["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     if figures and evaluated:
         _save_traces(out, traces)
     write_outputs(doc, out)

@@ -9,13 +9,13 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from .io import atomic_write  # noqa: E402
-from .report import LeaderboardRow  # noqa: E402
+from .io import atomic_write
+from .report import LeaderboardRow
 
-__all__ = ["plot_tracking", "plot_torques", "plot_metric_bars", "plot_error_distributions", "save_figure"]
+__all__ = ["plot_error_distributions", "plot_metric_bars", "plot_torques", "plot_tracking", "save_figure"]
 
 AXES = ("α", "β", "γ")
 
@@ -46,7 +46,9 @@ def plot_tracking(trace: dict[str, np.ndarray], title: str, path: Path) -> None:
     save_figure(fig, path)
 
 
-def plot_torques(traces: dict[str, dict[str, np.ndarray]], title: str, path: Path, window_s: float = 0.25) -> None:
+def plot_torques(
+    traces: dict[str, dict[str, np.ndarray]], title: str, path: Path, window_s: float = 0.25
+) -> None:
     """Applied torque per axis for each policy: the full episode and a zoomed window that shows chattering."""
     fig, axes = plt.subplots(3, 2, figsize=(13, 8), sharex="col", gridspec_kw={"width_ratios": [3, 1]})
     for label, tr in traces.items():
@@ -66,14 +68,21 @@ def plot_torques(traces: dict[str, dict[str, np.ndarray]], title: str, path: Pat
 
 def plot_metric_bars(rows: list[LeaderboardRow], path: Path) -> None:
     """Grouped bars of the main metrics: one group per suite, one bar per policy (log scale)."""
-    metrics = [("rmse_deg", "rmse [°]"), ("chattering", "chattering [1/s]"), ("energy_j", "energy [J]"), ("score", "score")]
+    metrics = [
+        ("rmse_deg", "rmse [°]"),
+        ("chattering", "chattering [1/s]"),
+        ("energy_j", "energy [J]"),
+        ("score", "score"),
+    ]
     suites = sorted({r.suite for r in rows}, key=lambda s: [r.suite for r in rows].index(s))
     policies = sorted({r.policy for r in rows}, key=lambda p: [r.policy for r in rows].index(p))
     lookup = {(r.suite, r.policy): r for r in rows}
-    fig, axes = plt.subplots(len(metrics), 1, figsize=(max(8, 1.6 * len(suites) * max(1, len(policies)) / 3), 11))
+    fig, axes = plt.subplots(
+        len(metrics), 1, figsize=(max(8, 1.6 * len(suites) * max(1, len(policies)) / 3), 11)
+    )
     width = 0.8 / max(1, len(policies))
     x = np.arange(len(suites))
-    for ax, (metric, label) in zip(axes, metrics):
+    for ax, (metric, label) in zip(axes, metrics, strict=False):
         for j, pol in enumerate(policies):
             vals = [getattr(lookup[(s, pol)], metric) if (s, pol) in lookup else math.nan for s in suites]
             ax.bar(x + (j - (len(policies) - 1) / 2) * width, np.maximum(vals, 1e-6), width, label=pol)
@@ -91,7 +100,7 @@ def plot_error_distributions(episodes: dict[tuple[str, str], list[dict]], path: 
     """Box plots of the per-episode rmse of every policy, one panel per suite."""
     suites = list(dict.fromkeys(s for s, _ in episodes))
     fig, axes = plt.subplots(1, len(suites), figsize=(3.2 * len(suites) + 1, 4.5), squeeze=False)
-    for ax, suite in zip(axes[0], suites):
+    for ax, suite in zip(axes[0], suites, strict=False):
         pols = [p for s, p in episodes if s == suite]
         data = [[e["rmse_deg"] for e in episodes[(suite, p)]] for p in pols]
         ax.boxplot(data, tick_labels=pols, showfliers=True)

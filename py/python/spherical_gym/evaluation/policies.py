@@ -23,12 +23,13 @@ import json
 import pickle
 import zipfile
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-__all__ = ["Policy", "BuiltinPolicy", "SB3Policy", "CallablePolicy", "resolve_policy", "builtin_names"]
+__all__ = ["BuiltinPolicy", "CallablePolicy", "Policy", "SB3Policy", "builtin_names", "resolve_policy"]
 
 SB3_ALGORITHMS = ("ppo", "sac", "td3", "a2c", "ddpg", "dqn", "tqc", "trpo", "ars", "crossq", "recurrentppo")
 
@@ -65,8 +66,10 @@ class BuiltinPolicy(Policy):
     def __init__(self, name: str, gains: dict[str, Any] | None = None) -> None:
         known = builtin_names()
         if name not in known:
-            raise ValueError(f"unknown policy {name!r}: not a built-in controller ({', '.join(known)}), "
-                             "a model file path, or module:callable")
+            raise ValueError(
+                f"unknown policy {name!r}: not a built-in controller ({', '.join(known)}), "
+                "a model file path, or module:callable"
+            )
         self.name = name
         self.gains = dict(gains or {})
         suffix = "@" + json.dumps(self.gains, sort_keys=True, separators=(",", ":")) if self.gains else ""
@@ -76,6 +79,7 @@ class BuiltinPolicy(Policy):
         self._policies: dict[str, Any] = {}
 
     def describe(self) -> dict[str, Any]:
+        """Plain-data description stored in results.json."""
         return {"kind": "builtin", "name": self.name, "gains": self.gains}
 
     def predictor(self, config: Any) -> Any:
@@ -88,6 +92,7 @@ class BuiltinPolicy(Policy):
         return self._policies[key]
 
     def act(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        """Actions (N, 3) for observations (N, 26)."""
         raise RuntimeError("BuiltinPolicy acts through predictor(config); use the Rust closed loop")
 
 
@@ -117,8 +122,17 @@ def detect_algorithm(path: Path) -> str:
     for algo in SB3_ALGORITHMS:
         if algo in parts:
             return algo
-    raise ValueError(f"cannot tell the algorithm of {str(path)!r} (policy module {module!r}); "
-                     f"give it as ALGO:PATH with ALGO one of {', '.join(SB3_ALGORITHMS)}")
+    # On-policy algorithms share stable_baselines3.common.policies: tell them by their parameters.
+    if "clip_range" in data:
+        return "ppo"
+    if "cg_max_steps" in data:
+        return "trpo"
+    if "normalize_advantage" in data or "rms_prop_eps" in data:
+        return "a2c"
+    raise ValueError(
+        f"cannot tell the algorithm of {str(path)!r} (policy module {module!r}); "
+        f"give it as ALGO:PATH with ALGO one of {', '.join(SB3_ALGORITHMS)}"
+    )
 
 
 def _algorithm_class(algo: str) -> type:
@@ -129,8 +143,8 @@ def _algorithm_class(algo: str) -> type:
             module = importlib.import_module("sb3_contrib")
         except ImportError:
             raise ValueError(f"algorithm {algo!r} needs sb3-contrib (pip install sb3-contrib)") from None
-    names = {a.lower(): a for a in dir(module)}
-    return getattr(module, names[algo])
+    classes = {name.lower(): getattr(module, name) for name in dir(module) if name.isupper() or name[:1].isupper()}
+    return classes[algo]
 
 
 class SB3Policy(Policy):
@@ -144,10 +158,15 @@ class SB3Policy(Policy):
         digest = _file_digest(self.path)
         try:
             self.model = _algorithm_class(self.algo).load(self.path, device="cpu")
-        except Exception as err:  # noqa: BLE001 - any load failure is a bad model file for the user
-            raise ValueError(f"cannot load {str(self.path)!r} as a {self.algo.upper()} model: {err}") from None
+        except Exception as err:
+            raise ValueError(
+                f"cannot load {str(self.path)!r} as a {self.algo.upper()} model: {err}"
+            ) from None
         self.vecnormalize = None
-        for stats in (self.path.with_name(self.path.stem + "_vecnormalize.pkl"), self.path.with_name("vecnormalize.pkl")):
+        for stats in (
+            self.path.with_name(self.path.stem + "_vecnormalize.pkl"),
+            self.path.with_name("vecnormalize.pkl"),
+        ):
             if stats.is_file():
                 with open(stats, "rb") as fh:
                     self.vecnormalize = pickle.load(fh)
@@ -163,6 +182,7 @@ class SB3Policy(Policy):
         self._state = None
 
     def describe(self) -> dict[str, Any]:
+        """Plain-data description stored in results.json."""
         return {
             "kind": "sb3",
             "algorithm": self.algo,
@@ -172,10 +192,12 @@ class SB3Policy(Policy):
         }
 
     def act(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        """Actions (N, 3) for observations (N, 26)."""
         if self.vecnormalize is not None:
             obs = self.vecnormalize.normalize_obs(obs)
-        actions, self._state = self.model.predict(obs, state=self._state, episode_start=episode_start,
-                                                  deterministic=True)
+        actions, self._state = self.model.predict(
+            obs, state=self._state, episode_start=episode_start, deterministic=True
+        )
         return np.asarray(actions, dtype=np.float32)
 
 
@@ -203,12 +225,15 @@ class CallablePolicy(Policy):
         self._state = None
 
     def describe(self) -> dict[str, Any]:
+        """Plain-data description stored in results.json."""
         return {"kind": "callable", "target": self.id.split(":", 1)[1].rsplit(":", 1)[0]}
 
     def act(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        """Actions (N, 3) for observations (N, 26)."""
         if hasattr(self.obj, "predict"):
-            actions, self._state = self.obj.predict(obs, state=self._state, episode_start=episode_start,
-                                                    deterministic=True)
+            actions, self._state = self.obj.predict(
+                obs, state=self._state, episode_start=episode_start, deterministic=True
+            )
         else:
             actions = self.obj(obs)
         return np.asarray(actions, dtype=np.float32)
@@ -219,7 +244,10 @@ def _takes_no_args(fn: Callable[..., Any]) -> bool:
         sig = inspect.signature(fn)
     except (TypeError, ValueError):
         return False
-    return all(p.default is not p.empty or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD) for p in sig.parameters.values())
+    return all(
+        p.default is not p.empty or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+        for p in sig.parameters.values()
+    )
 
 
 def resolve_policy(spec: str) -> Policy:

@@ -21,9 +21,9 @@ __all__ = [
     "SCORE_WEIGHTS",
     "LeaderboardRow",
     "aggregate",
-    "rank_rows",
-    "leaderboard_markdown",
     "episodes_csv",
+    "leaderboard_markdown",
+    "rank_rows",
     "t_quantile_975",
 ]
 
@@ -37,12 +37,22 @@ FAILURE_WEIGHT = 100.0
 def t_quantile_975(dof: int) -> float:
     """The 97.5% quantile of Student's t with ``dof`` degrees of freedom.
 
-    Cornish–Fisher expansion around the normal quantile; within 1e-3 of the exact value for
-    dof ≥ 5 and exact in the limit (1.95996).
+    Tabulated for dof < 10, otherwise the Cornish–Fisher expansion around the normal quantile
+    (within 3e-4 of the exact value for dof ≥ 10, exact in the limit 1.95996).
     """
     if dof <= 0:
         return float("nan")
-    table = {1: 12.7062, 2: 4.3027, 3: 3.1824, 4: 2.7764}
+    table = {
+        1: 12.7062,
+        2: 4.3027,
+        3: 3.1824,
+        4: 2.7764,
+        5: 2.5706,
+        6: 2.4469,
+        7: 2.3646,
+        8: 2.3060,
+        9: 2.2622,
+    }
     if dof in table:
         return table[dof]
     z = 1.959963984540054
@@ -100,9 +110,7 @@ def aggregate(policy: str, suite: str, episodes: list[dict]) -> LeaderboardRow:
         failure_rate=_mean(col["failed"]),
         score=0.0,
     )
-    row.score = (
-        sum(getattr(row, m) / w for m, w in SCORE_WEIGHTS.items()) + FAILURE_WEIGHT * row.failure_rate
-    )
+    row.score = sum(getattr(row, m) / w for m, w in SCORE_WEIGHTS.items()) + FAILURE_WEIGHT * row.failure_rate
     return row
 
 

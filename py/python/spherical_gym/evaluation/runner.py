@@ -3,14 +3,15 @@ through the native batch with batched inference. Both paths score with the same 
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from .policies import BuiltinPolicy, Policy
 from .suites import Episode, Suite
 
-__all__ = ["suite_config", "evaluate_policy", "record_trace"]
+__all__ = ["evaluate_policy", "record_trace", "suite_config"]
 
 
 def suite_config(suite: Suite, scenario: str, trajectory: str) -> Any:
@@ -28,11 +29,15 @@ def _row(ep: Episode, metrics: dict[str, Any], termination: str | None) -> dict[
     return row
 
 
-def _closed_loop_rust(policy: BuiltinPolicy, config: Any, episodes: list[Episode], threads: int) -> list[dict]:
+def _closed_loop_rust(
+    policy: BuiltinPolicy, config: Any, episodes: list[Episode], threads: int
+) -> list[dict]:
     from spherical_gym import baselines
 
-    results = baselines.evaluate(policy.name, config, [e.seed for e in episodes], threads=threads, **policy.gains)
-    return [_row(ep, r["metrics"], r.get("termination")) for ep, r in zip(episodes, results)]
+    results = baselines.evaluate(
+        policy.name, config, [e.seed for e in episodes], threads=threads, **policy.gains
+    )
+    return [_row(ep, r["metrics"], r.get("termination")) for ep, r in zip(episodes, results, strict=False)]
 
 
 def _closed_loop_batched(policy: Policy, config: Any, episodes: list[Episode], threads: int) -> list[dict]:
@@ -51,7 +56,9 @@ def _closed_loop_batched(policy: Policy, config: Any, episodes: list[Episode], t
             obs, _, terminated, truncated, info = venv.step(actions)
             ended = (terminated | truncated) & ~done
             for i in np.flatnonzero(ended):
-                metrics = {k: info["episode_metrics"][k][i] for k in info["episode_metrics"] if not k.startswith("_")}
+                metrics = {
+                    k: info["episode_metrics"][k][i] for k in info["episode_metrics"] if not k.startswith("_")
+                }
                 reason = info["termination"][i] if "termination" in info and terminated[i] else None
                 results[i] = _row(episodes[i], metrics, reason)
             done |= ended
@@ -72,7 +79,7 @@ def evaluate_policy(
             group_rows = _closed_loop_rust(policy, config, episodes, threads)
         else:
             group_rows = _closed_loop_batched(policy, config, episodes, threads)
-        for ep, row in zip(episodes, group_rows):
+        for ep, row in zip(episodes, group_rows, strict=False):
             rows[(ep.scenario, ep.trajectory, ep.seed)] = row
         if on_group:
             on_group(len(episodes))

@@ -15,7 +15,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field
 
-__all__ = ["Episode", "Suite", "SUITES", "VALIDATION_SUITES", "get_suite", "suite_names"]
+__all__ = ["SUITES", "VALIDATION_SUITES", "Episode", "Suite", "get_suite", "suite_names"]
 
 
 @dataclass(frozen=True)
@@ -83,10 +83,21 @@ def _suite(name: str, scenario: str, seed_base: int, description: str, trajector
 SUITES: dict[str, Suite] = {
     s.name: s
     for s in (
-        _suite("nominal-v1", "nominal", 10_000, "The plant equals the nominal model (the paper's certain case)."),
-        _suite("uncertain-v1", "uncertain", 20_000, "Randomized inertia, friction, torque gain and unbalance."),
-        _suite("disturbed-v1", "disturbed", 30_000, "Uncertain plant plus sinusoid, step, impulse and noise torques."),
-        _suite("noisy-v1", "noisy", 40_000, "Disturbed plus angle noise, encoder quantization, actuator lag."),
+        _suite(
+            "nominal-v1", "nominal", 10_000, "The plant equals the nominal model (the paper's certain case)."
+        ),
+        _suite(
+            "uncertain-v1", "uncertain", 20_000, "Randomized inertia, friction, torque gain and unbalance."
+        ),
+        _suite(
+            "disturbed-v1",
+            "disturbed",
+            30_000,
+            "Uncertain plant plus sinusoid, step, impulse and noise torques.",
+        ),
+        _suite(
+            "noisy-v1", "noisy", 40_000, "Disturbed plus angle noise, encoder quantization, actuator lag."
+        ),
         _suite(
             "stress-v1",
             "stress",
@@ -123,7 +134,7 @@ def suite_names(include_hidden: bool = False) -> list[str]:
     """Names of the leaderboard suites (and, optionally, the validation and smoke suites)."""
     names = list(SUITES)
     if include_hidden:
-        names += list(VALIDATION_SUITES) + [_SMOKE.name]
+        names += [*list(VALIDATION_SUITES), _SMOKE.name]
     return names
 
 

@@ -1,0 +1,178 @@
+//! Closed-loop evaluation of a reference controller, entirely in Rust.
+//!
+//! Each step: decode the environment's observation with the configuration's scales, τ =
+//! controller.act(obs), a = `torque_to_action(τ, τ_max)` ([`torque_to_action`])
+//! with the nominal τ_max, `env.step(a, 0)`, until the episode ends; the metrics are the
+//! environment's. This is the same computation as the Python `predict` path, so both give
+//! bit-identical metrics.
+
+use std::sync::Arc;
+
+use env_core::config::EnvConfig;
+use env_core::env::{Env, Termination};
+use env_core::error::ConfigError;
+use env_core::metrics::EpisodeMetrics;
+use env_core::observation::{angle_error, decode};
+use env_core::Vec3;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::controller::{action_to_vec, torque_to_action, Controller, ControllerSpec};
+
+/// What one closed-loop episode gives.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct EpisodeResult {
+    /// The seed of the episode.
+    pub seed: u64,
+    /// The environment's episode metrics.
+    pub metrics: EpisodeMetrics,
+    /// Why the episode ended early, if it did.
+    pub termination: Option<Termination>,
+}
+
+/// Per-step signals of one episode, for plots (row k is the state after step k + 1).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Trace {
+    /// Time after the step, s.
+    pub t: Vec<f64>,
+    /// True angles q, rad.
+    pub q: Vec<[f64; 3]>,
+    /// Reference angles q_d, rad.
+    pub q_d: Vec<[f64; 3]>,
+    /// Controller command τ before the action map, N·m.
+    pub tau_cmd: Vec<[f64; 3]>,
+    /// Applied (saturated) torque, N·m.
+    pub tau: Vec<[f64; 3]>,
+}
+
+impl Trace {
+    /// Number of steps.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// True when no step was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Tracking error wrap(q − q_d) of step k, rad (the error the metrics use).
+    pub fn error(&self, k: usize) -> Vec3 {
+        angle_error(&Vec3::from(self.q[k]), &Vec3::from(self.q_d[k]))
+    }
+
+    /// RMS tracking error over the steps with t > `t0_s` and all axes, degrees (NaN if none).
+    pub fn rmse_deg_after(&self, t0_s: f64) -> f64 {
+        let (mut sum, mut n) = (0.0, 0usize);
+        for k in (0..self.len()).filter(|&k| self.t[k] > t0_s) {
+            sum += self.error(k).norm_squared();
+            n += 3;
+        }
+        (sum / n as f64).sqrt().to_degrees()
+    }
+
+    /// Largest |e| over the steps with t > `t0_s`, degrees.
+    pub fn max_err_deg_after(&self, t0_s: f64) -> f64 {
+        (0..self.len())
+            .filter(|&k| self.t[k] > t0_s)
+            .map(|k| self.error(k).amax())
+            .fold(0.0, f64::max)
+            .to_degrees()
+    }
+}
+
+/// Runs one episode of `controller` (reset first) on `Env::new(config, seed)`, calling
+/// `observe(env, τ_cmd)` after every step.
+pub fn run_with<C: Controller + ?Sized>(
+    config: &Arc<EnvConfig>,
+    controller: &mut C,
+    seed: u64,
+    mut observe: impl FnMut(&Env, &Vec3),
+) -> EpisodeResult {
+    let mut env = Env::new(Arc::clone(config), seed);
+    controller.reset();
+    let tau_max = config.scenario.nominal.torque_limit_nm;
+    let mut termination = None;
+    loop {
+        let obs = decode(env.observation(), &config.observation);
+        let tau = controller.act(&obs);
+        let action = action_to_vec(&torque_to_action(&tau, &tau_max));
+        let outcome = env.step(&action, &Vec3::zeros()).expect("the loop stops when the episode ends");
+        observe(&env, &tau);
+        if outcome.terminated || outcome.truncated {
+            termination = termination.or(outcome.termination);
+            break;
+        }
+    }
+    let metrics = *env.last_episode_metrics().expect("a finished episode has metrics");
+    EpisodeResult { seed, metrics, termination }
+}
+
+/// One closed-loop episode of the controller `spec` (built with the scenario's nominal model).
+pub fn run_episode(
+    config: &Arc<EnvConfig>,
+    spec: &ControllerSpec,
+    seed: u64,
+) -> Result<EpisodeResult, ConfigError> {
+    let mut controller = spec.build(&config.scenario.nominal, config.dt_s)?;
+    Ok(run_with(config, controller.as_mut(), seed, |_, _| {}))
+}
+
+/// [`run_episode`] recording a [`Trace`] (allocates; not the hot path).
+pub fn run_episode_trace(
+    config: &Arc<EnvConfig>,
+    spec: &ControllerSpec,
+    seed: u64,
+) -> Result<(EpisodeResult, Trace), ConfigError> {
+    let mut controller = spec.build(&config.scenario.nominal, config.dt_s)?;
+    Ok(trace_with(config, controller.as_mut(), seed))
+}
+
+/// [`run_with`] recording a [`Trace`].
+pub fn trace_with<C: Controller + ?Sized>(
+    config: &Arc<EnvConfig>,
+    controller: &mut C,
+    seed: u64,
+) -> (EpisodeResult, Trace) {
+    let n = config.horizon_steps as usize;
+    let mut trace = Trace {
+        t: Vec::with_capacity(n),
+        q: Vec::with_capacity(n),
+        q_d: Vec::with_capacity(n),
+        tau_cmd: Vec::with_capacity(n),
+        tau: Vec::with_capacity(n),
+    };
+    let result = run_with(config, controller, seed, |env, tau_cmd| {
+        trace.t.push(env.time_s());
+        trace.q.push(env.state().q.into());
+        trace.q_d.push(env.reference().q.into());
+        trace.tau_cmd.push((*tau_cmd).into());
+        trace.tau.push((*env.applied_torque()).into());
+    });
+    (result, trace)
+}
+
+/// Episodes of `spec`, one per seed, in parallel over episodes: `threads` = 1 runs them on the
+/// calling thread, 0 on every core, k > 1 on a dedicated pool of k threads. The results are in
+/// seed order and identical for any thread count.
+pub fn evaluate(
+    config: &Arc<EnvConfig>,
+    spec: &ControllerSpec,
+    seeds: &[u64],
+    threads: usize,
+) -> Result<Vec<EpisodeResult>, ConfigError> {
+    config.validate()?;
+    // Build once up front so an invalid spec is reported before any work.
+    spec.build(&config.scenario.nominal, config.dt_s)?;
+    let one = |&seed: &u64| run_episode(config, spec, seed);
+    if threads == 1 || seeds.len() <= 1 {
+        return seeds.iter().map(one).collect();
+    }
+    let threads =
+        if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
+    let pool =
+        rayon::ThreadPoolBuilder::new().num_threads(threads.min(seeds.len())).build().map_err(|e| {
+            ConfigError::new("threads", threads, format!("a thread count the system can start ({e})"))
+        })?;
+    pool.install(|| seeds.par_iter().map(one).collect())
+}

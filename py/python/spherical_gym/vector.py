@@ -1,0 +1,414 @@
+"""A Gymnasium vector environment over the native Rust batch (``gymnasium.make_vec`` entry point)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium.error import ResetNeeded
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from spherical_gym import _native
+from spherical_gym._common import (
+    ActionOptions,
+    action_space,
+    metrics_from_row,
+    native_seed,
+    observation_space,
+    parse_true_params,
+)
+from spherical_gym._native import METRIC_NAMES, REWARD_TERM_NAMES, TERMINATION_NAMES
+from spherical_gym.config import ConfigLike, resolve_config
+
+__all__ = ["SphericalVectorEnv", "make_native_batch"]
+
+_MODES = {
+    AutoresetMode.NEXT_STEP: "next_step",
+    AutoresetMode.SAME_STEP: "same_step",
+    AutoresetMode.DISABLED: "disabled",
+}
+
+
+def _autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
+    if isinstance(mode, AutoresetMode):
+        return mode
+    names = {
+        "next_step": AutoresetMode.NEXT_STEP,
+        "same_step": AutoresetMode.SAME_STEP,
+        "disabled": AutoresetMode.DISABLED,
+    }
+    for m in AutoresetMode:
+        names[m.value] = m
+        names[m.name] = m
+    if isinstance(mode, str) and mode in names:
+        return names[mode]
+    raise ValueError(f"unknown autoreset_mode {mode!r}; valid: next_step, same_step, disabled")
+
+
+def make_native_batch(
+    config: _native.EnvConfig,
+    num_envs: int,
+    seed: int,
+    autoreset_mode: str,
+    threads: int,
+    options: ActionOptions,
+) -> _native.BatchEnv:
+    """The native batch for the given options (residual mode adds the built-in controller)."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer):
+        raise TypeError(f"`num_envs` must be an int, got {type(num_envs).__name__}")
+    if isinstance(threads, bool) or not isinstance(threads, int | np.integer):
+        raise TypeError(f"`threads` must be an int, got {type(threads).__name__}")
+    if num_envs < 1:
+        raise ValueError(f"invalid `num_envs` = {num_envs}: allowed an integer >= 1")
+    if threads < 0:
+        raise ValueError(f"invalid `threads` = {threads}: allowed an integer >= 0 (0 = every core)")
+    if options.action_mode == "residual":
+        from spherical_gym import _residual
+
+        return _residual.make_batch(config, int(num_envs), seed, autoreset_mode, int(threads), options)
+    return _native.BatchEnv(
+        config,
+        int(num_envs),
+        seed=seed,
+        autoreset_mode=autoreset_mode,
+        threads=int(threads),
+        action_clip=options.action_clip,
+        action_scale=options.action_scale,
+    )
+
+
+def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
+    """A dict of per-env arrays with Gymnasium's ``_key`` masks."""
+    out: dict[str, np.ndarray] = {}
+    for key, value in values.items():
+        out[key] = value
+        out[f"_{key}"] = mask.copy()
+    return out
+
+
+def metrics_arrays(rows: np.ndarray) -> dict[str, np.ndarray]:
+    """Native metrics rows (N, 9) as per-metric arrays (``failed`` bool, ``steps`` int64)."""
+    out: dict[str, np.ndarray] = {}
+    for k, name in enumerate(METRIC_NAMES):
+        col = rows[:, k]
+        if name == "failed":
+            out[name] = col != 0.0
+        elif name == "steps":
+            out[name] = col.astype(np.int64)
+        else:
+            out[name] = col.copy()
+    return out
+
+
+class SphericalVectorEnv(VectorEnv):
+    """N spherical-actuator environments stepped together in Rust (one call per step).
+
+    The vector counterpart of :class:`spherical_gym.env.SphericalActuatorEnv` (same arguments,
+    same observation, action, reward, termination; see its docstring), used by
+    ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
+
+    Args:
+        num_envs: number of environments N.
+        autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default, Gymnasium's), ``SAME_STEP`` or
+            ``DISABLED`` (or their names ``"next_step"``, ``"same_step"``, ``"disabled"``).
+        threads: 1 steps on the calling thread (default), 0 uses every core, k > 1 a pool of k
+            threads. Results do not depend on it; the GIL is released while Rust steps.
+        max_episode_steps: alias of ``horizon`` (the environments truncate themselves).
+        render_envs: how many environments (the first ones) ``render()`` draws.
+        other arguments: as :class:`~spherical_gym.env.SphericalActuatorEnv`.
+
+    Seeding (as ``SyncVectorEnv``): ``reset(seed=s)`` seeds environment i with s + i; a list gives
+    one seed per environment (None entries continue their generator); ``reset()`` continues every
+    generator; the first ``reset()`` without a seed draws the base seed from ``np_random``.
+    Same seeds give the same observations and rewards as single environments.
+
+    Info (dict of arrays with Gymnasium's boolean ``_key`` masks):
+
+    - ``reward_terms``: per-term (N,) float32 arrays, masked to the environments that stepped;
+    - ``termination``: (N,) object array of reasons, masked to the terminated environments;
+    - ``episode_metrics``: per-metric arrays, masked to the environments whose episode ended;
+    - ``true_params``: nested per-env arrays, masked to the environments that were (auto)reset.
+
+    With ``SAME_STEP`` the ending step's ``reward_terms``, ``termination`` and
+    ``episode_metrics`` are under ``final_info`` and its observation under ``final_obs`` (object
+    array), as Gymnasium's ``SyncVectorEnv`` does.
+
+    Rewards are float32 (the native batch's precision). Pickling keeps the configuration and
+    options; the restored environment must be reset.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": ["rgb_array"],
+        "render_fps": 30,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str | None = None,
+        config: ConfigLike | None = None,
+        trajectory: str | Mapping[str, Any] | None = None,
+        dt: float | None = None,
+        substeps: int | None = None,
+        horizon: int | None = None,
+        reward_weights: Mapping[str, float] | None = None,
+        observation_scales: Mapping[str, float] | None = None,
+        overrides: Mapping[str, Any] | None = None,
+        action_mode: str = "torque",
+        residual_controller: str | _native.ControllerSpec | None = None,
+        residual_scale: float | None = None,
+        action_clip: bool = False,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        threads: int = 1,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        render_envs: int = 1,
+    ) -> None:
+        if max_episode_steps is not None:
+            if horizon is not None and horizon != max_episode_steps:
+                raise ValueError("pass either `horizon` or `max_episode_steps`, not both")
+            horizon = max_episode_steps
+        self.config: _native.EnvConfig = resolve_config(
+            scenario=scenario,
+            config=config,
+            trajectory=trajectory,
+            dt=dt,
+            substeps=substeps,
+            horizon=horizon,
+            reward_weights=reward_weights,
+            observation_scales=observation_scales,
+            overrides=overrides,
+        )
+        self.action_options = ActionOptions.build(
+            action_mode, residual_controller, residual_scale, action_clip
+        )
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: rgb_array")
+        self._batch = make_native_batch(
+            self.config, num_envs, 0, _MODES[self.autoreset_mode], threads, self.action_options
+        )
+        self.num_envs = self._batch.num_envs
+        self.threads = int(threads)
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        self.single_observation_space = observation_space(self.config)
+        self.single_action_space = action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = render_mode
+        self._render_envs = int(render_envs)
+        self._renderer: Any = None
+        self._needs_reset = True
+        self._native_seeded = False
+
+    @property
+    def native(self) -> _native.BatchEnv:
+        """The underlying Rust batch."""
+        return self._batch
+
+    # ------------------------------------------------------------------ reset
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Resets the environments (see Seeding); returns ``(obs (N, 26), info)``.
+
+        ``options={"reset_mask": mask}`` (a (N,) bool array) resets only the masked environments
+        (Gymnasium's partial reset, for ``DISABLED`` autoreset).
+        """
+        options = dict(options or {})
+        reset_mask = options.pop("reset_mask", None)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; valid: reset_mask")
+        n = self.num_envs
+        if reset_mask is not None:
+            reset_mask = np.asarray(reset_mask)
+            if reset_mask.shape != (n,) or reset_mask.dtype != np.bool_:
+                raise ValueError(f"`options['reset_mask']` must be a bool array of shape ({n},)")
+        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+        seeds = self._seeds(seed)
+        if reset_mask is None and seeds is not None and isinstance(seeds, int):
+            self._batch.reset(seeds)
+        elif reset_mask is None and seeds is None:
+            self._batch.reset(None)
+        else:
+            per_env = (
+                seeds if isinstance(seeds, list) else [None if seeds is None else seeds + i for i in range(n)]
+            )
+            for i in range(n):
+                if reset_mask is None or reset_mask[i]:
+                    self._batch.reset_one(i, per_env[i])
+        self._native_seeded = True
+        self._needs_reset = False
+        mask = np.ones(n, dtype=bool) if reset_mask is None else reset_mask.copy()
+        info = self._reset_info(mask)
+        if self._renderer is not None:
+            self._renderer.clear(mask)
+        return self._batch.observations(), info
+
+    def _seeds(self, seed: int | Sequence[int | None] | None) -> int | list[int | None] | None:
+        """The native base seed (int), per-env seeds (list) or None (continue)."""
+        n = self.num_envs
+
+        def derive() -> int | None:
+            return None if self._native_seeded else int(self.np_random.integers(0, 2**63 - n))
+
+        if seed is None:
+            return derive()
+        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            return native_seed(int(seed))
+        if isinstance(seed, Sequence) and not isinstance(seed, str):
+            if len(seed) != n:
+                raise ValueError(f"`seed` as a list must have num_envs = {n} entries, got {len(seed)}")
+            derived = derive() if any(s is None for s in seed) else None
+            return [
+                native_seed(s) if s is not None else (None if derived is None else derived + i)
+                for i, s in enumerate(seed)
+            ]
+        raise TypeError(f"`seed` must be an int, a list of ints or None, got {type(seed).__name__}")
+
+    def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
+        info: dict[str, Any] = {}
+        for i in np.flatnonzero(mask):
+            info = self._add_info(
+                info, {"true_params": parse_true_params(self._batch.true_params_json(int(i)))}, int(i)
+            )
+        return info
+
+    # ------------------------------------------------------------------ step
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Steps every environment with ``actions`` (N, 3); returns ``(obs, rewards, terminations,
+        truncations, info)``.
+
+        Raises:
+            ValueError / TypeError: invalid actions (nothing is stepped).
+            spherical_gym.EpisodeOverError: with ``DISABLED`` autoreset, an ended environment was
+                stepped before being reset.
+        """
+        if self._needs_reset:
+            raise ResetNeeded("call reset() before step()")
+        obs, rewards, terminated, truncated, terms, codes = self._batch.step(actions)
+        ended = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            info = self._same_step_info(terminated, ended, terms, codes)
+        else:
+            was_reset = (
+                self._batch.was_reset()
+                if self.autoreset_mode == AutoresetMode.NEXT_STEP
+                else np.zeros_like(ended)
+            )
+            info = self._step_info(~was_reset, terminated, ended, terms, codes)
+            if was_reset.any():
+                info.update(self._reset_info(was_reset))
+                if self._renderer is not None:
+                    self._renderer.clear(was_reset)
+        if self._renderer is not None:
+            self._renderer.record()
+        return obs, rewards, terminated, truncated, info
+
+    def _step_info(
+        self,
+        stepped: np.ndarray,
+        terminated: np.ndarray,
+        ended: np.ndarray,
+        terms: np.ndarray,
+        codes: np.ndarray,
+    ) -> dict[str, Any]:
+        info: dict[str, Any] = {
+            "reward_terms": _masked({name: terms[:, k] for k, name in enumerate(REWARD_TERM_NAMES)}, stepped),
+            "_reward_terms": stepped.copy(),
+        }
+        if terminated.any():
+            reasons = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(terminated):
+                reasons[i] = TERMINATION_NAMES[int(codes[i])]
+            info["termination"] = reasons
+            info["_termination"] = terminated.copy()
+        if ended.any():
+            mask, rows = self._batch.final_metrics()
+            info["episode_metrics"] = _masked(metrics_arrays(rows), mask)
+            info["_episode_metrics"] = mask
+        return info
+
+    def _same_step_info(
+        self, terminated: np.ndarray, ended: np.ndarray, terms: np.ndarray, codes: np.ndarray
+    ) -> dict[str, Any]:
+        info = self._step_info(~ended, np.zeros_like(terminated), np.zeros_like(ended), terms, codes)
+        if ended.any():
+            final = self._step_info(ended, terminated, ended, terms, codes)
+            mask, final_obs = self._batch.final_observations()
+            objs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(mask):
+                objs[i] = final_obs[i].copy()
+            info["final_obs"] = objs
+            info["_final_obs"] = mask
+            info["final_info"] = final
+            info["_final_info"] = ended.copy()
+            info.update(self._reset_info(ended))
+            if self._renderer is not None:
+                self._renderer.clear(ended)
+        return info
+
+    # ------------------------------------------------------------------ extras
+    def episode_metrics(self) -> list[dict[str, Any]]:
+        """The metrics of every environment's running episode so far."""
+        return [metrics_from_row(row) for row in self._batch.running_metrics()]
+
+    def true_params(self, index: int) -> dict[str, Any]:
+        """The sampled true parameters of environment ``index``'s current episode."""
+        return parse_true_params(self._batch.true_params_json(index))
+
+    def decode_observation(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """Physical values of observations (see ``SphericalActuatorEnv.decode_observation``)."""
+        return self.config.decode_observation(obs)
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """Frames of the first ``render_envs`` environments (``rgb_array``), else None."""
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            from spherical_gym.render import BatchRenderer
+
+            self._renderer = BatchRenderer(self._batch, self._render_envs)
+        return self._renderer.frames()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Releases the renderer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        opts = self.action_options
+        kwargs = {
+            "num_envs": self.num_envs,
+            "config": self.config.to_json(),
+            "action_mode": opts.action_mode,
+            "residual_controller": opts.residual_controller,
+            "residual_scale": opts.residual_scale if opts.action_mode == "residual" else None,
+            "action_clip": opts.action_clip,
+            "autoreset_mode": _MODES[self.autoreset_mode],
+            "threads": self.threads,
+            "render_mode": self.render_mode,
+            "render_envs": self._render_envs,
+        }
+        rng = self._np_random.bit_generator.state if self._np_random is not None else None
+        return {"kwargs": kwargs, "np_random_state": rng, "spec": getattr(self, "spec", None)}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state["kwargs"])  # type: ignore[misc]
+        self.spec = state.get("spec")
+        if state.get("np_random_state") is not None:
+            self._np_random = np.random.Generator(np.random.PCG64())
+            self._np_random.bit_generator.state = state["np_random_state"]
+
+    def __repr__(self) -> str:
+        return f"SphericalVectorEnv(num_envs={self.num_envs}, scenario={self.config.scenario!r})"

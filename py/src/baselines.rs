@@ -1,0 +1,361 @@
+//! The reference controllers: `ControllerSpec`, `ControllerBatch`, closed-loop `evaluate`, and
+//! the residual-action helper used by `Env` and `BatchEnv`.
+
+use std::sync::Arc;
+
+use baselines::closed_loop::{evaluate as rust_evaluate, run_episode_trace, EpisodeResult};
+use baselines::controller::{ControllerSpec, PRESET_NAMES};
+use baselines::ControllerBatch;
+use env_core::config::EnvConfig;
+use env_core::env::Termination;
+use env_core::observation::OBS_DIM;
+use env_core::Vec3;
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList, PyTuple};
+
+use crate::arrays::{read_f64, Spec};
+use crate::config::PyEnvConfig;
+use crate::convert::metrics_dict;
+use crate::errors::{batch_error, config_error, invalid_argument};
+
+/// A reference-controller description (`{"kind": "smc", "lambda": [...], ...}`), validated.
+///
+/// Build it from a preset (`ControllerSpec.preset("aflsmc")`, see `CONTROLLER_PRESETS`) or JSON,
+/// and change gains with `with_overrides('{"k": 0.5}')`; every error is a `ValueError` naming
+/// the field and its allowed range. Pickles as its JSON.
+#[pyclass(name = "ControllerSpec", module = "spherical_gym._native", frozen)]
+#[derive(Clone)]
+pub struct PyControllerSpec {
+    /// The description.
+    pub inner: ControllerSpec,
+}
+
+#[pymethods]
+impl PyControllerSpec {
+    /// The built-in preset `name` (one of `CONTROLLER_PRESETS`).
+    #[staticmethod]
+    fn preset(name: &str) -> PyResult<Self> {
+        ControllerSpec::preset(name).map(|inner| Self { inner }).map_err(config_error)
+    }
+
+    /// Parses and validates a full description (missing fields take the kind's defaults).
+    #[staticmethod]
+    fn from_json(json: &str) -> PyResult<Self> {
+        ControllerSpec::from_json(json).map(|inner| Self { inner }).map_err(config_error)
+    }
+
+    /// Names of the built-in presets.
+    #[staticmethod]
+    fn names() -> Vec<&'static str> {
+        PRESET_NAMES.to_vec()
+    }
+
+    /// This spec with the keys of the JSON object `json` replaced (unknown keys are errors).
+    fn with_overrides(&self, json: &str) -> PyResult<Self> {
+        self.inner.with_overrides(json).map(|inner| Self { inner }).map_err(config_error)
+    }
+
+    /// The description as JSON (every field written).
+    fn to_json(&self) -> String {
+        self.inner.to_json()
+    }
+
+    /// The kind: `smc`, `aflsmc`, `pid` or `ctc`.
+    #[getter]
+    fn kind(&self) -> &'static str {
+        self.inner.kind()
+    }
+
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let ctor = py.get_type::<PyControllerSpec>().getattr("from_json")?;
+        Ok((ctor, PyTuple::new(py, [self.inner.to_json()])?))
+    }
+
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other.downcast::<PyControllerSpec>().is_ok_and(|o| o.get().inner == self.inner)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("ControllerSpec({})", self.inner.to_json())
+    }
+}
+
+/// Most threads of a dedicated pool.
+const MAX_THREADS: usize = 1024;
+
+fn check_threads(threads: usize) -> PyResult<()> {
+    if threads <= MAX_THREADS {
+        Ok(())
+    } else {
+        Err(invalid_argument(
+            "threads",
+            threads,
+            &format!("an integer in [0, {MAX_THREADS}] (0 = every core)"),
+        ))
+    }
+}
+
+/// Reads observations (N, 26) as float32 into `out` (float64 inputs are rounded to float32, which
+/// is exact for observations an environment produced).
+fn read_obs(obj: &Bound<'_, PyAny>, n: usize, out: &mut Vec<f32>, scratch: &mut Vec<f64>) -> PyResult<()> {
+    read_f64(obj, &Spec { name: "observation", shape: &[Some(n), Some(OBS_DIM)], labels: &[] }, scratch)?;
+    out.clear();
+    out.extend(scratch.iter().map(|&v| v as f32));
+    Ok(())
+}
+
+fn read_starts(obj: Option<&Bound<'_, PyAny>>, n: usize, out: &mut Vec<bool>) -> PyResult<bool> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(false);
+    };
+    let np = obj.py().import("numpy")?;
+    let array = np.call_method1("asarray", (obj,))?;
+    let kind = array.getattr("dtype")?.getattr("kind")?.extract::<String>()?;
+    if !matches!(kind.as_str(), "b" | "i" | "u") {
+        return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+            "`episode_start` must be a bool array, got dtype kind {kind:?}"
+        )));
+    }
+    let flat: Vec<bool> = array.call_method1("astype", ("bool",))?.call_method0("ravel")?.extract()?;
+    let ndim: usize = array.getattr("ndim")?.extract()?;
+    if flat.len() != n || ndim > 1 {
+        return Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "`episode_start` must have shape ({n},), got {} elements",
+            flat.len()
+        )));
+    }
+    *out = flat;
+    Ok(true)
+}
+
+/// N reference controllers of one spec for one configuration (nominal model, dt, observation
+/// scales), acting on batches of observations; the GIL is released while they compute.
+#[pyclass(name = "ControllerBatch", module = "spherical_gym._native")]
+pub struct PyControllerBatch {
+    batch: ControllerBatch,
+    spec: PyControllerSpec,
+    config: PyEnvConfig,
+    threads: usize,
+    obs: Vec<f32>,
+    scratch: Vec<f64>,
+    starts: Vec<bool>,
+}
+
+#[pymethods]
+impl PyControllerBatch {
+    /// `n` controllers of `spec` for `config` (its nominal model and control period).
+    #[new]
+    #[pyo3(signature = (spec, config, n = 1, threads = 1))]
+    fn new(spec: PyControllerSpec, config: PyEnvConfig, n: usize, threads: usize) -> PyResult<Self> {
+        if !(1..=1 << 20).contains(&n) {
+            return Err(invalid_argument("n", n, "an integer in [1, 1048576]"));
+        }
+        check_threads(threads)?;
+        let c = &*config.inner;
+        let batch =
+            ControllerBatch::new(&spec.inner, &c.scenario.nominal, c.dt_s, n).map_err(config_error)?;
+        Ok(Self { batch, spec, config, threads, obs: Vec::new(), scratch: Vec::new(), starts: Vec::new() })
+    }
+
+    /// Number of controllers.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.batch.len()
+    }
+
+    /// The spec.
+    #[getter]
+    fn spec(&self) -> PyControllerSpec {
+        self.spec.clone()
+    }
+
+    /// The configuration.
+    #[getter]
+    fn config(&self) -> PyEnvConfig {
+        self.config.clone()
+    }
+
+    /// Nominal torque limit τ_max, N·m.
+    #[getter]
+    fn torque_limit_nm(&self) -> (f64, f64, f64) {
+        let t = self.batch.torque_limit();
+        (t[0], t[1], t[2])
+    }
+
+    /// Resets controller `index` (every controller when None).
+    #[pyo3(signature = (index = None))]
+    fn reset(&mut self, index: Option<usize>) -> PyResult<()> {
+        match index {
+            None => self.batch.reset_all(),
+            Some(i) if i < self.batch.len() => self.batch.reset(i),
+            Some(i) => {
+                return Err(invalid_argument(
+                    "index",
+                    i,
+                    &format!("an integer in [0, {}]", self.batch.len() - 1),
+                ))
+            }
+        }
+        Ok(())
+    }
+
+    /// Normalized actions a = clamp(τ/τ_max, −1, 1) (N, 3) float32 for observations (N, 26);
+    /// controller i is reset first where `episode_start[i]`.
+    #[pyo3(signature = (obs, episode_start = None))]
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        obs: &Bound<'py, PyAny>,
+        episode_start: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let n = self.batch.len();
+        read_obs(obs, n, &mut self.obs, &mut self.scratch)?;
+        let has_starts = read_starts(episode_start, n, &mut self.starts)?;
+        let mut out = vec![0f32; 3 * n];
+        let (batch, o, s, threads) = (&mut self.batch, &self.obs, &self.starts, self.threads);
+        let scales = self.config.inner.observation;
+        py.allow_threads(|| {
+            batch.act_normalized(o, &scales, has_starts.then_some(s.as_slice()), &mut out, threads)
+        })
+        .map_err(batch_error)?;
+        PyArray1::from_vec(py, out).reshape([n, 3])
+    }
+
+    /// Torque commands τ (N, 3) float64, N·m, before the action map (see `act`).
+    #[pyo3(signature = (obs, episode_start = None))]
+    fn act_torque<'py>(
+        &mut self,
+        py: Python<'py>,
+        obs: &Bound<'py, PyAny>,
+        episode_start: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = self.batch.len();
+        read_obs(obs, n, &mut self.obs, &mut self.scratch)?;
+        let has_starts = read_starts(episode_start, n, &mut self.starts)?;
+        let mut out = vec![0f64; 3 * n];
+        let (batch, o, s, threads) = (&mut self.batch, &self.obs, &self.starts, self.threads);
+        let scales = self.config.inner.observation;
+        py.allow_threads(|| batch.act(o, &scales, has_starts.then_some(s.as_slice()), &mut out, threads))
+            .map_err(batch_error)?;
+        PyArray1::from_vec(py, out).reshape([n, 3])
+    }
+
+    fn __repr__(&self) -> String {
+        format!("ControllerBatch(kind={:?}, n={})", self.spec.inner.kind(), self.batch.len())
+    }
+}
+
+fn result_dict<'py>(py: Python<'py>, r: &EpisodeResult) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("seed", r.seed)?;
+    d.set_item("metrics", metrics_dict(py, &r.metrics)?)?;
+    d.set_item("termination", r.termination.map(|t: Termination| t.as_str()))?;
+    Ok(d)
+}
+
+/// Closed-loop episodes of `spec` on `config`, one per seed, entirely in Rust (GIL released):
+/// a list of dicts `{"seed", "metrics", "termination"}` in seed order. `threads`: 1 = calling
+/// thread, 0 = every core, k = a pool of k threads; results do not depend on it.
+#[pyfunction]
+#[pyo3(signature = (config, spec, seeds, threads = 0))]
+pub fn evaluate<'py>(
+    py: Python<'py>,
+    config: PyEnvConfig,
+    spec: PyControllerSpec,
+    seeds: Vec<u64>,
+    threads: usize,
+) -> PyResult<Bound<'py, PyList>> {
+    check_threads(threads)?;
+    let cfg: Arc<EnvConfig> = Arc::clone(&config.inner);
+    let results =
+        py.allow_threads(|| rust_evaluate(&cfg, &spec.inner, &seeds, threads)).map_err(config_error)?;
+    let items = results.iter().map(|r| result_dict(py, r)).collect::<PyResult<Vec<_>>>()?;
+    PyList::new(py, items)
+}
+
+/// One closed-loop episode with its per-step trace: `(result, trace)`, the trace a dict of
+/// float64 arrays `t` (T,), `q`, `q_d`, `tau_cmd`, `tau` (T, 3).
+#[pyfunction]
+pub fn evaluate_trace<'py>(
+    py: Python<'py>,
+    config: PyEnvConfig,
+    spec: PyControllerSpec,
+    seed: u64,
+) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
+    let cfg: Arc<EnvConfig> = Arc::clone(&config.inner);
+    let (result, trace) =
+        py.allow_threads(|| run_episode_trace(&cfg, &spec.inner, seed)).map_err(config_error)?;
+    let d = PyDict::new(py);
+    let rows = |v: &[[f64; 3]]| -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let flat: Vec<f64> = v.iter().flatten().copied().collect();
+        PyArray1::from_vec(py, flat).reshape([v.len(), 3])
+    };
+    d.set_item("t", PyArray1::from_slice(py, &trace.t))?;
+    d.set_item("q", rows(&trace.q)?)?;
+    d.set_item("q_d", rows(&trace.q_d)?)?;
+    d.set_item("tau_cmd", rows(&trace.tau_cmd)?)?;
+    d.set_item("tau", rows(&trace.tau)?)?;
+    Ok((result_dict(py, &result)?, d))
+}
+
+/// The built-in controller of the residual action mode, one per environment.
+///
+/// Each step, controller i acts on environment i's current observation (reset when that
+/// environment is at the first step of an episode) and its torque, clamped to ±τ_max and rounded
+/// like the closed loop's action (`clamp(τ/τ_max)` as float32, times τ_max), is the offset the
+/// agent's scaled action is added to. With a zero action the residual environment is therefore
+/// step for step the controller's own closed loop.
+pub struct Residual {
+    batch: ControllerBatch,
+    obs: Vec<f32>,
+    starts: Vec<bool>,
+    actions: Vec<f32>,
+}
+
+impl Residual {
+    /// Controllers of `spec` for `n` environments of `config`.
+    pub fn new(spec: &PyControllerSpec, config: &EnvConfig, n: usize) -> PyResult<Self> {
+        let batch = ControllerBatch::new(&spec.inner, &config.scenario.nominal, config.dt_s, n)
+            .map_err(config_error)?;
+        Ok(Self { batch, obs: vec![0.0; n * OBS_DIM], starts: vec![false; n], actions: vec![0.0; 3 * n] })
+    }
+
+    /// The observation buffer (N × 26) to fill before [`Residual::offsets`].
+    pub fn obs_mut(&mut self) -> &mut [f32] {
+        &mut self.obs
+    }
+
+    /// Episode-start flags (N) to fill before [`Residual::offsets`].
+    pub fn starts_mut(&mut self) -> &mut [bool] {
+        &mut self.starts
+    }
+
+    /// Adds the controllers' torques (N·m) to `offsets` (N × 3).
+    pub fn add_offsets(
+        &mut self,
+        scales: &env_core::observation::ObservationScales,
+        threads: usize,
+        offsets: &mut [f64],
+    ) -> Result<(), env_core::batch::BatchError> {
+        self.batch.act_normalized(&self.obs, scales, Some(&self.starts), &mut self.actions, threads)?;
+        let tau_max = self.batch.torque_limit();
+        for (o, a) in offsets.chunks_exact_mut(3).zip(self.actions.chunks_exact(3)) {
+            let tau = Vec3::new(f64::from(a[0]), f64::from(a[1]), f64::from(a[2]));
+            for i in 0..3 {
+                o[i] += tau[i] * tau_max[i];
+            }
+        }
+        Ok(())
+    }
+
+    /// The spec's kind.
+    pub fn kind(&self) -> &'static str {
+        self.batch.spec().kind()
+    }
+
+    /// The spec.
+    pub fn spec(&self) -> &ControllerSpec {
+        self.batch.spec()
+    }
+}

@@ -1,0 +1,47 @@
+//! Conversion of the Rust error types into Python exceptions.
+//!
+//! Every error that crosses the boundary is a Python exception with a message that names the
+//! offending argument or configuration field and what is allowed:
+//!
+//! * [`ConfigError`] (an invalid configuration value) → `ValueError`, with its `Display`, e.g.
+//!   ``invalid `dt_s` = -1: allowed finite, in (0, 0.1] s``;
+//! * [`BatchError::Shape`] → `ValueError`;
+//! * stepping a finished episode ([`EpisodeOver`], [`BatchError::EpisodeOver`]) →
+//!   [`EpisodeOverError`], a `RuntimeError` subclass (a call-order error, not a bad value).
+
+use env_core::batch::BatchError;
+use env_core::env::EpisodeOver;
+use env_core::ConfigError;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::PyErr;
+
+pyo3::create_exception!(
+    spherical_gym._native,
+    EpisodeOverError,
+    PyRuntimeError,
+    "An environment was stepped after its episode ended (terminated or truncated): call reset() first."
+);
+
+/// A configuration error as a `ValueError` naming the field and its allowed range.
+pub fn config_error(e: ConfigError) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// A batched-stepping error as a Python exception.
+pub fn batch_error(e: BatchError) -> PyErr {
+    match e {
+        BatchError::Shape { .. } => PyValueError::new_err(e.to_string()),
+        BatchError::EpisodeOver { .. } => EpisodeOverError::new_err(e.to_string()),
+    }
+}
+
+/// Stepping a finished single environment.
+pub fn episode_over(e: EpisodeOver) -> PyErr {
+    EpisodeOverError::new_err(e.to_string())
+}
+
+/// A `ValueError` for argument `name` with value `value` and the allowed range `allowed`, in the
+/// same format as [`ConfigError`].
+pub fn invalid_argument(name: &str, value: impl std::fmt::Display, allowed: &str) -> PyErr {
+    config_error(ConfigError::new(name, value, allowed))
+}
