@@ -18,11 +18,11 @@ from spherical_gym.evaluation.suites import SUITES, VALIDATION_SUITES, get_suite
 
 # Released suite definitions must never change: a change is a new version.
 RELEASED_DIGESTS = {
-    "nominal-v1": None,
-    "uncertain-v1": None,
-    "disturbed-v1": None,
-    "noisy-v1": None,
-    "stress-v1": None,
+    "nominal-v1": "ff7235a6e722af3c",
+    "uncertain-v1": "2297b4b57f7662c3",
+    "disturbed-v1": "4009a6e3a8a85576",
+    "noisy-v1": "e0e833ddd9963ccf",
+    "stress-v1": "8ae9f0436e1446aa",
 }
 
 
@@ -31,8 +31,7 @@ def test_suites_are_frozen_and_large_enough():
         assert len(suite.episodes) >= 32
         assert suite.horizon_steps == 5000 and suite.dt_s == 1e-3
         assert len({e.seed for e in suite.episodes}) == len(suite.episodes)
-        if RELEASED_DIGESTS[name] is not None:
-            assert suite.digest == RELEASED_DIGESTS[name], f"{name} changed: release a new version instead"
+        assert suite.digest == RELEASED_DIGESTS[name], f"{name} changed: release a new version instead"
 
 
 def test_validation_seeds_are_disjoint_from_leaderboard_seeds():
@@ -109,7 +108,9 @@ def test_cli_end_to_end_on_smoke_suite(tmp_path: Path, capsys):
     assert len(csv_lines) == 1 + 2 * 2
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert "metrics.png" in figures and "rmse_distribution.png" in figures
-    assert any(f.startswith("tracking_smoke-v1_smc") for f in figures) and "torque_smoke-v1.png" in figures
+    assert (
+        "tracking_smc.png" in figures and "tracking_pid.png" in figures and "torque_smoke-v1.png" in figures
+    )
     assert _run_cli("plot", "--out", str(out)) == 0
     assert "metrics.png" in capsys.readouterr().out
     assert _run_cli("suites") == 0

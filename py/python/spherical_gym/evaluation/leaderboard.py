@@ -111,19 +111,29 @@ def draw_figures(doc: dict[str, Any], traces: dict[str, dict[str, np.ndarray]], 
         per_run = {(r["suite"], labels[r["policy"]]): r["episodes"] for r in doc["runs"]}
         plot_error_distributions(per_run, figures / "rmse_distribution.png")
         written.append(figures / "rmse_distribution.png")
-    for suite in dict.fromkeys(r["suite"] for r in doc["runs"]):
-        suite_traces = {}
-        for run in doc["runs"]:
-            key = f"{run['policy']}|{suite}"
-            if run["suite"] == suite and key in traces:
-                label = labels[run["policy"]]
-                suite_traces[label] = traces[key]
-                path = figures / f"tracking_{suite}_{_slug(label)}.png"
-                ep = doc["suites"][suite]["definition"]["episodes"][0]
-                plot_tracking(
-                    traces[key], f"{label} on {suite} ({ep['trajectory']}, seed {ep['seed']})", path
-                )
-                written.append(path)
+    suites = list(dict.fromkeys(r["suite"] for r in doc["runs"]))
+    # Tracking: one episode per policy, on the disturbed suite when it was run (the paper's case).
+    tracking_suite = {}
+    for run in doc["runs"]:
+        if f"{run['policy']}|{run['suite']}" in traces:
+            current = tracking_suite.get(run["policy"])
+            if current is None or (
+                run["suite"].startswith("disturbed") and not current.startswith("disturbed")
+            ):
+                tracking_suite[run["policy"]] = run["suite"]
+    for policy, suite in tracking_suite.items():
+        label = labels[policy]
+        ep = doc["suites"][suite]["definition"]["episodes"][0]
+        path = figures / f"tracking_{_slug(label)}.png"
+        title = f"{label} on {suite} ({ep['scenario']}, {ep['trajectory']}, seed {ep['seed']})"
+        plot_tracking(traces[f"{policy}|{suite}"], title, path)
+        written.append(path)
+    for suite in suites:
+        suite_traces = {
+            labels[run["policy"]]: traces[f"{run['policy']}|{suite}"]
+            for run in doc["runs"]
+            if run["suite"] == suite and f"{run['policy']}|{suite}" in traces
+        }
         if suite_traces:
             path = figures / f"torque_{suite}.png"
             plot_torques(suite_traces, f"Applied torque on {suite} (first episode)", path)

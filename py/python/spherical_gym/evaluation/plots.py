@@ -23,7 +23,7 @@ AXES = ("α", "β", "γ")
 def save_figure(fig: plt.Figure, path: Path) -> None:
     """Saves a figure as PNG atomically and closes it."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
     atomic_write(path, lambda fh: fh.write(buf.getvalue()), mode="wb")
 
@@ -41,8 +41,9 @@ def plot_tracking(trace: dict[str, np.ndarray], title: str, path: Path) -> None:
         axes[1, i].plot(t, err, lw=0.8, color="tab:red")
         axes[1, i].set_xlabel("t [s]")
         axes[1, i].set_ylabel("error [°]")
-    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
     fig.suptitle(title)
+    fig.tight_layout()
     save_figure(fig, path)
 
 
@@ -63,6 +64,7 @@ def plot_torques(
     axes[2, 1].set_xlabel(f"t [s] (zoom, {window_s * 1000:.0f} ms)")
     axes[0, 0].legend(loc="upper right", fontsize=7, ncol=2)
     fig.suptitle(title)
+    fig.tight_layout()
     save_figure(fig, path)
 
 

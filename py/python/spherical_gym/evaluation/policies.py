@@ -76,24 +76,14 @@ class BuiltinPolicy(Policy):
         self.id = f"builtin:{name}{suffix}"
         self.label = f"{name}{suffix}"
         self.env_options = {}
-        self._policies: dict[str, Any] = {}
 
     def describe(self) -> dict[str, Any]:
         """Plain-data description stored in results.json."""
         return {"kind": "builtin", "name": self.name, "gains": self.gains}
 
-    def predictor(self, config: Any) -> Any:
-        """The Rust-backed SB3-style policy for one environment configuration."""
-        from spherical_gym import baselines
-
-        key = config.to_json()
-        if key not in self._policies:
-            self._policies[key] = baselines.make(self.name, config, **self.gains)
-        return self._policies[key]
-
     def act(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
         """Actions (N, 3) for observations (N, 26)."""
-        raise RuntimeError("BuiltinPolicy acts through predictor(config); use the Rust closed loop")
+        raise RuntimeError("built-in controllers run in the Rust closed loop (evaluation.runner)")
 
 
 def _file_digest(path: Path) -> str:
@@ -143,7 +133,7 @@ def _algorithm_class(algo: str) -> type:
             module = importlib.import_module("sb3_contrib")
         except ImportError:
             raise ValueError(f"algorithm {algo!r} needs sb3-contrib (pip install sb3-contrib)") from None
-    classes = {name.lower(): getattr(module, name) for name in dir(module) if name.isupper() or name[:1].isupper()}
+    classes = {name.lower(): getattr(module, name) for name in dir(module) if name[:1].isupper()}
     return classes[algo]
 
 

@@ -87,33 +87,33 @@ def evaluate_policy(
 
 
 def record_trace(policy: Policy, suite: Suite, episode: Episode) -> dict[str, np.ndarray]:
-    """One episode through the single Python environment, recording true angles, reference and torque."""
+    """One episode's true angles ``q``, reference ``q_ref`` and applied torque ``tau`` over ``t``.
+
+    Reference controllers are traced in the Rust closed loop; other policies run through the
+    single Python environment.
+    """
+    config = suite_config(suite, episode.scenario, episode.trajectory)
+    if isinstance(policy, BuiltinPolicy):
+        from spherical_gym import baselines
+
+        _, tr = baselines.evaluate_trace(policy.name, config, episode.seed, **policy.gains)
+        fields = {"t": tr["t"], "q": tr["q"], "q_ref": tr["q_d"], "tau": tr["tau"]}
+        return {k: np.asarray(v, dtype=np.float32) for k, v in fields.items()}
+
     from spherical_gym.env import SphericalActuatorEnv
 
-    config = suite_config(suite, episode.scenario, episode.trajectory)
     env = SphericalActuatorEnv(config=config, **policy.env_options)
-    predictor = policy.predictor(config) if isinstance(policy, BuiltinPolicy) else None
     obs, _ = env.reset(seed=episode.seed)
-    t, q, q_ref, tau = [], [], [], []
+    rows: dict[str, list] = {"t": [], "q": [], "q_ref": [], "tau": []}
     start = np.ones(1, dtype=bool)
     while True:
-        if predictor is not None:
-            action, _ = predictor.predict(obs, episode_start=start, deterministic=True)
-        else:
-            action = policy.act(obs[None, :], start)[0]
+        action = policy.act(obs[None, :], start)[0]
         obs, _, terminated, truncated, _ = env.step(np.clip(action, -1.0, 1.0).astype(np.float32))
         state = env.true_state()
-        t.append(state["t"])
-        q.append(state["q"])
-        q_ref.append(state["q_ref"])
-        tau.append(state["tau"])
+        for key in rows:
+            rows[key].append(state[key])
         start = np.zeros(1, dtype=bool)
         if terminated or truncated:
             break
     env.close()
-    return {
-        "t": np.asarray(t, dtype=np.float32),
-        "q": np.asarray(q, dtype=np.float32),
-        "q_ref": np.asarray(q_ref, dtype=np.float32),
-        "tau": np.asarray(tau, dtype=np.float32),
-    }
+    return {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()}

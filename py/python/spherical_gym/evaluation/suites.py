@@ -37,6 +37,7 @@ class Suite:
     horizon_steps: int = 5000
     dt_s: float = 1e-3
     hidden: bool = field(default=False, compare=False)
+    _digest: str | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def version(self) -> str:
@@ -52,11 +53,27 @@ class Suite:
             "episodes": [asdict(e) for e in self.episodes],
         }
 
+    def resolved_configs(self) -> dict[str, dict]:
+        """The full environment configuration of every (scenario, trajectory) group, as JSON data."""
+        from spherical_gym.evaluation.runner import suite_config
+
+        return {
+            f"{scenario}/{trajectory}": json.loads(suite_config(self, scenario, trajectory).to_json())
+            for scenario, trajectory in self.groups()
+        }
+
     @property
     def digest(self) -> str:
-        """SHA-256 (first 16 hex digits) of the canonical JSON definition."""
-        blob = json.dumps(self.definition(), sort_keys=True, separators=(",", ":")).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
+        """SHA-256 (first 16 hex digits) of the definition and the resolved configurations.
+
+        Covering the configurations means a change of a scenario or trajectory preset (physics
+        parameters, ranges, reward, metrics constants) changes the digest too.
+        """
+        if self._digest is None:
+            payload = {"definition": self.definition(), "configs": self.resolved_configs()}
+            blob = json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
+            object.__setattr__(self, "_digest", hashlib.sha256(blob).hexdigest()[:16])
+        return self._digest
 
     def groups(self) -> dict[tuple[str, str], list[Episode]]:
         """Episodes grouped by (scenario, trajectory): each group shares one configuration."""
