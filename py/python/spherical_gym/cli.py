@@ -127,6 +127,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    # The recipes are the repository's training/ package, not part of the installed wheel.
+    if (Path.cwd() / "training" / "train.py").is_file() and str(Path.cwd()) not in sys.path:
+        sys.path.insert(0, str(Path.cwd()))
     try:
         from training.train import train_from_cli
     except ImportError:

@@ -1,0 +1,107 @@
+"""Training recipes: every algorithm trains a few thousand steps, saves, reloads and is evaluated
+through the leaderboard path; a reloaded model with its VecNormalize statistics acts identically."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from training.train import TrainConfig, load_config, train
+
+from spherical_gym.cli import main as cli_main
+from spherical_gym.evaluation.policies import resolve_policy
+
+
+def _tiny(algo: str, **env: object) -> TrainConfig:
+    hyper = (
+        {"n_steps": 64, "batch_size": 128, "n_epochs": 1}
+        if algo == "ppo"
+        else {
+            "learning_starts": 200,
+            "batch_size": 64,
+            "buffer_size": 5000,
+            "train_freq": 4,
+            "gradient_steps": 1,
+        }
+    )
+    return TrainConfig(
+        name=f"tiny_{algo}",
+        algo=algo,
+        total_timesteps=1024,
+        num_envs=4,
+        env={"scenario": "uncertain", "horizon": 300, **env},
+        hyperparams=hyper,
+        policy_kwargs={"net_arch": [16, 16]},
+        validation_suite="smoke-v1",
+        eval_every=512,
+        checkpoint_every=512,
+    )
+
+
+@pytest.mark.parametrize(
+    "algo, env",
+    [
+        ("ppo", {}),
+        ("sac", {}),
+        ("td3", {}),
+        ("sac", {"action_mode": "residual", "residual_controller": "aflsmc"}),
+    ],
+)
+def test_train_save_reload_and_evaluate(tmp_path: Path, algo: str, env: dict):
+    cfg = _tiny(algo, **env)
+    best = train(cfg, tmp_path / "run", progress=False)
+    assert best.is_file() and (tmp_path / "run" / "best_model_vecnormalize.pkl").is_file()
+    assert (tmp_path / "run" / "validation.csv").read_text().count("\n") >= 3
+    assert list((tmp_path / "run" / "checkpoints").glob("step_*.zip"))
+    meta = json.loads((tmp_path / "run" / "best_model.json").read_text())
+    assert meta["env_options"] == cfg.env_options
+    out = tmp_path / "board"
+    assert (
+        cli_main(["evaluate", "--suite", "smoke-v1", "--policy", str(best), "--out", str(out), "--quiet"])
+        == 0
+    )
+    doc = json.loads((out / "results.json").read_text())
+    (policy,) = doc["policies"].values()
+    assert policy["algorithm"] == algo and policy["vecnormalize"] and policy["env_options"] == cfg.env_options
+
+
+def test_reloaded_model_acts_identically(tmp_path: Path):
+    cfg = _tiny("sac")
+    train(cfg, tmp_path / "run", progress=False)
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from spherical_gym.sb3 import SphericalVecEnv
+
+    venv = VecNormalize.load(
+        str(tmp_path / "run" / "final_model_vecnormalize.pkl"), SphericalVecEnv(num_envs=4)
+    )
+    venv.training = False
+    model = SAC.load(tmp_path / "run" / "final_model.zip", device="cpu")
+    obs = SphericalVecEnv(num_envs=4, scenario="disturbed", seed=9).reset()
+    expected, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+    reloaded = resolve_policy(str(tmp_path / "run" / "final_model.zip"))
+    np.testing.assert_array_equal(reloaded.act(obs, np.ones(4, dtype=bool)), expected.astype(np.float32))
+
+
+def test_resume_continues_from_checkpoint(tmp_path: Path):
+    cfg = _tiny("ppo")
+    train(cfg, tmp_path / "run", progress=False)
+    cfg.total_timesteps = 1536
+    train(cfg, tmp_path / "run", resume=True, progress=False)
+    rows = (tmp_path / "run" / "validation.csv").read_text().strip().splitlines()
+    assert int(rows[-1].split(",")[0]) >= 1536
+
+
+def test_shipped_configs_load_and_bad_configs_are_rejected(tmp_path: Path):
+    for path in Path("training/configs").glob("*.toml"):
+        cfg = load_config(str(path))
+        assert cfg.validation_suite.startswith("validation-"), "select models on the validation split only"
+    bad = tmp_path / "bad.toml"
+    bad.write_text('algo = "ppo"\ntotal_timesteps = 10\nlearning_rat = 1\n')
+    with pytest.raises(ValueError, match="unknown keys"):
+        load_config(str(bad))
+    with pytest.raises(ValueError, match="not found"):
+        load_config("no_such_recipe")
