@@ -46,6 +46,8 @@ class TrainConfig:
     eval_every: int = 50_000
     checkpoint_every: int = 100_000
     norm_reward: bool = True
+    #: Decisions every `action_repeat` control steps (zero-order hold), see spherical_gym.wrappers.
+    action_repeat: int = 1
 
     @property
     def env_options(self) -> dict[str, Any]:
@@ -95,12 +97,15 @@ def _algorithm(name: str) -> type:
 
 
 def make_training_env(cfg: TrainConfig, seed: int) -> Any:
-    """SphericalVecEnv → VecMonitor → VecNormalize for the recipe."""
+    """SphericalVecEnv → (VecActionRepeat) → VecMonitor → VecNormalize for the recipe."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from spherical_gym.sb3 import SphericalVecEnv
+    from spherical_gym.wrappers import VecActionRepeat
 
     venv = SphericalVecEnv(num_envs=cfg.num_envs, seed=seed, **cfg.env)
+    if cfg.action_repeat > 1:
+        venv = VecActionRepeat(venv, cfg.action_repeat)
     venv = VecMonitor(venv)
     return VecNormalize(
         venv, norm_obs=True, norm_reward=cfg.norm_reward, gamma=cfg.hyperparams.get("gamma", 0.99)
@@ -116,11 +121,17 @@ class _SnapshotPolicy:
         self.clip, self.eps = vecnormalize.clip_obs, vecnormalize.epsilon
         self.id, self.label, self.env_options = "training-snapshot", "snapshot", env_options
         self._state = None
+        self._hold: Any = None
 
     def describe(self) -> dict[str, Any]:
         return {"kind": "snapshot"}
 
     def act(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        if self._hold is not None:
+            return self._hold(obs, episode_start)
+        return self._predict(obs, episode_start)
+
+    def _predict(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
         norm = np.clip(
             (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.eps), -self.clip, self.clip
         )
@@ -137,7 +148,12 @@ def validation_score(model: Any, vecnormalize: Any, cfg: TrainConfig) -> tuple[f
     from spherical_gym.evaluation.suites import get_suite
 
     suite = get_suite(cfg.validation_suite)
-    rows = evaluate_policy(_SnapshotPolicy(model, vecnormalize, cfg.env_options), suite)  # type: ignore[arg-type]
+    from spherical_gym.wrappers import ActionHold
+
+    policy = _SnapshotPolicy(model, vecnormalize, cfg.env_options)
+    if cfg.action_repeat > 1:
+        policy._hold = ActionHold(policy._predict, cfg.action_repeat)
+    rows = evaluate_policy(policy, suite)  # type: ignore[arg-type]
     agg = aggregate("model", suite.name, rows)
     return agg.score, agg.rmse_deg
 
@@ -146,7 +162,13 @@ def _save(model: Any, venv: Any, stem: Path, cfg: TrainConfig, extra: dict[str, 
     stem.parent.mkdir(parents=True, exist_ok=True)
     model.save(stem.with_suffix(".zip"))
     venv.save(str(stem.parent / f"{stem.name}_vecnormalize.pkl"))
-    meta = {"config": cfg.name, "algo": cfg.algo, "env_options": cfg.env_options, **(extra or {})}
+    meta = {
+        "config": cfg.name,
+        "algo": cfg.algo,
+        "env_options": cfg.env_options,
+        "action_repeat": cfg.action_repeat,
+        **(extra or {}),
+    }
     stem.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
 
 

@@ -164,9 +164,20 @@ class SB3Policy(Policy):
                 break
         sidecar = self.path.with_suffix(".json")
         self.env_options = {}
+        self.action_repeat = 1
         if sidecar.is_file():
-            meta = json.loads(sidecar.read_text())
+            try:
+                meta = json.loads(sidecar.read_text())
+            except json.JSONDecodeError as err:
+                raise ValueError(f"{str(sidecar)!r} is not valid JSON: {err}") from None
             self.env_options = dict(meta.get("env_options", {}))
+            self.action_repeat = int(meta.get("action_repeat", 1))
+            digest += "+" + _file_digest(sidecar)
+        self._hold = None
+        if self.action_repeat > 1:
+            from spherical_gym.wrappers import ActionHold
+
+            self._hold = ActionHold(self._predict, self.action_repeat)
         self.id = f"sb3:{self.algo}:{self.path.name}:{digest}"
         self.label = self.path.stem
         self._state = None
@@ -179,10 +190,16 @@ class SB3Policy(Policy):
             "path": str(self.path),
             "vecnormalize": self.vecnormalize is not None,
             "env_options": self.env_options,
+            "action_repeat": self.action_repeat,
         }
 
     def act(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
-        """Actions (N, 3) for observations (N, 26)."""
+        """Actions (N, 3) for observations (N, 26) (held for ``action_repeat`` steps)."""
+        if self._hold is not None:
+            return self._hold(obs, episode_start)
+        return self._predict(obs, episode_start)
+
+    def _predict(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
         if self.vecnormalize is not None:
             obs = self.vecnormalize.normalize_obs(obs)
         actions, self._state = self.model.predict(
