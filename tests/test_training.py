@@ -105,3 +105,47 @@ def test_shipped_configs_load_and_bad_configs_are_rejected(tmp_path: Path):
         load_config(str(bad))
     with pytest.raises(ValueError, match="not found"):
         load_config("no_such_recipe")
+
+
+def test_action_repeat_sums_rewards_and_keeps_final_infos():
+    from spherical_gym.sb3 import SphericalVecEnv
+    from spherical_gym.wrappers import VecActionRepeat
+
+    inner, reference = (
+        SphericalVecEnv(num_envs=2, seed=4, horizon=25),
+        SphericalVecEnv(num_envs=2, seed=4, horizon=25),
+    )
+    venv = VecActionRepeat(inner, 10)
+    np.testing.assert_array_equal(venv.reset(), reference.reset())
+    actions = np.full((2, 3), 0.05, dtype=np.float32)
+    for block in range(3):
+        obs, rewards, dones, infos = venv.step(actions)
+        expected = np.zeros(2, dtype=np.float32)
+        ref_dones = np.zeros(2, dtype=bool)
+        for _ in range(10):
+            ref_obs, r, d, _ = reference.step(actions)
+            expected += np.where(ref_dones, 0.0, r).astype(np.float32)
+            ref_dones |= d
+        np.testing.assert_allclose(rewards, expected, rtol=1e-6)
+        np.testing.assert_array_equal(obs, ref_obs)
+        assert list(dones) == [block == 2] * 2, "horizon 25 ends inside the third repeat"
+    assert all("terminal_observation" in info and info["TimeLimit.truncated"] for info in infos)
+    with pytest.raises(ValueError, match="repeat"):
+        VecActionRepeat(inner, 0)
+
+
+def test_action_hold_decides_every_k_steps_and_at_episode_start():
+    from spherical_gym.wrappers import ActionHold
+
+    calls = []
+
+    def act(obs, start):
+        calls.append(start.copy())
+        return np.full((obs.shape[0], 3), float(len(calls)), dtype=np.float32)
+
+    hold = ActionHold(act, 3)
+    obs = np.zeros((2, 26), dtype=np.float32)
+    seen = [hold(obs, np.array([k == 0, k == 0])) for k in range(7)]
+    assert [a[0, 0] for a in seen] == [1, 1, 1, 2, 2, 2, 3]
+    restarted = hold(obs, np.array([True, False]))
+    assert restarted[0, 0] == 4 and restarted[1, 0] == 3, "env 0 restarts its hold, env 1 keeps its action"
