@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use crate::approximator::FuzzyApproximator;
 use crate::controller::Controller;
 use crate::fuzzy::{LookupSurface, MamdaniEngine, MAX_TERMS};
-use crate::gains::{axes, check_axes, check_dt, check_value};
+use crate::gains::{axes, check_axes, check_model, check_sliding_gains, check_value};
 use crate::model::NominalModel;
 use crate::supervisor::FuzzySupervisor;
 
@@ -118,10 +118,7 @@ impl Default for AflsmcGains {
 impl AflsmcGains {
     /// Checks every gain, naming the offending field (`gamma[2]`, `alpha_max`, …).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        check_axes("lambda", &self.lambda, 0.0, 1000.0, true, "1/s")?;
-        check_value("rate_filter_hz", self.rate_filter_hz, 0.0, 1000.0, false, "Hz")?;
-        check_axes("k", &self.k, 0.0, 100.0, false, "N·m")?;
-        check_axes("phi", &self.phi, 0.0, 1000.0, true, "rad/s")?;
+        check_sliding_gains(&self.lambda, self.rate_filter_hz, &self.k, &self.phi)?;
         check_axes("gamma", &self.gamma, 0.0, 1e6, false, "N·m·s⁻¹/(rad/s)")?;
         check_value("theta_max", self.theta_max, 0.0, 100.0, true, "N·m")?;
         check_value("leakage", self.leakage, 0.0, 1000.0, false, "1/s")?;
@@ -184,8 +181,7 @@ impl Aflsmc {
     /// A controller for control period `dt_s` with the nominal model of `nominal`.
     pub fn new(gains: &AflsmcGains, nominal: &PlantParams, dt_s: f64) -> Result<Self, ConfigError> {
         gains.validate()?;
-        nominal.validate().map_err(|e| e.within("nominal"))?;
-        check_dt(dt_s)?;
+        check_model(nominal, dt_s)?;
         let approx = FuzzyApproximator::new(gains.basis_terms)?;
         let surface = gains.fuzzy_switching.then(|| {
             let engine = MamdaniEngine::paper_default();

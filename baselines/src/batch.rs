@@ -33,8 +33,10 @@ impl ControllerBatch {
         dt_s: f64,
         n: usize,
     ) -> Result<Self, ConfigError> {
-        // Build one even for n = 0, so an invalid spec or model is always reported.
-        spec.build(nominal, dt_s)?;
+        // An empty batch builds one anyway, so an invalid spec or model is always reported.
+        if n == 0 {
+            spec.build(nominal, dt_s)?;
+        }
         let controllers = (0..n).map(|_| spec.build(nominal, dt_s)).collect::<Result<Vec<_>, _>>()?;
         Ok(Self { controllers, spec: spec.clone(), torque_limit: nominal.torque_limit_nm, pool: None })
     }
@@ -64,7 +66,7 @@ impl ControllerBatch {
         self.controllers.iter_mut().for_each(|c| c.reset());
     }
 
-    /// Resets controller `i`.
+    /// Resets controller `i`. Panics if `i >= len()`.
     pub fn reset(&mut self, i: usize) {
         self.controllers[i].reset();
     }

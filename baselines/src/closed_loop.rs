@@ -92,18 +92,16 @@ pub fn run_with<C: Controller + ?Sized>(
     let mut env = Env::new(Arc::clone(config), seed);
     controller.reset();
     let tau_max = config.scenario.nominal.torque_limit_nm;
-    let mut termination = None;
-    loop {
+    let termination = loop {
         let obs = decode(env.observation(), &config.observation);
         let tau = controller.act(&obs);
         let action = action_to_vec(&torque_to_action(&tau, &tau_max));
         let outcome = env.step(&action, &Vec3::zeros()).expect("the loop stops when the episode ends");
         observe(&env, &tau);
         if outcome.terminated || outcome.truncated {
-            termination = termination.or(outcome.termination);
-            break;
+            break outcome.termination;
         }
-    }
+    };
     let metrics = *env.last_episode_metrics().expect("a finished episode has metrics");
     EpisodeResult { seed, metrics, termination }
 }

@@ -13,7 +13,7 @@ use env_core::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
-use crate::gains::{axes, check_axes, check_dt, check_value};
+use crate::gains::{axes, check_axes, check_model, check_rate_filter_hz};
 use crate::model::NominalModel;
 
 /// Gains of [`Ctc`]. Arrays are per axis (α, β, γ); in JSON a single number sets all three.
@@ -42,7 +42,7 @@ impl CtcGains {
     /// Checks every gain, naming the offending field (`omega_n[1]`, …).
     pub fn validate(&self) -> Result<(), ConfigError> {
         check_axes("omega_n", &self.omega_n, 0.0, 1000.0, true, "rad/s")?;
-        check_value("rate_filter_hz", self.rate_filter_hz, 0.0, 1000.0, false, "Hz")?;
+        check_rate_filter_hz(self.rate_filter_hz)?;
         check_axes("zeta", &self.zeta, 0.0, 10.0, true, "")
     }
 }
@@ -60,8 +60,7 @@ impl Ctc {
     /// A controller with the nominal model of `nominal` (`dt_s` is checked; the law is static).
     pub fn new(gains: &CtcGains, nominal: &PlantParams, dt_s: f64) -> Result<Self, ConfigError> {
         gains.validate()?;
-        nominal.validate().map_err(|e| e.within("nominal"))?;
-        check_dt(dt_s)?;
+        check_model(nominal, dt_s)?;
         let kp = Vec3::from_fn(|i, _| gains.omega_n[i] * gains.omega_n[i]);
         let kd = Vec3::from_fn(|i, _| 2.0 * gains.zeta[i] * gains.omega_n[i]);
         Ok(Self { gains: gains.clone(), model: NominalModel::new(nominal), kp, kd })

@@ -2,6 +2,7 @@
 //! three axes) and range checks that name the offending field.
 
 use env_core::error::ConfigError;
+use env_core::params::PlantParams;
 use serde::{Deserialize, Deserializer};
 
 /// Deserializes `[f64; 3]` from either a 3-array or one number (the same value on every axis).
@@ -53,9 +54,36 @@ pub fn check_value(
     }
 }
 
-/// Checks the control period handed to `build`.
+/// Checks the control period handed to `build`, s, in (0, 0.1].
 pub fn check_dt(dt_s: f64) -> Result<(), ConfigError> {
     check_value("dt_s", dt_s, 0.0, 0.1, true, "s")
+}
+
+/// Checks what every controller constructor takes besides its gains: the nominal model (errors
+/// named `nominal.<field>`) and the control period `dt_s`.
+pub fn check_model(nominal: &PlantParams, dt_s: f64) -> Result<(), ConfigError> {
+    nominal.validate().map_err(|e| e.within("nominal"))?;
+    check_dt(dt_s)
+}
+
+/// Checks the cut-off of the optional rate filter ([`crate::filter`]), Hz, in [0, 1000] (0: off).
+pub fn check_rate_filter_hz(rate_filter_hz: f64) -> Result<(), ConfigError> {
+    check_value("rate_filter_hz", rate_filter_hz, 0.0, 1000.0, false, "Hz")
+}
+
+/// Checks the sliding-mode gains SMC and AFLSMC share, in this order: the surface slope λ in
+/// (0, 1000] 1/s, the rate filter's cut-off, the switching gain K in [0, 100] N·m and the
+/// boundary layer Φ in (0, 1000] rad/s.
+pub fn check_sliding_gains(
+    lambda: &[f64; 3],
+    rate_filter_hz: f64,
+    k: &[f64; 3],
+    phi: &[f64; 3],
+) -> Result<(), ConfigError> {
+    check_axes("lambda", lambda, 0.0, 1000.0, true, "1/s")?;
+    check_rate_filter_hz(rate_filter_hz)?;
+    check_axes("k", k, 0.0, 100.0, false, "N·m")?;
+    check_axes("phi", phi, 0.0, 1000.0, true, "rad/s")
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! The nominal model the model-based controllers use: Ĥ(q), and v̂(q, q̇) = B̂(q)·v_b + Ĉ(q)·v_c
 //! with the nominal inertia (never the sampled true plant).
 
-use env_core::dynamics::{mass_matrix, velocity_term, Inertia};
+use env_core::dynamics::{inverse_dynamics, Inertia};
 use env_core::params::PlantParams;
 use env_core::Vec3;
 
@@ -21,9 +21,10 @@ impl NominalModel {
         Self { inertia: nominal.inertia, torque_limit_nm: nominal.torque_limit_nm }
     }
 
-    /// Inverse dynamics of the nominal rotor: Ĥ(q)·a + v̂(q, q̇), N·m.
+    /// Inverse dynamics of the nominal rotor: Ĥ(q)·a + v̂(q, q̇), N·m, for the acceleration `accel`
+    /// (rad/s²).
     #[inline]
     pub fn inverse_dynamics(&self, q: &Vec3, qd: &Vec3, accel: &Vec3) -> Vec3 {
-        mass_matrix(q, &self.inertia) * accel + velocity_term(q, qd, &self.inertia)
+        inverse_dynamics(q, qd, accel, &self.inertia)
     }
 }

@@ -20,7 +20,7 @@ use env_core::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
-use crate::gains::{axes, check_axes, check_dt, check_value};
+use crate::gains::{axes, check_axes, check_model, check_rate_filter_hz};
 
 /// Anti-windup scheme.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -76,7 +76,7 @@ impl PidGains {
     /// Checks every gain, naming the offending field (`kp[0]`, …).
     pub fn validate(&self) -> Result<(), ConfigError> {
         check_axes("kp", &self.kp, 0.0, 1e4, false, "N·m/rad")?;
-        check_value("rate_filter_hz", self.rate_filter_hz, 0.0, 1000.0, false, "Hz")?;
+        check_rate_filter_hz(self.rate_filter_hz)?;
         check_axes("ki", &self.ki, 0.0, 1e6, false, "N·m/(rad·s)")?;
         check_axes("kd", &self.kd, 0.0, 1e3, false, "N·m·s/rad")?;
         check_axes("back_calculation_gain", &self.back_calculation_gain, 0.0, 1e5, false, "1/s")
@@ -97,8 +97,7 @@ impl Pid {
     /// A controller for control period `dt_s`; the anti-windup uses the nominal torque limit.
     pub fn new(gains: &PidGains, nominal: &PlantParams, dt_s: f64) -> Result<Self, ConfigError> {
         gains.validate()?;
-        nominal.validate().map_err(|e| e.within("nominal"))?;
-        check_dt(dt_s)?;
+        check_model(nominal, dt_s)?;
         Ok(Self {
             gains: gains.clone(),
             torque_limit: nominal.torque_limit_nm,

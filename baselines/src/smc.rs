@@ -25,7 +25,7 @@ use env_core::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
-use crate::gains::{axes, check_axes, check_dt, check_value};
+use crate::gains::{axes, check_model, check_sliding_gains};
 use crate::model::NominalModel;
 
 /// The switching function sw(s) of the corrective term.
@@ -100,10 +100,7 @@ impl Default for SmcGains {
 impl SmcGains {
     /// Checks every gain, naming the offending field (`lambda[1]`, …).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        check_axes("lambda", &self.lambda, 0.0, 1000.0, true, "1/s")?;
-        check_value("rate_filter_hz", self.rate_filter_hz, 0.0, 1000.0, false, "Hz")?;
-        check_axes("k", &self.k, 0.0, 100.0, false, "N·m")?;
-        check_axes("phi", &self.phi, 0.0, 1000.0, true, "rad/s")
+        check_sliding_gains(&self.lambda, self.rate_filter_hz, &self.k, &self.phi)
     }
 }
 
@@ -122,8 +119,7 @@ impl Smc {
     /// A controller for control period `dt_s` with the nominal model of `nominal`.
     pub fn new(gains: &SmcGains, nominal: &PlantParams, dt_s: f64) -> Result<Self, ConfigError> {
         gains.validate()?;
-        nominal.validate().map_err(|e| e.within("nominal"))?;
-        check_dt(dt_s)?;
+        check_model(nominal, dt_s)?;
         Ok(Self {
             gains: gains.clone(),
             model: NominalModel::new(nominal),

@@ -11,11 +11,14 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::config::EnvConfig;
-use crate::env::{Env, StepOutcome, Termination};
+use crate::env::{Env, EpisodeOver, StepOutcome, Termination};
 use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
 use crate::reward::RewardTerms;
 use crate::Vec3;
+
+/// Fewest environments one parallel task steps (smaller batches are stepped on the calling thread).
+const PAR_MIN_LEN: usize = 64;
 
 /// What the batch does with an environment whose episode ended (Gymnasium's `AutoresetMode`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -101,22 +104,32 @@ const NO_OUTCOME: StepOutcome = StepOutcome {
 };
 
 impl Slot {
-    fn step(&mut self, action: &Vec3, offset: &Vec3, mode: AutoresetMode) -> Result<(), usize> {
+    fn new(env: Env) -> Self {
+        Slot { env, outcome: NO_OUTCOME, final_obs: None, final_metrics: None, was_reset: false }
+    }
+
+    /// Forgets the results of the last step.
+    fn clear(&mut self) {
+        self.outcome = NO_OUTCOME;
         self.final_obs = None;
         self.final_metrics = None;
         self.was_reset = false;
-        if self.env.is_done() {
-            match mode {
-                AutoresetMode::NextStep => {
-                    self.env.reset(None);
-                    self.outcome = NO_OUTCOME;
-                    self.was_reset = true;
-                    return Ok(());
-                }
-                AutoresetMode::Disabled | AutoresetMode::SameStep => return Err(0),
-            }
+    }
+
+    /// Steps the environment, or resets it where its episode is over in next-step mode. (In
+    /// same-step mode an episode never stays over, so only a disabled autoreset reports
+    /// [`EpisodeOver`]; the outcome of the step before is then kept.)
+    fn step(&mut self, action: &Vec3, offset: &Vec3, mode: AutoresetMode) -> Result<(), EpisodeOver> {
+        self.final_obs = None;
+        self.final_metrics = None;
+        self.was_reset = false;
+        if self.env.is_done() && mode == AutoresetMode::NextStep {
+            self.env.reset(None);
+            self.outcome = NO_OUTCOME;
+            self.was_reset = true;
+            return Ok(());
         }
-        self.outcome = self.env.step(action, offset).map_err(|_| 0usize)?;
+        self.outcome = self.env.step(action, offset)?;
         if self.outcome.terminated || self.outcome.truncated {
             self.final_metrics = self.env.last_episode_metrics().copied();
             if mode == AutoresetMode::SameStep {
@@ -155,17 +168,11 @@ pub struct BatchEnv {
 
 impl BatchEnv {
     /// N environments; environment i is seeded with `seed + i`. `threads` = 1 steps them on the
-    /// calling thread, 0 uses every core, k > 1 a dedicated pool of k threads.
+    /// calling thread, 0 uses every core, k > 1 a dedicated pool of k threads (panics if the
+    /// system cannot start them). `config` must be valid (see [`Env::new`]).
     pub fn new(config: Arc<EnvConfig>, n: usize, seed: u64, mode: AutoresetMode, threads: usize) -> Self {
-        let slots = (0..n)
-            .map(|i| Slot {
-                env: Env::new(Arc::clone(&config), seed.wrapping_add(i as u64)),
-                outcome: NO_OUTCOME,
-                final_obs: None,
-                final_metrics: None,
-                was_reset: false,
-            })
-            .collect();
+        let slots =
+            (0..n).map(|i| Slot::new(Env::new(Arc::clone(&config), seed.wrapping_add(i as u64)))).collect();
         let pool = (threads > 1).then(|| {
             Arc::new(rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("rayon pool builds"))
         });
@@ -192,7 +199,7 @@ impl BatchEnv {
         self.mode
     }
 
-    /// Environment `i`.
+    /// Environment `i`. Panics if `i >= len()`.
     pub fn env(&self, i: usize) -> &Env {
         &self.slots[i].env
     }
@@ -204,14 +211,11 @@ impl BatchEnv {
         }
     }
 
-    /// Resets environment `i` (optionally reseeding it).
+    /// Resets environment `i` (optionally reseeding it). Panics if `i >= len()`.
     pub fn reset_one(&mut self, i: usize, seed: Option<u64>) {
         let slot = &mut self.slots[i];
         slot.env.reset(seed);
-        slot.outcome = NO_OUTCOME;
-        slot.final_obs = None;
-        slot.final_metrics = None;
-        slot.was_reset = false;
+        slot.clear();
     }
 
     /// Steps every environment with normalized actions (N×3) and optional torque offsets (N×3, N·m).
@@ -229,14 +233,17 @@ impl BatchEnv {
         let work = |(i, slot): (usize, &mut Slot)| {
             let a = Vec3::new(actions[3 * i], actions[3 * i + 1], actions[3 * i + 2]);
             let o = offsets.map_or(Vec3::zeros(), |o| Vec3::new(o[3 * i], o[3 * i + 1], o[3 * i + 2]));
-            slot.step(&a, &o, mode).map_err(|_| i)
+            slot.step(&a, &o, mode).map_err(|EpisodeOver| i)
         };
+        // A batch of at most PAR_MIN_LEN environments is one parallel chunk anyway: step it on the
+        // calling thread instead of paying a hand-off to the pool (same results, less latency).
         let result = match (&self.pool, self.threads) {
             (_, 1) => self.slots.iter_mut().enumerate().try_for_each(work),
-            (Some(pool), _) => {
-                pool.install(|| self.slots.par_iter_mut().enumerate().with_min_len(64).try_for_each(work))
-            }
-            (None, _) => self.slots.par_iter_mut().enumerate().with_min_len(64).try_for_each(work),
+            _ if n <= PAR_MIN_LEN => self.slots.iter_mut().enumerate().try_for_each(work),
+            (Some(pool), _) => pool.install(|| {
+                self.slots.par_iter_mut().enumerate().with_min_len(PAR_MIN_LEN).try_for_each(work)
+            }),
+            (None, _) => self.slots.par_iter_mut().enumerate().with_min_len(PAR_MIN_LEN).try_for_each(work),
         };
         result.map_err(|index| BatchError::EpisodeOver { index })
     }
@@ -282,17 +289,21 @@ impl BatchEnv {
         Ok(())
     }
 
-    /// Indices and final observations of the episodes that ended in the last step (same-step mode).
+    /// The observation that ended the episode of environment `i` in the last step (same-step mode
+    /// only: the environment itself already shows the first observation of the next episode).
+    /// Panics if `i >= len()`.
     pub fn final_observation(&self, i: usize) -> Option<&[f32; OBS_DIM]> {
         self.slots[i].final_obs.as_ref()
     }
 
-    /// Metrics of the episode of environment `i` that ended in the last step.
+    /// Metrics of the episode of environment `i` that ended in the last step. Panics if
+    /// `i >= len()`.
     pub fn final_metrics(&self, i: usize) -> Option<&EpisodeMetrics> {
         self.slots[i].final_metrics.as_ref()
     }
 
-    /// Environment `i` was reset by the last step instead of stepped (next-step mode).
+    /// Environment `i` was reset by the last step instead of stepped (next-step mode). Panics if
+    /// `i >= len()`.
     pub fn was_reset(&self, i: usize) -> bool {
         self.slots[i].was_reset
     }

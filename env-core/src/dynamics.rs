@@ -126,7 +126,11 @@ pub fn body_angular_velocity(q: &Vec3, qd: &Vec3) -> Vec3 {
 
 /// Mass matrix H(q) = E(q)ᵀ·J·E(q) (symmetric, positive definite for |β| < π/2).
 pub fn mass_matrix(q: &Vec3, inertia: &Inertia) -> Mat3 {
-    let t = Trig::of(q);
+    mass_matrix_of(&Trig::of(q), inertia)
+}
+
+#[inline]
+fn mass_matrix_of(t: &Trig, inertia: &Inertia) -> Mat3 {
     let d = inertia.ixx - inertia.iyy;
     let i1 = inertia.ixx * t.cg * t.cg + inertia.iyy * t.sg * t.sg;
     let i2 = inertia.ixx * t.sg * t.sg + inertia.iyy * t.cg * t.cg;
@@ -137,7 +141,11 @@ pub fn mass_matrix(q: &Vec3, inertia: &Inertia) -> Mat3 {
 
 /// Coriolis matrix B(q), the coefficients of the rate products v_b = [α̇β̇, α̇γ̇, β̇γ̇].
 pub fn coriolis_matrix(q: &Vec3, inertia: &Inertia) -> Mat3 {
-    let t = Trig::of(q);
+    coriolis_matrix_of(&Trig::of(q), inertia)
+}
+
+#[inline]
+fn coriolis_matrix_of(t: &Trig, inertia: &Inertia) -> Mat3 {
     let d = inertia.ixx - inertia.iyy;
     let izz = inertia.izz;
     let i1 = inertia.ixx * t.cg * t.cg + inertia.iyy * t.sg * t.sg;
@@ -158,7 +166,11 @@ pub fn coriolis_matrix(q: &Vec3, inertia: &Inertia) -> Mat3 {
 
 /// Centrifugal matrix C(q), the coefficients of the squared rates v_c = [α̇², β̇², γ̇²].
 pub fn centrifugal_matrix(q: &Vec3, inertia: &Inertia) -> Mat3 {
-    let t = Trig::of(q);
+    centrifugal_matrix_of(&Trig::of(q), inertia)
+}
+
+#[inline]
+fn centrifugal_matrix_of(t: &Trig, inertia: &Inertia) -> Mat3 {
     let d = inertia.ixx - inertia.iyy;
     let i1 = inertia.ixx * t.cg * t.cg + inertia.iyy * t.sg * t.sg;
     let sgcg = t.sg * t.cg;
@@ -183,8 +195,13 @@ pub fn rate_products(qd: &Vec3) -> (Vec3, Vec3) {
 
 /// Velocity term B(q)·v_b + C(q)·v_c (Coriolis and centrifugal torques), N·m.
 pub fn velocity_term(q: &Vec3, qd: &Vec3, inertia: &Inertia) -> Vec3 {
+    velocity_term_of(&Trig::of(q), qd, inertia)
+}
+
+#[inline]
+fn velocity_term_of(t: &Trig, qd: &Vec3, inertia: &Inertia) -> Vec3 {
     let (vb, vc) = rate_products(qd);
-    coriolis_matrix(q, inertia) * vb + centrifugal_matrix(q, inertia) * vc
+    coriolis_matrix_of(t, inertia) * vb + centrifugal_matrix_of(t, inertia) * vc
 }
 
 /// The same velocity term by Newton–Euler, Eᵀ(J·Ė·q̇ + ω × Jω): the independent reference that
@@ -208,17 +225,80 @@ pub fn kinetic_energy(q: &Vec3, qd: &Vec3, inertia: &Inertia) -> f64 {
 /// summed). Returns NaN components where H is singular (|β| = π/2), which the environment's
 /// non-finite guard catches.
 pub fn forward_dynamics(q: &Vec3, qd: &Vec3, tau: &Vec3, inertia: &Inertia) -> Vec3 {
-    let rhs = tau - velocity_term(q, qd, inertia);
-    solve_spd(&mass_matrix(q, inertia), &rhs)
+    // No unbalance adds nothing: the same operations as composing H, B and C, with the sines and
+    // cosines of β and γ computed once.
+    forward_dynamics_unbalanced(q, qd, tau, inertia, 0.0)
+}
+
+/// Forward dynamics with the unbalance torque added: q̈ = H⁻¹(τ + τ_g(q) − B·v_b − C·v_c), the
+/// same as `forward_dynamics(q, qd, &(tau + unbalance_torque(q, unbalance_nm)), inertia)` (bit
+/// for bit) with sin β and cos β computed once for H, B, C and τ_g. `unbalance_nm` = 0 adds
+/// nothing.
+#[inline]
+pub fn forward_dynamics_unbalanced(
+    q: &Vec3,
+    qd: &Vec3,
+    tau: &Vec3,
+    inertia: &Inertia,
+    unbalance_nm: f64,
+) -> Vec3 {
+    let t = Trig::of(q);
+    let mut tau = *tau;
+    if unbalance_nm != 0.0 {
+        let (sa, ca) = q.x.sin_cos();
+        tau += Vec3::new(unbalance_nm * sa * t.cb, unbalance_nm * ca * t.sb, 0.0);
+    }
+    let rhs = tau - velocity_term_of(&t, qd, inertia);
+    solve_spd(&mass_matrix_of(&t, inertia), &rhs)
+}
+
+/// Inverse dynamics of the ideal rotor (paper eq. 1): τ = H(q)·q̈ + B(q)·v_b + C(q)·v_c, N·m, the
+/// torque that gives the acceleration `qdd` (rad/s²) at (q, q̇).
+///
+/// The same as `mass_matrix(q, inertia) * qdd + velocity_term(q, qd, inertia)` bit for bit, with
+/// the sines and cosines of β and γ computed once for H, B and C (the model-based controllers
+/// call it every control step).
+#[inline]
+pub fn inverse_dynamics(q: &Vec3, qd: &Vec3, qdd: &Vec3, inertia: &Inertia) -> Vec3 {
+    let t = Trig::of(q);
+    mass_matrix_of(&t, inertia) * qdd + velocity_term_of(&t, qd, inertia)
 }
 
 /// Solves H·x = b for a symmetric positive-definite 3×3 H by its Cholesky factor, on the stack.
+///
+/// Only the lower triangle of `h` is read. Returns NaN components where the factorization fails
+/// (a pivot zero, negative or NaN). This is nalgebra's `h.cholesky()?.solve(b)` written out for
+/// 3×3 with exactly its floating-point operations in its order (the result is bit-identical,
+/// which a test checks), without the generic dynamic-size loops.
 #[inline]
 pub fn solve_spd(h: &Mat3, b: &Vec3) -> Vec3 {
-    match h.cholesky() {
-        Some(chol) => chol.solve(b),
-        None => Vec3::repeat(f64::NAN),
+    // A pivot is usable when it is non-zero and its square root exists (nalgebra's `try_sqrt`):
+    // v > 0 (false for ±0, negatives and NaN).
+    #[inline(always)]
+    fn pivot(v: f64) -> Option<f64> {
+        (v > 0.0).then(|| v.sqrt())
     }
+    let factor = || -> Option<[f64; 6]> {
+        let l00 = pivot(h[(0, 0)])?;
+        let (l10, l20) = (h[(1, 0)] / l00, h[(2, 0)] / l00);
+        let l11 = pivot(-l10 * l10 + h[(1, 1)])?;
+        let l21 = (-l10 * l20 + h[(2, 1)]) / l11;
+        let m22 = -l20 * l20 + h[(2, 2)];
+        let l22 = pivot(-l21 * l21 + m22)?;
+        Some([l00, l10, l20, l11, l21, l22])
+    };
+    let Some([l00, l10, l20, l11, l21, l22]) = factor() else {
+        return Vec3::repeat(f64::NAN);
+    };
+    // L·y = b (forward substitution, nalgebra's axpy form)...
+    let y0 = b.x / l00;
+    let y1 = (-y0 * l10 + b.y) / l11;
+    let y2 = (-y1 * l21 + (-y0 * l20 + b.z)) / l22;
+    // ...then Lᵀ·x = y (nalgebra's dot products start from +0.0: kept for the sign of zero).
+    let x2 = (y2 - 0.0) / l22;
+    let x1 = (y1 - (0.0 + l21 * x2)) / l11;
+    let x0 = (y0 - ((0.0 + l10 * x1) + l20 * x2)) / l00;
+    Vec3::new(x0, x1, x2)
 }
 
 /// Generalized gravity torque of a centre-of-mass offset along the shaft, N·m.
@@ -330,6 +410,61 @@ mod tests {
             let grad =
                 (unbalance_potential(&(q + dq), 0.05) - unbalance_potential(&(q - dq), 0.05)) / (2.0 * h);
             assert!((unbalance_torque(&q, 0.05)[i] + grad).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn solve_spd_is_bit_identical_to_nalgebra_cholesky() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let reference = |h: &Mat3, b: &Vec3| match h.cholesky() {
+            Some(chol) => chol.solve(b),
+            None => Vec3::repeat(f64::NAN),
+        };
+        let same = |a: &Vec3, b: &Vec3| a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits());
+        for k in 0..200_000 {
+            let (q, qd, inertia) = random_case(&mut rng);
+            let h = if k % 4 == 3 {
+                // Arbitrary symmetric matrices too: indefinite, singular, zero pivots.
+                let m = Mat3::from_fn(|_, _| rng.gen_range(-1.0..1.0));
+                let mut s = m + m.transpose();
+                if k % 8 == 7 {
+                    s[(0, 0)] = 0.0;
+                }
+                s
+            } else {
+                mass_matrix(&q, &inertia)
+            };
+            let b = if k % 16 == 5 { Vec3::zeros() } else { velocity_term(&q, &qd, &inertia) };
+            let (ours, theirs) = (solve_spd(&h, &b), reference(&h, &b));
+            assert!(same(&ours, &theirs), "{h} {b}: {ours} vs {theirs}");
+        }
+        let nan = Mat3::from_element(f64::NAN);
+        assert!(solve_spd(&nan, &Vec3::x()).iter().all(|v| v.is_nan()));
+    }
+
+    #[test]
+    fn unbalanced_forward_dynamics_is_bit_identical_to_composition() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for k in 0..20_000 {
+            let (q, qd, inertia) = random_case(&mut rng);
+            let tau = Vec3::new(rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0));
+            let ub = if k % 3 == 0 { 0.0 } else { rng.gen_range(0.0..0.1) };
+            let composed = forward_dynamics(&q, &qd, &(tau + unbalance_torque(&q, ub)), &inertia);
+            let fused = forward_dynamics_unbalanced(&q, &qd, &tau, &inertia, ub);
+            assert!(composed.iter().zip(fused.iter()).all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
+    }
+
+    #[test]
+    fn inverse_dynamics_is_bit_identical_to_composition() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for _ in 0..20_000 {
+            let (q, qd, inertia) = random_case(&mut rng);
+            let qdd =
+                Vec3::new(rng.gen_range(-50.0..50.0), rng.gen_range(-50.0..50.0), rng.gen_range(-50.0..50.0));
+            let composed = mass_matrix(&q, &inertia) * qdd + velocity_term(&q, &qd, &inertia);
+            let fused = inverse_dynamics(&q, &qd, &qdd, &inertia);
+            assert!(composed.iter().zip(fused.iter()).all(|(a, b)| a.to_bits() == b.to_bits()));
         }
     }
 

@@ -38,6 +38,20 @@ impl Termination {
         }
     }
 
+    /// Why the episode ends at `state`, if it does: non-finite first (a NaN compares false with
+    /// every limit), then the workspace on |β|, then the rate guard on every |q̇ᵢ|.
+    fn of(state: &PlantState, config: &EnvConfig) -> Option<Termination> {
+        if !state.is_finite() {
+            Some(Termination::NonFinite)
+        } else if state.q.y.abs() > config.workspace_beta_rad {
+            Some(Termination::Workspace)
+        } else if state.qd.amax() > config.max_rate_rad_s {
+            Some(Termination::RateLimit)
+        } else {
+            None
+        }
+    }
+
     /// Small integer code (0 = none) for batched outputs.
     pub fn code(termination: Option<Termination>) -> u8 {
         match termination {
@@ -100,7 +114,8 @@ pub struct Env {
 }
 
 impl Env {
-    /// A new environment, reset with `seed`.
+    /// A new environment, reset with `seed`. `config` must be valid ([`EnvConfig::preset`] and
+    /// [`EnvConfig::from_json`] validate; a hand-built one should pass [`EnvConfig::validate`]).
     pub fn new(config: Arc<EnvConfig>, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let sampled = config.scenario.sample(&mut rng);
@@ -174,15 +189,7 @@ impl Env {
         self.step_index += 1;
         self.applied_torque = tau_sat;
 
-        let termination = if !self.state.is_finite() {
-            Some(crate::env::Termination::NonFinite)
-        } else if self.state.q.y.abs() > config.workspace_beta_rad {
-            Some(Termination::Workspace)
-        } else if self.state.qd.amax() > config.max_rate_rad_s {
-            Some(Termination::RateLimit)
-        } else {
-            None
-        };
+        let termination = Termination::of(&self.state, config);
         let terminated = termination.is_some();
         let truncated = !terminated && self.step_index >= config.horizon_steps;
 

@@ -1,4 +1,15 @@
-//! Simulation core of spherical-gym.
+//! Simulation core of spherical-gym: a 3-DOF spherical actuator tracking a reference trajectory.
+//!
+//! * [`dynamics`]: the rigid rotor in Euler angles (H, B, C of the paper's eq. 1), forward and
+//!   inverse dynamics; [`plant`]: the true plant (friction, actuator, unbalance) and its RK4 step;
+//! * [`params`], [`scenario`], [`interval`]: the nominal model and the ranges sampled at reset;
+//!   [`disturbance`], [`sensor`]: external torques and measurement imperfections;
+//! * [`trajectory`]: the reference generators and their validated bounds;
+//! * [`observation`], [`reward`], [`metrics`]: what a policy sees, is rewarded with and is scored
+//!   by;
+//! * [`env`](mod@env), [`batch`]: one environment and N of them stepped together;
+//!   [`config`]: the validated configuration document; [`error`]: the validation error every
+//!   constructor reports.
 pub mod batch;
 pub mod config;
 pub mod disturbance;

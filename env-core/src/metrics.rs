@@ -10,7 +10,7 @@
 //! | `max_err_deg` | max over steps and axes of abs(e), degrees |
 //! | `iae` | Σₖ Σᵢ abs(eₖᵢ)·dt, rad·s |
 //! | `chattering` | (1/(K·dt))·Σₖ₌₁ Σᵢ abs(τₖᵢ − τₖ₋₁ᵢ)/τ_maxᵢ, 1/s |
-//! | `hf_power` | Σ y² / Σ (τ − τ̄)², y = τ through a 2nd-order Butterworth high-pass at `hf_cutoff_hz` |
+//! | `hf_power` | Σ y² / Σ (τ − τ̄)², y = τ through a 2nd-order Butterworth high-pass at `hf_cutoff_hz`; capped at 1, 0 for a constant τ |
 //! | `energy_j` | Σₖ Σᵢ (R_m·τₖᵢ² + max(0, τₖᵢ·q̇ₖᵢ))·dt, J, R_m = `copper_loss_w_per_nm2` |
 //! | `saturation` | share of steps with any axis at its torque limit |
 //! | `failed` | the episode terminated early |
@@ -133,7 +133,6 @@ impl HighPass {
 pub struct MetricsAccumulator {
     config: MetricsConfig,
     dt_s: f64,
-    copper_loss: f64,
     filter: HighPass,
     steps: u32,
     sum_sq_err: f64,
@@ -161,7 +160,6 @@ impl MetricsAccumulator {
         Self {
             config: *config,
             dt_s,
-            copper_loss: config.copper_loss_w_per_nm2,
             filter: HighPass::butterworth(config.hf_cutoff_hz, dt_s),
             steps: 0,
             sum_sq_err: 0.0,
@@ -195,6 +193,7 @@ impl MetricsAccumulator {
             self.x1 = *tau;
             self.x2 = *tau;
         }
+        let copper_loss = self.config.copper_loss_w_per_nm2;
         let mut saturated = false;
         for i in 0..3 {
             let err = e[i].abs();
@@ -205,7 +204,7 @@ impl MetricsAccumulator {
                 self.total_variation += (tau[i] - self.prev_tau[i]).abs() / tau_max[i];
             }
             saturated |= tau[i].abs() >= tau_max[i] * (1.0 - 1e-9);
-            self.energy_j += (self.copper_loss * tau[i] * tau[i] + (tau[i] * qd[i]).max(0.0)) * self.dt_s;
+            self.energy_j += (copper_loss * tau[i] * tau[i] + (tau[i] * qd[i]).max(0.0)) * self.dt_s;
             self.sum_tau[i] += tau[i];
             self.sum_sq_tau[i] += tau[i] * tau[i];
             let f = &self.filter;

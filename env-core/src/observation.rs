@@ -120,7 +120,10 @@ pub struct DecodedObservation {
 #[inline]
 pub fn wrap_angle(x: f64) -> f64 {
     use std::f64::consts::PI;
-    let y = (x + PI).rem_euclid(2.0 * PI) - PI;
+    let shifted = x + PI;
+    // rem_euclid returns an argument already in [0, 2π) unchanged (fmod is exact): skip the
+    // software fmod in that, the common, case (bit-identical).
+    let y = if (0.0..2.0 * PI).contains(&shifted) { shifted } else { shifted.rem_euclid(2.0 * PI) } - PI;
     if y == -PI {
         PI
     } else {
@@ -168,7 +171,8 @@ pub fn encode(
     put(out, 23, prev_action, 1.0);
 }
 
-/// Recovers the physical quantities from an observation: the documented de-scaling.
+/// Recovers the physical quantities from an observation: the documented de-scaling. Reads the
+/// first [`OBS_DIM`] values of `obs` and panics if there are fewer.
 pub fn decode(obs: &[f32], scales: &ObservationScales) -> DecodedObservation {
     let v = |at: usize, scale: f64| {
         Vec3::new(f64::from(obs[at]) * scale, f64::from(obs[at + 1]) * scale, f64::from(obs[at + 2]) * scale)
@@ -234,6 +238,30 @@ mod tests {
         assert_eq!(wrap_angle(-PI), PI);
         assert!((wrap_angle(3.0 * PI + 0.1) - (-PI + 0.1)).abs() < 1e-12);
         assert!((wrap_angle(0.3) - 0.3).abs() < 1e-15);
+    }
+
+    #[test]
+    fn wrap_fast_path_is_bit_identical() {
+        use std::f64::consts::PI;
+        let plain = |x: f64| {
+            let y = (x + PI).rem_euclid(2.0 * PI) - PI;
+            if y == -PI {
+                PI
+            } else {
+                y
+            }
+        };
+        let mut x = -40.0f64;
+        while x < 40.0 {
+            for v in [x, f64::from_bits(x.to_bits() + 1), -PI + x * 1e-9, PI - x * 1e-9, x * 1e-300] {
+                assert_eq!(wrap_angle(v).to_bits(), plain(v).to_bits(), "{v}");
+            }
+            x += 1.0e-3;
+        }
+        for v in [0.0, -0.0, PI, -PI, 2.0 * PI, -2.0 * PI, f64::MAX, f64::MIN, 1e-320, -1e-320] {
+            assert_eq!(wrap_angle(v).to_bits(), plain(v).to_bits(), "{v}");
+        }
+        assert!(wrap_angle(f64::NAN).is_nan());
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The true plant: rotor dynamics plus friction, actuator, unbalance and disturbance torques,
 //! integrated by classic RK4 with a zero-order hold.
 
-use crate::dynamics::{forward_dynamics, unbalance_torque};
+use crate::dynamics::forward_dynamics_unbalanced;
 use crate::params::PlantParams;
 use crate::Vec3;
 
@@ -52,11 +52,8 @@ pub fn acceleration(
     disturbance: &Vec3,
     params: &PlantParams,
 ) -> Vec3 {
-    let mut tau = actuator_torque + disturbance - friction_torque(qd, params);
-    if params.unbalance_nm != 0.0 {
-        tau += unbalance_torque(q, params.unbalance_nm);
-    }
-    forward_dynamics(q, qd, &tau, &params.inertia)
+    let tau = actuator_torque + disturbance - friction_torque(qd, params);
+    forward_dynamics_unbalanced(q, qd, &tau, &params.inertia, params.unbalance_nm)
 }
 
 /// Advances the plant by one control period `dt_s` in `substeps` RK4 steps.

@@ -1,6 +1,6 @@
 //! The reward: a weighted sum of tracking, rate, effort and smoothness costs.
 //!
-//! r_k = −w_e·Σᵢ(eᵢ/s_e)² − w_ė·Σᵢ(ėᵢ/s_ė)² − w_u·‖a_k‖² − w_Δ·‖a_k − a_{k−1}‖² − P·1[terminated],
+//! r_k = −w_e·Σᵢ(eᵢ/s_e)² − w_ė·Σᵢ(ėᵢ/s_ė)² − w_u·‖a_k‖² − w_Δ·‖a_k − a_{k−1}‖² − P·1\[terminated\],
 //! with e, ė the true (not measured) errors after the step, s_e, s_ė the observation scales and
 //! P the termination penalty.
 

@@ -14,7 +14,7 @@ use crate::Vec3;
 pub enum VelocitySource {
     /// A rate sensor: true q̇ plus Gaussian noise.
     Noisy,
-    /// Backward difference of the measured angles, (q_m[k] − q_m[k−1]) / dt.
+    /// Backward difference of the measured angles, `(q_m[k] − q_m[k−1]) / dt`.
     FiniteDifference,
 }
 

@@ -23,6 +23,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_positive, check_range, ConfigError};
+use crate::interval::Interval;
 use crate::Vec3;
 
 /// Most sinusoidal components per axis of a multi-sine.
@@ -122,6 +123,29 @@ impl TrajectoryLimits {
             accel_rad_s2: self.accel_rad_s2 * factor,
         }
     }
+
+    /// Checks a peak |angle| of α or β against `angle_rad`, blaming `field`.
+    fn check_angle(&self, field: impl FnOnce() -> String, axis: usize, peak: f64) -> Result<(), ConfigError> {
+        check_peak(field, "angle", axis, peak, self.angle_rad, "rad")
+    }
+
+    /// Checks a peak |acceleration| against `accel_rad_s2`, blaming `field`.
+    fn check_accel(&self, field: impl FnOnce() -> String, axis: usize, peak: f64) -> Result<(), ConfigError> {
+        check_peak(field, "acceleration", axis, peak, self.accel_rad_s2, "rad/s^2")
+    }
+
+    /// Checks a peak |rate| against `rate_rad_s`, then a peak |acceleration| against
+    /// `accel_rad_s2`, both blamed on `field`.
+    fn check_rate_accel(
+        &self,
+        field: impl Fn() -> String,
+        axis: usize,
+        peak_rate: f64,
+        peak_accel: f64,
+    ) -> Result<(), ConfigError> {
+        check_peak(&field, "rate", axis, peak_rate, self.rate_rad_s, "rad/s")?;
+        self.check_accel(&field, axis, peak_accel)
+    }
 }
 
 fn default_true() -> bool {
@@ -146,11 +170,11 @@ pub enum TrajectorySpec {
     /// q_i(t) = o_i + s_i · Σ_k A_ik · sin(2π f_ik t + φ_ik) + [i = γ] · ω_spin · t
     ///
     /// with q̇ and q̈ the exact derivatives. Random draws, per axis α, β, γ: the amplitude factor
-    /// s_i ~ U[amplitude_scale[0], amplitude_scale[1]], then for each component
-    /// φ_ik = phase_rad[i][k] + U[0, 2π) when `random_phase` (else φ_ik = phase_rad[i][k]).
+    /// `s_i ~ U[amplitude_scale[0], amplitude_scale[1]]`, then for each component
+    /// `φ_ik = phase_rad[i][k] + U[0, 2π)` when `random_phase` (else `φ_ik = phase_rad[i][k]`).
     ///
-    /// Validated by the analytic bounds (s_max = amplitude_scale[1]):
-    /// |o_i| + s_max·ΣA ≤ angle (α, β), s_max·ΣA·2πf + [γ]|ω_spin| ≤ rate,
+    /// Validated by the analytic bounds (`s_max = amplitude_scale[1]`):
+    /// |o_i| + s_max·ΣA ≤ angle (α, β), s_max·ΣA·2πf (+ |ω_spin| on γ) ≤ rate,
     /// s_max·ΣA·(2πf)² ≤ accel.
     MultiSine {
         /// Offsets o (rad). Default 0.
@@ -210,7 +234,7 @@ pub enum TrajectorySpec {
     /// then off home with a non-zero rate, and the initial state can be placed on `sample(0)`.
     /// With a ramp T_r > 0, r(t) = σ(t/T_r) (minimum-jerk, 1 after T_r, 0 before 0), so the
     /// reference starts at rest at home and blends smoothly into the circle and the spin.
-    /// Random draws in order: θ factor s ~ U[amplitude_scale], φ = phase_rad + U[0, 2π) when
+    /// Random draws in order: θ factor `s ~ U[amplitude_scale]`, φ = phase_rad + U[0, 2π) when
     /// `random_phase`, d = ±1 with probability ½ when `random_direction` (else d = +1).
     ///
     /// Validated (ω = 2πf, θ_max = s_max·θ, bounds on the ramp as for smooth steps):
@@ -323,16 +347,8 @@ fn field_ik(name: &str, i: usize, k: usize) -> String {
     format!("trajectory.{name}[{i}][{k}]")
 }
 
-/// Error for a peak `quantity` of axis `axis` above its limit.
-fn peak_error(field: String, quantity: &str, axis: usize, peak: f64, limit: f64, unit: &str) -> ConfigError {
-    ConfigError::new(
-        field,
-        format!("peak {} {quantity} {peak:.6} {unit}", AXIS[axis]),
-        format!("peak {quantity} <= {limit} {unit} (trajectory limits)"),
-    )
-}
-
-/// Checks a peak against a limit (NaN fails).
+/// Checks the peak `quantity` of axis `axis` against its limit (NaN fails); the field name is
+/// built only on failure.
 fn check_peak(
     field: impl FnOnce() -> String,
     quantity: &str,
@@ -344,7 +360,11 @@ fn check_peak(
     if peak <= limit {
         Ok(())
     } else {
-        Err(peak_error(field(), quantity, axis, peak, limit, unit))
+        Err(ConfigError::new(
+            field(),
+            format!("peak {} {quantity} {peak:.6} {unit}", AXIS[axis]),
+            format!("peak {quantity} <= {limit} {unit} (trajectory limits)"),
+        ))
     }
 }
 
@@ -358,6 +378,17 @@ fn angle_bound(i: usize, limits: &TrajectoryLimits) -> f64 {
     }
 }
 
+/// Checks a constant spin rate on γ against the rate limit.
+fn check_spin_rate(spin_rate_rad_s: f64, limits: &TrajectoryLimits) -> Result<(), ConfigError> {
+    check_range(&field("spin_rate_rad_s"), spin_rate_rad_s, -limits.rate_rad_s, limits.rate_rad_s, "rad/s")
+}
+
+/// Checks a phase against [`MAX_PHASE_RAD`] (a sanity bound: phases act modulo 2π).
+fn check_phase(field: &str, phase_rad: f64) -> Result<(), ConfigError> {
+    check_range(field, phase_rad, -MAX_PHASE_RAD, MAX_PHASE_RAD, "rad")
+}
+
+/// Checks the range `[lo, hi]` of a random amplitude factor: 0 ≤ lo ≤ hi ≤ [`MAX_SCALE`].
 fn check_scale(scale: &[f64; 2]) -> Result<(), ConfigError> {
     check_range(&field_i("amplitude_scale", 0), scale[0], 0.0, MAX_SCALE, "")?;
     check_range(&field_i("amplitude_scale", 1), scale[1], scale[0], MAX_SCALE, "")?;
@@ -366,8 +397,7 @@ fn check_scale(scale: &[f64; 2]) -> Result<(), ConfigError> {
 
 /// Uniform draw in [lo, hi) (exactly `lo` when lo = hi); always consumes one f64.
 fn uniform<R: Rng + ?Sized>(rng: &mut R, lo: f64, hi: f64) -> f64 {
-    let u: f64 = rng.gen();
-    lo + (hi - lo) * u
+    Interval(lo, hi).sample(rng)
 }
 
 impl TrajectorySpec {
@@ -469,13 +499,7 @@ impl TrajectorySpec {
                 spin_rate_rad_s,
             } => {
                 check_scale(amplitude_scale)?;
-                check_range(
-                    &field("spin_rate_rad_s"),
-                    *spin_rate_rad_s,
-                    -limits.rate_rad_s,
-                    limits.rate_rad_s,
-                    "rad/s",
-                )?;
+                check_spin_rate(*spin_rate_rad_s, limits)?;
                 let s_max = amplitude_scale[1];
                 for i in 0..3 {
                     let bound = angle_bound(i, limits);
@@ -507,13 +531,7 @@ impl TrajectorySpec {
                         check_range(&field_ik("amplitude_rad", i, k), amps[k], 0.0, bound, "rad")?;
                         check_positive(&field_ik("frequency_hz", i, k), freqs[k], MAX_FREQUENCY_HZ, "Hz")?;
                         if let Some(&p) = phases.get(k) {
-                            check_range(
-                                &field_ik("phase_rad", i, k),
-                                p,
-                                -MAX_PHASE_RAD,
-                                MAX_PHASE_RAD,
-                                "rad",
-                            )?;
+                            check_phase(&field_ik("phase_rad", i, k), p)?;
                         }
                         let w = TAU * freqs[k];
                         sum_a += amps[k];
@@ -522,34 +540,11 @@ impl TrajectorySpec {
                     }
                     if i < 2 {
                         let peak = offset_rad[i].abs() + s_max * sum_a;
-                        check_peak(
-                            || field_i("amplitude_rad", i),
-                            "angle",
-                            i,
-                            peak,
-                            limits.angle_rad,
-                            "rad",
-                        )?;
+                        limits.check_angle(|| field_i("amplitude_rad", i), i, peak)?;
                     }
                     let spin = if i == 2 { spin_rate_rad_s.abs() } else { 0.0 };
-                    let peak_rate = s_max * sum_rate + spin;
-                    check_peak(
-                        || field_i("frequency_hz", i),
-                        "rate",
-                        i,
-                        peak_rate,
-                        limits.rate_rad_s,
-                        "rad/s",
-                    )?;
-                    let peak_accel = s_max * sum_accel;
-                    check_peak(
-                        || field_i("frequency_hz", i),
-                        "acceleration",
-                        i,
-                        peak_accel,
-                        limits.accel_rad_s2,
-                        "rad/s^2",
-                    )?;
+                    let (peak_rate, peak_accel) = (s_max * sum_rate + spin, s_max * sum_accel);
+                    limits.check_rate_accel(|| field_i("frequency_hz", i), i, peak_rate, peak_accel)?;
                 }
                 Ok(())
             }
@@ -560,36 +555,14 @@ impl TrajectorySpec {
                     let bound = angle_bound(i, limits);
                     check_range(&field_i("offset_rad", i), offset_rad[i], -bound, bound, "rad")?;
                     check_range(&field_i("amplitude_rad", i), amplitude_rad[i], 0.0, bound, "rad")?;
+                    let blame = || field_i("amplitude_rad", i);
                     if i < 2 {
-                        let peak = offset_rad[i].abs() + amplitude_rad[i];
-                        check_peak(
-                            || field_i("amplitude_rad", i),
-                            "angle",
-                            i,
-                            peak,
-                            limits.angle_rad,
-                            "rad",
-                        )?;
+                        limits.check_angle(blame, i, offset_rad[i].abs() + amplitude_rad[i])?;
                     }
                     let delta = 2.0 * amplitude_rad[i];
                     let peak_rate = MIN_JERK_PEAK_RATE * delta / transition_s;
-                    check_peak(
-                        || field_i("amplitude_rad", i),
-                        "rate",
-                        i,
-                        peak_rate,
-                        limits.rate_rad_s,
-                        "rad/s",
-                    )?;
                     let peak_accel = MIN_JERK_PEAK_ACCEL * delta / (transition_s * transition_s);
-                    check_peak(
-                        || field_i("amplitude_rad", i),
-                        "acceleration",
-                        i,
-                        peak_accel,
-                        limits.accel_rad_s2,
-                        "rad/s^2",
-                    )?;
+                    limits.check_rate_accel(blame, i, peak_rate, peak_accel)?;
                 }
                 Ok(())
             }
@@ -605,35 +578,25 @@ impl TrajectorySpec {
             } => {
                 check_range(&field("half_angle_rad"), *half_angle_rad, 0.0, limits.angle_rad, "rad")?;
                 check_range(&field("frequency_hz"), *frequency_hz, 0.0, MAX_FREQUENCY_HZ, "Hz")?;
-                check_range(
-                    &field("spin_rate_rad_s"),
-                    *spin_rate_rad_s,
-                    -limits.rate_rad_s,
-                    limits.rate_rad_s,
-                    "rad/s",
-                )?;
+                check_spin_rate(*spin_rate_rad_s, limits)?;
                 check_scale(amplitude_scale)?;
-                check_range(&field("phase_rad"), *phase_rad, -MAX_PHASE_RAD, MAX_PHASE_RAD, "rad")?;
+                check_phase(&field("phase_rad"), *phase_rad)?;
                 check_range(&field("ramp_s"), *ramp_s, 0.0, 1.0e4, "s")?;
                 let theta = amplitude_scale[1] * half_angle_rad;
                 let w = TAU * frequency_hz;
                 let (inv, inv2) =
                     if *ramp_s > 0.0 { (1.0 / ramp_s, 1.0 / (ramp_s * ramp_s)) } else { (0.0, 0.0) };
-                check_peak(|| field("half_angle_rad"), "angle", 0, theta, limits.angle_rad, "rad")?;
+                limits.check_angle(|| field("half_angle_rad"), 0, theta)?;
                 // First without the ramp terms (blames the frequency), then with them (the ramp).
                 for (name, ramp_factor) in [("frequency_hz", 0.0), ("ramp_s", 1.0)] {
                     let (inv, inv2) = (inv * ramp_factor, inv2 * ramp_factor);
                     let peak_rate = theta * (w + MIN_JERK_PEAK_RATE * inv);
-                    check_peak(|| field(name), "rate", 0, peak_rate, limits.rate_rad_s, "rad/s")?;
                     let peak_accel =
                         theta * (w * w + 2.0 * MIN_JERK_PEAK_RATE * w * inv + MIN_JERK_PEAK_ACCEL * inv2);
-                    let accel_limit = limits.accel_rad_s2;
-                    check_peak(|| field(name), "acceleration", 0, peak_accel, accel_limit, "rad/s^2")?;
+                    limits.check_rate_accel(|| field(name), 0, peak_rate, peak_accel)?;
                 }
                 let spin_accel = spin_rate_rad_s.abs() * MIN_JERK_PEAK_RATE * inv;
-                let accel_limit = limits.accel_rad_s2;
-                check_peak(|| field("ramp_s"), "acceleration", 2, spin_accel, accel_limit, "rad/s^2")?;
-                Ok(())
+                limits.check_accel(|| field("ramp_s"), 2, spin_accel)
             }
             Self::Lissajous {
                 amplitude_rad,
@@ -643,7 +606,7 @@ impl TrajectorySpec {
                 random_delta: _,
             } => {
                 check_positive(&field("base_frequency_hz"), *base_frequency_hz, MAX_FREQUENCY_HZ, "Hz")?;
-                check_range(&field("delta_rad"), *delta_rad, -MAX_PHASE_RAD, MAX_PHASE_RAD, "rad")?;
+                check_phase(&field("delta_rad"), *delta_rad)?;
                 for i in 0..3 {
                     check_range(
                         &field_i("amplitude_rad", i),
@@ -661,24 +624,8 @@ impl TrajectorySpec {
                         "Hz (ratio x base frequency)",
                     )?;
                     let w = TAU * f;
-                    let peak_rate = amplitude_rad[i] * w;
-                    check_peak(
-                        || field_i("frequency_ratio", i),
-                        "rate",
-                        i,
-                        peak_rate,
-                        limits.rate_rad_s,
-                        "rad/s",
-                    )?;
-                    let peak_accel = amplitude_rad[i] * w * w;
-                    check_peak(
-                        || field_i("frequency_ratio", i),
-                        "acceleration",
-                        i,
-                        peak_accel,
-                        limits.accel_rad_s2,
-                        "rad/s^2",
-                    )?;
+                    let (peak_rate, peak_accel) = (amplitude_rad[i] * w, amplitude_rad[i] * w * w);
+                    limits.check_rate_accel(|| field_i("frequency_ratio", i), i, peak_rate, peak_accel)?;
                 }
                 Ok(())
             }
@@ -689,8 +636,7 @@ impl TrajectorySpec {
                     check_range(&field_i("q_rad", i), q_rad[i], -bound, bound, "rad")?;
                     check_range(&field_i("spread_rad", i), spread_rad[i], 0.0, bound, "rad")?;
                     if i < 2 {
-                        let peak = q_rad[i].abs() + spread_rad[i];
-                        check_peak(|| field_i("spread_rad", i), "angle", i, peak, limits.angle_rad, "rad")?;
+                        limits.check_angle(|| field_i("spread_rad", i), i, q_rad[i].abs() + spread_rad[i])?;
                     }
                 }
                 Ok(())
@@ -872,15 +818,14 @@ fn validate_waypoints(
                 peak_rate = peak_rate.max(qd.abs());
                 peak_accel = peak_accel.max(qdd.abs());
             }
-            check_peak(seg_field, "rate", i, peak_rate, limits.rate_rad_s, "rad/s")?;
-            check_peak(seg_field, "acceleration", i, peak_accel, limits.accel_rad_s2, "rad/s^2")?;
+            limits.check_rate_accel(seg_field, i, peak_rate, peak_accel)?;
             if i < 2 {
                 let mut peak = 0.0_f64;
                 for n in 0..=WAYPOINT_CHECK_SAMPLES {
                     let tau = dur * n as f64 / WAYPOINT_CHECK_SAMPLES as f64;
                     peak = peak.max(quintic_eval(&c, tau).0.abs());
                 }
-                check_peak(seg_field, "angle", i, peak, limits.angle_rad, "rad")?;
+                limits.check_angle(seg_field, i, peak)?;
             }
         }
     }

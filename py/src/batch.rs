@@ -13,7 +13,7 @@ use pyo3::types::PyTuple;
 use crate::arrays::{check_unit_range, read_f64, Spec};
 use crate::baselines::{PyControllerSpec, Residual};
 use crate::config::{vec3_rows, PyEnvConfig};
-use crate::convert::{metrics_dict, sampled_json};
+use crate::convert::{metrics_dict, sampled_json, stacked_true_params};
 use crate::errors::{batch_error, config_error, invalid_argument};
 
 /// A boolean mask (N,) with a matching (N, k) array.
@@ -402,6 +402,31 @@ impl PyBatchEnv {
     fn true_params_json(&self, index: usize) -> PyResult<String> {
         self.check_index(index)?;
         Ok(sampled_json(self.batch.env(index).sampled()))
+    }
+
+    /// The true parameters of the environments in `mask` ((N,) bool) stacked for a Gymnasium
+    /// vector info: `{"true_params": {...}, "_true_params": mask}`, exactly what
+    /// `VectorEnv._add_info` makes of `{"true_params": parse_true_params(true_params_json(i))}`
+    /// added for each masked i in turn (nested dicts of (N,) / (N, 3) arrays with `_key` masks),
+    /// built column-wise in one call. `{}` for an empty mask; None when the documents are
+    /// irregular (the caller then takes the reference path).
+    fn true_params_info<'py>(
+        &self,
+        py: Python<'py>,
+        mask: numpy::PyReadonlyArray1<'py, bool>,
+    ) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
+        let n = self.batch.len();
+        let mask = mask.as_array();
+        if mask.len() != n {
+            return Err(invalid_argument(
+                "mask",
+                format!("{} elements", mask.len()),
+                &format!("a bool array of shape ({n},)"),
+            ));
+        }
+        let rows: Vec<usize> = mask.iter().enumerate().filter_map(|(i, &m)| m.then_some(i)).collect();
+        let sampled: Vec<_> = rows.iter().map(|&i| self.batch.env(i).sampled()).collect();
+        stacked_true_params(py, n, &rows, &sampled)
     }
 
     fn __repr__(&self) -> String {

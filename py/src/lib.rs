@@ -13,6 +13,7 @@ use pyo3::types::PyTuple;
 mod arrays;
 mod baselines;
 mod batch;
+mod bench;
 mod config;
 mod convert;
 mod env;
@@ -57,5 +58,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(plant::kinetic_energy, m)?)?;
     m.add_function(wrap_pyfunction!(plant::unbalance_potential, m)?)?;
     m.add_function(wrap_pyfunction!(plant::simulate, m)?)?;
+    bench::register(m)?;
     Ok(())
 }

@@ -44,7 +44,7 @@ use serde::{Deserialize, Serialize, Serializer};
 use super::defuzz::Defuzzifier;
 use super::rules::RuleTable;
 use super::variable::{LinguisticVariable, LinguisticVariableRepr};
-use super::{MAX_OUTPUT_POINTS, MAX_TERMS, PAPER_OUTPUT_POINTS};
+use super::{even_grid, MAX_OUTPUT_POINTS, MAX_TERMS, PAPER_OUTPUT_POINTS};
 
 /// Output universes up to this size use a smaller stack buffer in [`MamdaniEngine::infer`].
 const SMALL_UNIVERSE: usize = 32;
@@ -215,12 +215,8 @@ impl MamdaniEngine {
         if !(2..=MAX_OUTPUT_POINTS).contains(&n) {
             return Err(ConfigError::new("output_points", n, format!("2 to {MAX_OUTPUT_POINTS}")));
         }
-        let (mid, half) =
-            (0.5 * (self.output.min() + self.output.max()), 0.5 * (self.output.max() - self.output.min()));
         // Symmetric formula: a universe symmetric about 0 gets exactly mirrored points.
-        let universe: Vec<f64> = (0..n)
-            .map(|p| mid + half * ((2 * p as isize - (n as isize - 1)) as f64 / (n - 1) as f64))
-            .collect();
+        let universe = even_grid(self.output.min(), self.output.max(), n);
         let mut out_mu = Vec::with_capacity(self.output.len() * n);
         let mut out_support = Vec::with_capacity(self.output.len());
         for (k, term) in self.output.terms().iter().enumerate() {

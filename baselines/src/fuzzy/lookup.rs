@@ -4,7 +4,8 @@
 use env_core::error::ConfigError;
 use serde::{Deserialize, Serialize};
 
-use super::engine::MamdaniEngine;
+use super::engine::{control_surface, MamdaniEngine};
+use super::even_grid;
 
 /// Largest grid size per axis accepted by [`LookupSurface::build`].
 pub const MAX_LOOKUP_RESOLUTION: usize = 4097;
@@ -51,16 +52,13 @@ impl LookupSurface {
     /// Tabulates `engine.infer` on `nx × ny` evenly spaced points (each 2 to
     /// [`MAX_LOOKUP_RESOLUTION`]) spanning the universes of the engine's inputs.
     pub fn build(engine: &MamdaniEngine, nx: usize, ny: usize) -> Result<Self, ConfigError> {
-        for (field, n) in [("nx", nx), ("ny", ny)] {
-            if !(2..=MAX_LOOKUP_RESOLUTION).contains(&n) {
-                return Err(ConfigError::new(field, n, format!("2 to {MAX_LOOKUP_RESOLUTION} grid points")));
-            }
-        }
+        // Before tabulating: a rejected size must not cost nx·ny inferences first.
+        check_resolution(nx, ny)?;
         let (x_min, x_max) = (engine.input_x().min(), engine.input_x().max());
         let (y_min, y_max) = (engine.input_y().min(), engine.input_y().max());
-        let xs = grid(x_min, x_max, nx);
-        let ys = grid(y_min, y_max, ny);
-        let values = super::engine::control_surface(engine, &xs, &ys);
+        let xs = even_grid(x_min, x_max, nx);
+        let ys = even_grid(y_min, y_max, ny);
+        let values = control_surface(engine, &xs, &ys);
         Self::from_values(x_min, x_max, y_min, y_max, nx, ny, values)
     }
 
@@ -85,11 +83,7 @@ impl LookupSurface {
         if !(y_min.is_finite() && y_max.is_finite() && y_max > y_min) {
             return Err(ConfigError::new("y_max", y_max, format!("finite, > y_min = {y_min}")));
         }
-        for (field, n) in [("nx", nx), ("ny", ny)] {
-            if !(2..=MAX_LOOKUP_RESOLUTION).contains(&n) {
-                return Err(ConfigError::new(field, n, format!("2 to {MAX_LOOKUP_RESOLUTION} grid points")));
-            }
-        }
+        check_resolution(nx, ny)?;
         if values.len() != nx * ny {
             return Err(ConfigError::new(
                 "values",
@@ -135,8 +129,8 @@ impl LookupSurface {
     /// inside cells).
     pub fn max_deviation(&self, engine: &MamdaniEngine, samples: usize) -> f64 {
         let samples = samples.max(2);
-        let xs = grid(self.x_min, self.x_max, samples);
-        let ys = grid(self.y_min, self.y_max, samples);
+        let xs = even_grid(self.x_min, self.x_max, samples);
+        let ys = even_grid(self.y_min, self.y_max, samples);
         let mut worst = 0.0f64;
         for &x in &xs {
             for &y in &ys {
@@ -167,10 +161,14 @@ impl LookupSurface {
     }
 }
 
-/// `n` evenly spaced points over `[lo, hi]`, exactly mirrored when `lo = −hi`.
-fn grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {
-    let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo));
-    (0..n).map(|p| mid + half * ((2 * p as isize - (n as isize - 1)) as f64 / (n - 1) as f64)).collect()
+/// Checks a grid size per axis, 2 to [`MAX_LOOKUP_RESOLUTION`] points.
+fn check_resolution(nx: usize, ny: usize) -> Result<(), ConfigError> {
+    for (field, n) in [("nx", nx), ("ny", ny)] {
+        if !(2..=MAX_LOOKUP_RESOLUTION).contains(&n) {
+            return Err(ConfigError::new(field, n, format!("2 to {MAX_LOOKUP_RESOLUTION} grid points")));
+        }
+    }
+    Ok(())
 }
 
 /// Cell index and fractional position of `v` on an `n`-point grid over `[lo, hi]`.
@@ -240,8 +238,8 @@ mod tests {
     fn eval_is_exact_on_grid_nodes_and_clamps_outside() {
         let e = MamdaniEngine::paper_default();
         let lut = LookupSurface::build(&e, 13, 25).unwrap();
-        for (i, x) in grid(-1.0, 1.0, 13).into_iter().enumerate() {
-            for (j, y) in grid(-1.0, 1.0, 25).into_iter().enumerate() {
+        for (i, x) in even_grid(-1.0, 1.0, 13).into_iter().enumerate() {
+            for (j, y) in even_grid(-1.0, 1.0, 25).into_iter().enumerate() {
                 assert!((lut.eval(x, y) - e.infer(x, y)).abs() < 1e-12);
                 assert_eq!(lut.values()[i * 25 + j], e.infer(x, y));
             }

@@ -63,3 +63,17 @@ pub const PAPER_OUTPUT_POINTS: usize = 13;
 
 /// Labels of the paper's seven terms, negative big to positive big.
 pub const SEVEN_TERM_NAMES: [&str; 7] = ["NB", "NM", "NS", "Z", "PS", "PM", "PB"];
+
+/// Point `k` of `n` (≥ 2) evenly spaced points over `[lo, hi]` (`k` outside `0..n` extends the
+/// grid), computed as `mid + half·(2k − (n − 1))/(n − 1)`: a range symmetric about 0 then gives
+/// exactly mirrored points, which the engine's exact odd symmetry relies on.
+#[inline]
+pub(crate) fn even_point(lo: f64, hi: f64, n: usize, k: isize) -> f64 {
+    let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+    mid + half * ((2 * k - (n as isize - 1)) as f64 / (n - 1) as f64)
+}
+
+/// The `n` (≥ 2) points [`even_point`]`(lo, hi, n, 0 .. n)`.
+pub(crate) fn even_grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    (0..n as isize).map(|k| even_point(lo, hi, n, k)).collect()
+}

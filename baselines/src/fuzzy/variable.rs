@@ -9,7 +9,7 @@ use env_core::error::ConfigError;
 use serde::{Deserialize, Serialize};
 
 use super::membership::{MembershipFunction, MembershipFunctionRepr, Shoulder};
-use super::{MAX_TERMS, SEVEN_TERM_NAMES};
+use super::{even_point, MAX_TERMS, SEVEN_TERM_NAMES};
 
 /// A named fuzzy set of a linguistic variable.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -80,9 +80,7 @@ impl LinguisticVariable {
         if !(2..=MAX_TERMS).contains(&n) {
             return Err(ConfigError::new("terms", n, format!("2 to {MAX_TERMS} terms")));
         }
-        let mid = 0.5 * (min + max);
-        let half = 0.5 * (max - min);
-        let peak = |k: isize| mid + half * ((2 * k - (n as isize - 1)) as f64 / (n - 1) as f64);
+        let peak = |k: isize| even_point(min, max, n, k);
         let terms = names
             .iter()
             .enumerate()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
@@ -274,12 +275,86 @@ class SphericalVectorEnv(VectorEnv):
         raise TypeError(f"`seed` must be an int, a list of ints or None, got {type(seed).__name__}")
 
     def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
-        info: dict[str, Any] = {}
-        for i in np.flatnonzero(mask):
-            info = self._add_info(
-                info, {"true_params": parse_true_params(self._batch.true_params_json(int(i)))}, int(i)
-            )
-        return info
+        """``{"true_params": ..., "_true_params": mask}`` of the environments in ``mask``: what
+        Gymnasium's ``_add_info`` gives for ``parse_true_params`` of each, built column-wise."""
+        indices = [int(i) for i in np.flatnonzero(mask)]
+        if not indices:
+            return {}
+        stacked = self._batch.true_params_info(np.asarray(mask, dtype=np.bool_))  # built in Rust
+        if stacked is not None:
+            return stacked
+        # Irregular documents (the native path declines them): one JSON parse for all; lists stay
+        # lists here and become float64 arrays column-wise (parse_true_params's float64 arrays).
+        texts = [self._batch.true_params_json(i) for i in indices]
+        params = json.loads("[" + ",".join(texts) + "]")
+        return self._stack_infos([{"true_params": p} for p in params], indices, lists_as_arrays=True)
+
+    def _stack_infos(
+        self, infos: list[dict[str, Any]], indices: list[int], lists_as_arrays: bool = False
+    ) -> dict[str, Any]:
+        """What Gymnasium's ``_add_info`` builds from ``infos[k]`` of environment ``indices[k]``
+        (ascending), added one by one to an empty dict: the same keys in the same order, arrays
+        of the same dtypes and values, ``_key`` masks. Built key by key, every array and mask
+        allocated once per call (``_add_info`` allocates a mask of N for every key of every
+        environment: O(N) per reset environment). With ``lists_as_arrays``, a list value stands
+        for ``np.asarray(value, dtype=np.float64)``."""
+        n = self.num_envs
+        keys: dict[str, None] = {}
+        for info in infos:
+            keys.update(dict.fromkeys(info))
+        all_rows = np.asarray(indices, dtype=np.intp)
+        all_mask = np.zeros(n, dtype=np.bool_)
+        all_mask[all_rows] = True
+        out: dict[str, Any] = {}
+        for key in keys:
+            if all(key in info for info in infos):
+                rows, row_index, mask = indices, all_rows, all_mask.copy()
+                values = [info[key] for info in infos]
+            else:
+                rows = [i for i, info in zip(indices, infos, strict=True) if key in info]
+                values = [info[key] for info in infos if key in info]
+                row_index = np.asarray(rows, dtype=np.intp)
+                mask = np.zeros(n, dtype=np.bool_)
+                mask[row_index] = True
+            first = values[0]
+            same_type = all(type(v) is type(first) for v in values)
+            if lists_as_arrays and isinstance(first, list):
+                if same_type and all(len(v) == len(first) for v in values):
+                    array: Any = np.zeros((n, len(first)), dtype=np.float64)
+                    array[row_index] = np.asarray(values, dtype=np.float64)
+                    out[key], out[f"_{key}"] = array, mask
+                    continue
+                values = [np.asarray(v, dtype=np.float64) if isinstance(v, list) else v for v in values]
+                first = values[0]
+                same_type = all(type(v) is type(first) for v in values)
+            nested = [isinstance(v, dict) for v in values]
+            if key == "final_obs" or (any(nested) and not all(nested)):
+                # Outside the regular case: the reference implementation, environment by environment.
+                sub: dict[str, Any] = {}
+                for i, value in zip(rows, values, strict=True):
+                    sub = self._add_info(sub, {key: value}, i)
+                out.update(sub)
+                continue
+            if all(nested):
+                array = self._stack_infos(values, rows, lists_as_arrays)
+            else:
+                if type(first) in [int, float, bool] or issubclass(type(first), np.number):
+                    array = np.zeros(n, dtype=type(first))
+                elif isinstance(first, np.ndarray):
+                    array = np.zeros((n, *first.shape), dtype=first.dtype)
+                else:
+                    array = np.full(n, fill_value=None, dtype=object)
+                if (
+                    array.dtype != object
+                    and same_type
+                    and (not isinstance(first, np.ndarray) or all(v.shape == first.shape for v in values))
+                ):
+                    array[row_index] = np.asarray(values, dtype=array.dtype)
+                else:
+                    for i, value in zip(rows, values, strict=True):
+                        array[i] = value
+            out[key], out[f"_{key}"] = array, mask
+        return out
 
     # ------------------------------------------------------------------ step
     def step(

@@ -1,0 +1,889 @@
+"""The performance harness behind ``spherical-gym bench``: one run, side-by-side ratios.
+
+Everything is measured in one process and one run (the memory probe in a child process), so the
+numbers compare the implementations under the same conditions; what is reported are the medians
+of repeated, interleaved measurements (A, B, C, A, B, C, …: a change of background load hits
+every implementation alike) and the ratios between them. Every size reported is measured;
+nothing is extrapolated.
+
+Sections of the report (:func:`run_benchmarks`):
+
+1. ``single_env``: µs per step of ``gymnasium.make("SphericalActuator-v0")`` next to
+   ``gymnasium.make("Pendulum-v1")``, both with pre-generated uniform actions (resets included),
+   and the layers of the spherical step (Rust, binding, Python ``step``, Gymnasium wrappers).
+2. ``vector``: env-steps/s of :class:`spherical_gym.vector.SphericalVectorEnv` (threads 1 and 2),
+   of Gymnasium's ``SyncVectorEnv`` over the single environment (small N only: it is slow) and
+   of the batched NumPy plant (:mod:`spherical_gym.numpy_plant`) at each N.
+3. ``kernel``: the Rust batch kernel alone (``_native.KernelBench``: N environments stepped
+   in Rust with the GIL released), threads 1 and 2, same N.
+4. ``sb3``: stable-baselines3 PPO training throughput with ``SphericalVecEnv`` next to
+   ``DummyVecEnv`` of single environments, and the share of the time spent in ``step_wait``.
+5. ``evaluation``: closed-loop episodes/s of the reference controllers in Rust
+   (``spherical_gym.baselines.evaluate``, 5 s episodes), threads 1 and 2.
+6. ``memory``: RSS growth of a 16384-environment batch created and stepped (child process,
+   ``/proc/self/status``), and the bytes of Rust state per environment.
+
+Plus ``numpy_check`` (the NumPy plant against ``spherical_gym.plant.simulate``), ``profile``
+(where the time of one step goes) and ``targets`` (each performance target: value, threshold,
+met or not).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["BenchSettings", "format_report", "run_benchmarks"]
+
+ENV_ID = "SphericalActuator-v0"
+SCENARIO = "uncertain"  # the scenario of ENV_ID
+CONTROLLERS = ("smc", "aflsmc", "pid", "ctc")
+ACTION_POOL = 16
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    """Sizes of one run (``full()`` for the report, ``quick()`` for the smoke test)."""
+
+    quick: bool
+    repeats: int
+    budget_s: float  # target duration of one timed measurement
+    single_steps: int
+    sizes: tuple[int, ...]
+    sync_max_n: int
+    threads: tuple[int, ...] = (1, 2)
+    ppo_total: int = 16384
+    ppo_n_steps: int = 512
+    ppo_n_epochs: int = 4
+    ppo_batch_size: int = 256
+    ppo_repeats: int = 3
+    ppo_envs: int = 16
+    eval_episodes: int = 16
+    eval_repeats: int = 3
+    memory_n: int = 16384
+    warmup_steps: int = 400
+    check_steps: int = 1000
+    profile_iters: int = 20_000
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def full(cls) -> BenchSettings:
+        """The sizes of the published table."""
+        return cls(
+            quick=False,
+            repeats=7,
+            budget_s=0.25,
+            single_steps=20_000,
+            sizes=(1, 16, 256, 1024, 4096, 16384),
+            sync_max_n=1024,
+        )
+
+    @classmethod
+    def quick_settings(cls) -> BenchSettings:
+        """Small sizes: the whole harness in well under a minute."""
+        return cls(
+            quick=True,
+            repeats=2,
+            budget_s=0.03,
+            single_steps=1500,
+            sizes=(1, 16, 256),
+            sync_max_n=16,
+            ppo_total=1024,
+            ppo_n_steps=64,
+            ppo_n_epochs=1,
+            ppo_batch_size=256,
+            ppo_repeats=1,
+            eval_episodes=2,
+            eval_repeats=1,
+            memory_n=2048,
+            warmup_steps=20,
+            check_steps=1000,
+            profile_iters=2000,
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# timing helpers
+
+
+def _summary(samples: list[float]) -> dict[str, Any]:
+    """Median, spread and samples of repeated measurements."""
+    return {
+        "median": float(statistics.median(samples)),
+        "min": float(min(samples)),
+        "max": float(max(samples)),
+        "samples": [float(s) for s in samples],
+    }
+
+
+@dataclass
+class _Case:
+    """One implementation at one size: ``run(steps)`` performs ``steps`` batched steps of ``n``
+    environments and returns the elapsed seconds."""
+
+    name: str
+    n: int
+    run: Callable[[int], float]
+    min_steps: int = 3
+    max_steps: int = 200_000
+    warmup: int = 0
+    steps: int = 0
+    rates: list[float] = field(default_factory=list)
+
+
+def _calibrate(case: _Case, budget_s: float) -> None:
+    """Runs the case's warm-up steps, then picks the step count of one measurement so that it
+    lasts about ``budget_s``."""
+    if case.warmup:
+        case.run(case.warmup)
+    steps = case.min_steps
+    elapsed = case.run(steps)
+    while elapsed < 0.02 and steps < case.max_steps:
+        steps = min(case.max_steps, steps * 4)
+        elapsed = case.run(steps)
+    per_step = elapsed / steps
+    case.steps = int(min(case.max_steps, max(case.min_steps, budget_s / max(per_step, 1e-9))))
+
+
+def _measure_interleaved(cases: list[_Case], repeats: int, budget_s: float) -> None:
+    """Calibrates every case, then measures them round-robin ``repeats`` times (env-steps/s)."""
+    for case in cases:
+        _calibrate(case, budget_s)
+    for _ in range(repeats):
+        for case in cases:
+            elapsed = case.run(case.steps)
+            case.rates.append(case.n * case.steps / elapsed)
+
+
+def _action_pool(rng: np.random.Generator, n: int, low: Any = -1.0, high: Any = 1.0) -> np.ndarray:
+    """``ACTION_POOL`` batches of uniform actions (n, 3) float32 (cycled by the loops)."""
+    return rng.uniform(low, high, (ACTION_POOL, n, 3)).astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------------------
+# 1. single environment
+
+
+def _gym_loop(env: Any, actions: np.ndarray, seed: int) -> float:
+    """µs per step of a Gymnasium env through ``actions`` (resets included), after a warm-up."""
+    env.reset(seed=seed)
+    for a in actions[:200]:
+        if any(env.step(a)[2:4]):
+            env.reset()
+    env.reset(seed=seed)
+    step, reset = env.step, env.reset
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = step(a)
+        if terminated or truncated:
+            reset()
+    return (time.perf_counter() - start) / len(actions) * 1e6
+
+
+def _native_loop(native: Any, actions: np.ndarray) -> float:
+    """µs per step of the bare ``_native.Env`` (its reset parses nothing)."""
+    native.reset(0)
+    step, reset = native.step, native.reset
+    start = time.perf_counter()
+    for a in actions:
+        r = step(a)
+        if r[2] or r[3]:
+            reset(None)
+    return (time.perf_counter() - start) / len(actions) * 1e6
+
+
+def bench_single_env(s: BenchSettings) -> dict[str, Any]:
+    """Section 1: single-environment step, the spherical actuator next to Pendulum-v1."""
+    import gymnasium as gym
+
+    import spherical_gym  # noqa: F401  (registers the ids)
+    from spherical_gym import _native
+
+    rng = np.random.default_rng(0)
+    sph = gym.make(ENV_ID)
+    pen = gym.make("Pendulum-v1")
+    sph_actions = rng.uniform(-1.0, 1.0, (s.single_steps, 3)).astype(np.float32)
+    pen_actions = rng.uniform(-2.0, 2.0, (s.single_steps, 1)).astype(np.float32)
+    unwrapped = sph.unwrapped
+    native = unwrapped.native  # type: ignore[attr-defined]
+    config = unwrapped.config  # type: ignore[attr-defined]
+    samples: dict[str, list[float]] = {k: [] for k in ("spherical", "pendulum", "unwrapped", "native")}
+    for r in range(s.repeats + 2):  # two more: the ratio is the headline number
+        samples["spherical"].append(_gym_loop(sph, sph_actions, seed=r))
+        samples["pendulum"].append(_gym_loop(pen, pen_actions, seed=r))
+        samples["unwrapped"].append(_gym_loop(unwrapped, sph_actions, seed=r))
+        samples["native"].append(_native_loop(native, sph_actions))
+    kernel_n1 = [1e6 / _native.kernel_throughput(config, 1, s.single_steps, 1) for _ in range(s.repeats)]
+    sph.close()
+    pen.close()
+    med = {k: statistics.median(v) for k, v in samples.items()}
+    # The layers are differences of the fastest repeats: under background load the minimum is the
+    # least disturbed estimate of each layer's own cost (medians of differences go negative).
+    low = {k: min(v) for k, v in samples.items()}
+    rust_us = min(kernel_n1)
+    return {
+        "env_id": ENV_ID,
+        "baseline_id": "Pendulum-v1",
+        "steps_per_repeat": s.single_steps,
+        "us_per_step": {k: _summary(v) for k, v in samples.items()},
+        "ratio_spherical_over_pendulum": med["spherical"] / med["pendulum"],
+        "layers_us": {
+            "rust_env_step": rust_us,
+            "binding": low["native"] - rust_us,
+            "python_env_step": low["unwrapped"] - low["native"],
+            "gymnasium_wrappers": low["spherical"] - low["unwrapped"],
+            "total": low["spherical"],
+        },
+        "note": "uniform random actions, resets included; the ratio is of medians, the layers are "
+        "differences of the fastest repeats (rust_env_step: _native.kernel_throughput at N=1)",
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# 2./3. vector environments, NumPy plant and Rust kernel
+
+
+def _vector_case(n: int, threads: int, rng: np.random.Generator, warmup: int) -> _Case:
+    from spherical_gym.vector import SphericalVectorEnv
+
+    env = SphericalVectorEnv(num_envs=n, threads=threads)
+    env.reset(seed=0)
+    pool = _action_pool(rng, n)
+
+    def run(steps: int) -> float:
+        step = env.step
+        start = time.perf_counter()
+        for k in range(steps):
+            step(pool[k % ACTION_POOL])
+        return time.perf_counter() - start
+
+    return _Case(f"native_t{threads}", n, run, min_steps=3, warmup=warmup)
+
+
+def _sync_case(n: int, rng: np.random.Generator, warmup: int) -> _Case:
+    import gymnasium as gym
+    from gymnasium.vector import SyncVectorEnv
+
+    env = SyncVectorEnv([lambda: gym.make(ENV_ID) for _ in range(n)])
+    env.reset(seed=0)
+    pool = _action_pool(rng, n)
+
+    def run(steps: int) -> float:
+        step = env.step
+        start = time.perf_counter()
+        for k in range(steps):
+            step(pool[k % ACTION_POOL])
+        return time.perf_counter() - start
+
+    return _Case("sync", n, run, min_steps=2, warmup=warmup)
+
+
+def _numpy_case(n: int, rng: np.random.Generator, config: Any) -> _Case:
+    from spherical_gym.numpy_plant import NumpyPlant
+
+    plant = NumpyPlant(n, dt=config.dt_s, substeps=config.substeps)
+    torques = _action_pool(rng, n).astype(np.float64) * np.asarray(config.torque_limit_nm)
+    limit = config.workspace_beta_rad
+
+    def run(steps: int) -> float:
+        plant.reset()
+        start = time.perf_counter()
+        for k in range(steps):
+            plant.step(torques[k % ACTION_POOL])
+            out = np.abs(plant.q[:, 1]) > limit  # what an environment would do: reset those
+            if out.any():
+                plant.q[out] = 0.0
+                plant.qd[out] = 0.0
+                plant.actuator_torque[out] = 0.0
+        return time.perf_counter() - start
+
+    return _Case("numpy", n, run, min_steps=2)
+
+
+def _kernel_case(n: int, threads: int, config: Any, warmup: int) -> _Case:
+    from spherical_gym import _native
+
+    bench = _native.KernelBench(config, n, threads, seed=0, autoreset_mode="next_step")
+    return _Case(f"kernel_t{threads}", n, bench.run, min_steps=3, max_steps=1_000_000, warmup=warmup)
+
+
+def bench_vector(s: BenchSettings) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Sections 2 and 3: env-steps/s of every batched implementation at every N."""
+    from spherical_gym import _native
+
+    config = _native.EnvConfig.preset(SCENARIO)
+    rows: list[dict[str, Any]] = []
+    kernel_rows: list[dict[str, Any]] = []
+    for n in s.sizes:
+        rng = np.random.default_rng(n)
+        cases = [_vector_case(n, t, rng, s.warmup_steps) for t in s.threads]
+        cases += [_kernel_case(n, t, config, s.warmup_steps) for t in s.threads]
+        cases.append(_numpy_case(n, rng, config))
+        if n <= s.sync_max_n:
+            cases.append(_sync_case(n, rng, s.warmup_steps))
+        _measure_interleaved(cases, s.repeats, s.budget_s)
+        by = {c.name: c for c in cases}
+        row: dict[str, Any] = {"n": n}
+        for name in [f"native_t{t}" for t in s.threads] + ["numpy", "sync"]:
+            if name in by:
+                row[name] = _summary(by[name].rates)
+                row[name]["steps"] = by[name].steps
+        rows.append(row)
+        krow: dict[str, Any] = {"n": n}
+        for t in s.threads:
+            c = by[f"kernel_t{t}"]
+            krow[f"kernel_t{t}"] = {**_summary(c.rates), "steps": c.steps}
+        kernel_rows.append(krow)
+        del cases, by
+    vector = {
+        "unit": "env-steps/s",
+        "scenario": SCENARIO,
+        "warmup_steps": s.warmup_steps,
+        "rows": rows,
+        "note": "native_tK: SphericalVectorEnv(num_envs=N, threads=K) (next-step autoreset, info "
+        "dicts built); sync: gymnasium SyncVectorEnv of gymnasium.make(ENV_ID), measured up to "
+        f"N={s.sync_max_n} only; numpy: spherical_gym.numpy_plant.NumpyPlant (plant only: RK4, "
+        "mass matrix, B/C, friction, saturation; plants leaving the workspace are reset); every "
+        "case is warmed up by warmup_steps steps first so that episodes end and reset at their "
+        "steady rate (uniform random actions from a pool of 16 batches)",
+    }
+    kernel = {
+        "unit": "env-steps/s",
+        "scenario": SCENARIO,
+        "rows": kernel_rows,
+        "note": "_native.KernelBench: a BatchEnv stepped in Rust, GIL released, no Python per step "
+        "(the loop of _native.kernel_throughput); next-step autoreset; uniform random actions",
+    }
+    return vector, kernel
+
+
+def check_numpy_plant(s: BenchSettings) -> dict[str, Any]:
+    """The NumPy plant against env-core's RK4 (``spherical_gym.plant.simulate``)."""
+    from spherical_gym.numpy_plant import NOMINAL_PARAMS, check_against_rust
+
+    nominal = check_against_rust(steps=s.check_steps, n=4, seed=0)
+    asym = dict(NOMINAL_PARAMS)
+    asym.update(
+        inertia={"ixx": 3.0e-3, "iyy": 5.0e-3, "izz": 2.0e-3},
+        torque_gain=[0.9, 1.1, 1.0],
+        actuator_lag_s=2e-3,
+        unbalance_nm=0.002,
+    )
+    general = check_against_rust(steps=s.check_steps, n=4, seed=1, params=asym, substeps=2)
+    return {
+        "nominal": nominal,
+        "asymmetric_lag_unbalance_substeps2": general,
+        "passed": bool(nominal["passed"] and general["passed"]),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# 4. stable-baselines3
+
+
+def _timed_step_wait(venv: Any) -> list[float]:
+    """Wraps ``venv.step_wait`` to accumulate its duration; returns the accumulator."""
+    acc = [0.0]
+    inner = venv.step_wait
+
+    def step_wait() -> Any:
+        start = time.perf_counter()
+        out = inner()
+        acc[0] += time.perf_counter() - start
+        return out
+
+    venv.step_wait = step_wait
+    return acc
+
+
+def bench_sb3(s: BenchSettings) -> dict[str, Any]:
+    """Section 4: PPO training throughput, native SB3 VecEnv next to DummyVecEnv."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from spherical_gym.sb3 import SphericalVecEnv
+
+    torch_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    makers: dict[str, Callable[[], Any]] = {
+        "spherical_vec_env": lambda: SphericalVecEnv(num_envs=s.ppo_envs, seed=0),
+        "dummy_vec_env": lambda: DummyVecEnv([lambda: gym.make(ENV_ID) for _ in range(s.ppo_envs)]),
+    }
+    results: dict[str, dict[str, list[float]]] = {k: {"steps_per_s": [], "env_share": []} for k in makers}
+    per_rollout = s.ppo_n_steps * s.ppo_envs
+    total = max(per_rollout, (s.ppo_total // per_rollout) * per_rollout)
+    try:
+        for r in range(s.ppo_repeats):
+            for name, make in makers.items():
+                venv = make()
+                acc = _timed_step_wait(venv)
+                model = PPO(
+                    "MlpPolicy",
+                    venv,
+                    n_steps=s.ppo_n_steps,
+                    batch_size=s.ppo_batch_size,
+                    n_epochs=s.ppo_n_epochs,
+                    seed=r,
+                    device="cpu",
+                    verbose=0,
+                )
+                start = time.perf_counter()
+                model.learn(total_timesteps=total)
+                wall = time.perf_counter() - start
+                results[name]["steps_per_s"].append(model.num_timesteps / wall)
+                results[name]["env_share"].append(acc[0] / wall)
+                venv.close()
+    finally:
+        torch.set_num_threads(torch_threads)
+    out: dict[str, Any] = {
+        "algorithm": "PPO MlpPolicy",
+        "num_envs": s.ppo_envs,
+        "total_timesteps": total,
+        "n_steps": s.ppo_n_steps,
+        "n_epochs": s.ppo_n_epochs,
+        "batch_size": s.ppo_batch_size,
+        "torch_threads": 1,
+        "note": "steps/s = timesteps / wall time of learn(); env_share = time in VecEnv.step_wait / "
+        "wall time",
+    }
+    for name, res in results.items():
+        out[name] = {"steps_per_s": _summary(res["steps_per_s"]), "env_share": _summary(res["env_share"])}
+    out["speedup"] = (
+        out["spherical_vec_env"]["steps_per_s"]["median"] / out["dummy_vec_env"]["steps_per_s"]["median"]
+    )
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# 5. closed-loop evaluation
+
+
+def bench_evaluation(s: BenchSettings) -> dict[str, Any]:
+    """Section 5: closed-loop episodes per second of the reference controllers in Rust."""
+    from spherical_gym import _native, baselines
+
+    config = _native.EnvConfig.preset(SCENARIO)
+    seeds = list(range(s.eval_episodes))
+    samples: dict[str, dict[int, list[float]]] = {c: {t: [] for t in s.threads} for c in CONTROLLERS}
+    baselines.evaluate(CONTROLLERS[0], config, seeds[:1], threads=1)  # warm-up
+    for _ in range(s.eval_repeats):
+        for ctrl in CONTROLLERS:
+            for t in s.threads:
+                start = time.perf_counter()
+                baselines.evaluate(ctrl, config, seeds, threads=t)
+                samples[ctrl][t].append(len(seeds) / (time.perf_counter() - start))
+    rows = []
+    for ctrl in CONTROLLERS:
+        row: dict[str, Any] = {"controller": ctrl}
+        for t in s.threads:
+            row[f"t{t}"] = _summary(samples[ctrl][t])
+        row["thread_speedup"] = row[f"t{s.threads[-1]}"]["median"] / row[f"t{s.threads[0]}"]["median"]
+        row["us_per_control_step_t1"] = 1e6 / (row[f"t{s.threads[0]}"]["median"] * config.horizon_steps)
+        rows.append(row)
+    return {
+        "unit": "episodes/s",
+        "scenario": SCENARIO,
+        "episode_s": config.horizon_s,
+        "steps_per_episode": config.horizon_steps,
+        "episodes_per_call": len(seeds),
+        "rows": rows,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# 6. memory
+
+
+def _status_kib(field_name: str) -> int:
+    with open("/proc/self/status", encoding="ascii") as fh:
+        for line in fh:
+            if line.startswith(field_name + ":"):
+                return int(line.split()[1])
+    raise RuntimeError(f"{field_name} not in /proc/self/status")
+
+
+def _memory_probe(n: int) -> dict[str, Any]:
+    """Run in a fresh process: RSS (KiB) before and after creating and stepping an N-env batch."""
+    import gymnasium  # noqa: F401  (imported before the baseline, like the package)
+
+    from spherical_gym import _native
+
+    config = _native.EnvConfig.preset(SCENARIO)
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, (4, n, 3))
+    small = _native.BatchEnv(config, 1)  # first-use allocations (module, pools) before the baseline
+    small.step(actions[0, :1])
+    del small
+    base = _status_kib("VmRSS")
+    batch = _native.BatchEnv(config, n, seed=0)
+    created = _status_kib("VmRSS")
+    obs = batch.reset(0)
+    out = None
+    for k in range(20):
+        out = batch.step(actions[k % 4])
+    stepped = _status_kib("VmRSS")
+    hwm = _status_kib("VmHWM")
+    output_bytes = sum(int(a.nbytes) for a in out or ()) + int(obs.nbytes)
+    return {
+        "n": n,
+        "rss_base_kib": base,
+        "rss_created_kib": created,
+        "rss_stepped_kib": stepped,
+        "hwm_kib": hwm,
+        "live_output_bytes": output_bytes,
+    }
+
+
+def bench_memory(s: BenchSettings) -> dict[str, Any]:
+    """Section 6: RSS growth of an N-env batch (child process) and the Rust state per env."""
+    from spherical_gym import _native
+
+    code = (
+        "import json; from spherical_gym.bench import _memory_probe; "
+        f"print(json.dumps(_memory_probe({s.memory_n})))"
+    )
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env, timeout=600
+    )
+    probe = json.loads(proc.stdout.strip().splitlines()[-1])
+    n = probe["n"]
+    grown = (probe["rss_stepped_kib"] - probe["rss_base_kib"]) * 1024
+    per_env = grown / n
+    outputs_per_env = probe["live_output_bytes"] / n
+    return {
+        **probe,
+        "rss_growth_bytes_per_env": per_env,
+        "rss_growth_created_bytes_per_env": (probe["rss_created_kib"] - probe["rss_base_kib"]) * 1024 / n,
+        "output_buffer_bytes_per_env": outputs_per_env,
+        "rss_growth_beyond_outputs_bytes_per_env": per_env - outputs_per_env,
+        "env_state_bytes": _native.env_state_bytes(),
+        "env_state_breakdown": dict(_native.env_state_breakdown()),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# profile of one step
+
+
+def bench_profile(s: BenchSettings, single: dict[str, Any]) -> dict[str, Any]:
+    """Where the time of one step goes: Rust pieces (timed in Rust) and the Python layers."""
+    from spherical_gym import _native
+
+    config = _native.EnvConfig.preset(SCENARIO)
+    runs = [dict(_native.hot_path_profile(config, iters=s.profile_iters)) for _ in range(3)]
+    rust = {k: statistics.median(r[k] for r in runs) for k in runs[0] if k != "substeps"}
+    layers = single["layers_us"]
+    env_step_ns = rust["env_step"]
+    rk4 = rust["rk4_advance"]
+    evals = 4 * int(runs[0]["substeps"]) * rust["dynamics_eval"]
+    return {
+        "rust_ns": rust,
+        "per_step_ns": {
+            "dynamics (4 evaluations of q̈)": evals,
+            "RK4 combination": rk4 - evals,
+            "observation encoding": rust["observation_encode"],
+            "rest of Env::step": env_step_ns - rk4 - rust["observation_encode"],
+            "PyO3 binding": layers["binding"] * 1e3,
+            "Python env.step": layers["python_env_step"] * 1e3,
+            "Gymnasium wrappers": layers["gymnasium_wrappers"] * 1e3,
+        },
+        "pieces": {
+            "dynamics (4 evaluations of q̈)": "friction, unbalance, H, B, C, Cholesky solve (per RK4 step)",
+            "RK4 combination": "rk4_advance minus its dynamics evaluations: stage sums, actuator lag",
+            "observation encoding": "observation::encode: wraps, sin/cos, scaling, float32",
+            "rest of Env::step": "trajectory sample, sensors, disturbance, reward, metrics, checks, resets",
+            "PyO3 binding": "_native.Env.step minus Rust: call, action validation, arrays, reward-term dict",
+            "Python env.step": "SphericalActuatorEnv.step minus _native.Env.step: info dict, floats",
+            "Gymnasium wrappers": "gymnasium.make's OrderEnforcing and PassiveEnvChecker",
+        },
+        "note": "Rust pieces timed in Rust on states the environment visits (hot_path_profile); "
+        "Python layers from section 1 (differences of the fastest repeats, noisy under load)",
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# targets
+
+
+def _row(rows: list[dict[str, Any]], n: int) -> dict[str, Any] | None:
+    return next((r for r in rows if r["n"] == n), None)
+
+
+def _target(value: float, threshold: float, op: str, at: str, note: str = "") -> dict[str, Any]:
+    met = value <= threshold if op == "<=" else value >= threshold
+    return {"value": float(value), "threshold": threshold, "op": op, "met": bool(met), "at": at, "note": note}
+
+
+def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
+    """Each performance target as ``{value, threshold, op, met, at, note}``."""
+    quick = report["settings"]["quick"]
+    rows, krows = report["vector"]["rows"], report["kernel"]["rows"]
+    sizes = [r["n"] for r in rows]
+    note = "quick run: evaluated at a smaller N than the target names" if quick else ""
+
+    def pick(n: int) -> int:
+        """N itself when measured, else the largest measured size below it."""
+        return n if n in sizes else max([x for x in sizes if x <= n] or [min(sizes)])
+
+    targets: dict[str, Any] = {}
+    targets["single_env_step_vs_pendulum"] = _target(
+        report["single_env"]["ratio_spherical_over_pendulum"], 0.25, "<=", "µs/step, spherical / Pendulum-v1"
+    )
+    n = pick(1024)
+    row, krow = _row(rows, n), _row(krows, n)
+    assert row is not None and krow is not None
+    targets["kernel_1t_vs_numpy"] = _target(
+        krow["kernel_t1"]["median"] / row["numpy"]["median"], 3.0, ">=", f"N={n}", note if n != 1024 else ""
+    )
+    targets["native_vector_1t_vs_numpy"] = _target(
+        row["native_t1"]["median"] / row["numpy"]["median"], 1.0, ">=", f"N={n}", note if n != 1024 else ""
+    )
+    sync_sizes = [r["n"] for r in rows if "sync" in r]
+    ns = n if n in sync_sizes else max(sync_sizes)
+    srow = _row(rows, ns)
+    assert srow is not None
+    targets["native_vector_1t_vs_sync_vector"] = _target(
+        srow["native_t1"]["median"] / srow["sync"]["median"],
+        50.0,
+        ">=",
+        f"N={ns}",
+        note if ns != 1024 else "",
+    )
+    big = [r["n"] for r in krows if r["n"] >= 4096] or [max(sizes)]
+    big_note = note if max(big) < 4096 else ""
+    for label, table, key in (("kernel", krows, "kernel"), ("vector_env", rows, "native")):
+        ratios = []
+        for m in big:
+            r = _row(table, m)
+            assert r is not None
+            ratios.append((m, r[f"{key}_t2"]["median"] / r[f"{key}_t1"]["median"]))
+        worst = min(ratios, key=lambda x: x[1])
+        targets[f"two_threads_vs_one_{label}"] = _target(
+            worst[1], 1.7, ">=", f"worst over N in {big} (N={worst[0]})", big_note
+        )
+    n4 = pick(4096)
+    kr, vr = _row(krows, n4), _row(rows, n4)
+    assert kr is not None and vr is not None
+    targets["python_overhead_vector_vs_kernel"] = _target(
+        vr["native_t1"]["median"] / kr["kernel_t1"]["median"],
+        0.70,
+        ">=",
+        f"N={n4}, 1 thread",
+        note if n4 != 4096 else "",
+    )
+    mem = report["memory"]
+    targets["memory_per_env"] = _target(
+        max(mem["env_state_bytes"], mem["rss_growth_beyond_outputs_bytes_per_env"]),
+        1024.0,
+        "<=",
+        f"bytes/env, max of Rust state and RSS growth beyond output buffers, N={mem['n']}",
+        "target: well under 1 KiB",
+    )
+    return targets
+
+
+# ---------------------------------------------------------------------------------------------
+# report
+
+
+def _machine() -> dict[str, Any]:
+    model = ""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    versions: dict[str, str] = {}
+    for mod in ("numpy", "gymnasium", "stable_baselines3", "torch"):
+        try:
+            versions[mod] = __import__(mod).__version__
+        except ImportError:
+            versions[mod] = "missing"
+    from spherical_gym import _native
+
+    return {
+        "nproc": os.cpu_count(),
+        "cpu_model": model,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "spherical_gym": _native.__version__,
+        **versions,
+    }
+
+
+def _fmt_rate(x: float | None) -> str:
+    if x is None:
+        return "–"
+    if x >= 1e6:
+        return f"{x / 1e6:.2f} M"
+    if x >= 1e3:
+        return f"{x / 1e3:.1f} k"
+    return f"{x:.0f}"
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """The report as Markdown tables (printed by ``spherical-gym bench``)."""
+    lines: list[str] = []
+    m = report["machine"]
+    load = report["loadavg"]
+    lines.append(
+        f"machine: {m['nproc']} CPUs, {m['cpu_model']}; load average {load['start'][0]:.2f} at start, "
+        f"{load['end'][0]:.2f} at end; {'quick' if report['settings']['quick'] else 'full'} run, "
+        f"{report['elapsed_s']:.0f} s"
+    )
+    se = report["single_env"]
+    u = se["us_per_step"]
+    lines += [
+        "",
+        "### 1. Single environment (µs/step, median)",
+        "",
+        "| env | µs/step | ratio |",
+        "|---|---:|---:|",
+        f"| gymnasium.make({ENV_ID!r}) | {u['spherical']['median']:.2f} | "
+        f"{se['ratio_spherical_over_pendulum']:.3f} |",
+        f"| gymnasium.make('Pendulum-v1') | {u['pendulum']['median']:.2f} | 1 |",
+        f"| SphericalActuatorEnv (unwrapped) | {u['unwrapped']['median']:.2f} | |",
+        f"| _native.Env | {u['native']['median']:.2f} | |",
+        f"| Rust Env::step alone | {se['layers_us']['rust_env_step']:.2f} | |",
+    ]
+    rows, krows = report["vector"]["rows"], report["kernel"]["rows"]
+    lines += [
+        "",
+        "### 2./3. Batched stepping (env-steps/s, median)",
+        "",
+        "| N | Rust kernel 1t | Rust kernel 2t | vector env 1t | vector env 2t | NumPy plant | SyncVectorEnv "
+        "| kernel/NumPy | vec/NumPy | vec/Sync | vec/kernel | kernel 2t/1t |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for row, krow in zip(rows, krows, strict=True):
+        k1, k2 = krow["kernel_t1"]["median"], krow["kernel_t2"]["median"]
+        v1, v2 = row["native_t1"]["median"], row["native_t2"]["median"]
+        npy = row["numpy"]["median"]
+        sync = row["sync"]["median"] if "sync" in row else None
+        lines.append(
+            f"| {row['n']} | {_fmt_rate(k1)} | {_fmt_rate(k2)} | {_fmt_rate(v1)} | {_fmt_rate(v2)} | "
+            f"{_fmt_rate(npy)} | {_fmt_rate(sync)} | {k1 / npy:.2f} | {v1 / npy:.2f} | "
+            f"{'–' if sync is None else f'{v1 / sync:.0f}'} | {v1 / k1:.2f} | {k2 / k1:.2f} |"
+        )
+    sb = report["sb3"]
+    lines += [
+        "",
+        f"### 4. stable-baselines3 PPO ({sb['num_envs']} envs, {sb['total_timesteps']} steps)",
+        "",
+        "| VecEnv | steps/s | share of time in step_wait |",
+        "|---|---:|---:|",
+        f"| SphericalVecEnv | {sb['spherical_vec_env']['steps_per_s']['median']:.0f} | "
+        f"{100 * sb['spherical_vec_env']['env_share']['median']:.1f} % |",
+        f"| DummyVecEnv of gymnasium.make | {sb['dummy_vec_env']['steps_per_s']['median']:.0f} | "
+        f"{100 * sb['dummy_vec_env']['env_share']['median']:.1f} % |",
+        f"| speed-up | {sb['speedup']:.2f}× | |",
+    ]
+    ev = report["evaluation"]
+    lines += [
+        "",
+        f"### 5. Closed-loop evaluation in Rust ({ev['episode_s']:.0f} s episodes, episodes/s)",
+        "",
+        "| controller | 1 thread | 2 threads | 2t/1t | µs per control step (1t) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for row in ev["rows"]:
+        lines.append(
+            f"| {row['controller']} | {row['t1']['median']:.1f} | {row['t2']['median']:.1f} | "
+            f"{row['thread_speedup']:.2f} | {row['us_per_control_step_t1']:.2f} |"
+        )
+    mem = report["memory"]
+    lines += [
+        "",
+        f"### 6. Memory ({mem['n']} environments)",
+        "",
+        f"- Rust state per environment: {mem['env_state_bytes']} B "
+        f"({', '.join(f'{k} {v}' for k, v in mem['env_state_breakdown'].items())})",
+        f"- RSS growth: {mem['rss_growth_bytes_per_env']:.0f} B/env created and stepped "
+        f"({mem['rss_growth_created_bytes_per_env']:.0f} B/env after creation), of which live output "
+        f"buffers {mem['output_buffer_bytes_per_env']:.0f} B/env; peak RSS {mem['hwm_kib'] / 1024:.1f} MiB",
+    ]
+    chk = report["numpy_check"]
+    lines += [
+        "",
+        f"NumPy plant vs Rust (plant.simulate, {chk['nominal']['steps']} steps): max |Δq| "
+        f"{chk['nominal']['max_abs_diff_q_rad']:.1e} rad (nominal), "
+        f"{chk['asymmetric_lag_unbalance_substeps2']['max_abs_diff_q_rad']:.1e} rad (asymmetric, lag, "
+        f"unbalance, 2 substeps): {'passed' if chk['passed'] else 'FAILED'}",
+        "",
+        "### Profile of one step (ns)",
+        "",
+        "| piece | ns |",
+        "|---|---:|",
+    ]
+    for k, v in report["profile"]["per_step_ns"].items():
+        lines.append(f"| {k} | {v:.0f} |")
+    lines += ["", "### Targets", "", "| target | value | threshold | at | met |", "|---|---:|---:|---|---|"]
+    for name, t in report["targets"].items():
+        lines.append(
+            f"| {name} | {t['value']:.3g} | {t['op']} {t['threshold']:g} | {t['at']} | "
+            f"{'met' if t['met'] else 'NOT MET'} |"
+        )
+    return "\n".join(lines)
+
+
+def run_benchmarks(out: Path, quick: bool = False) -> dict[str, Any]:
+    """Runs every section, writes the JSON report to ``out`` atomically, prints the tables."""
+    from spherical_gym.evaluation.io import atomic_write_json
+
+    s = BenchSettings.quick_settings() if quick else BenchSettings.full()
+    start = time.perf_counter()
+    load_start = os.getloadavg()
+    report: dict[str, Any] = {
+        "version": 1,
+        "settings": {
+            "quick": s.quick,
+            "repeats": s.repeats,
+            "budget_s": s.budget_s,
+            "sizes": list(s.sizes),
+            "sync_max_n": s.sync_max_n,
+            "threads": list(s.threads),
+        },
+        "method": "one run; interleaved repeats (round-robin over the implementations of a size), "
+        "medians; ratios between implementations measured side by side; nothing extrapolated",
+        "machine": _machine(),
+    }
+    timings: dict[str, float] = {}
+
+    def section(name: str, fn: Callable[[], Any]) -> Any:
+        t0 = time.perf_counter()
+        value = fn()
+        timings[name] = time.perf_counter() - t0
+        return value
+
+    report["numpy_check"] = section("numpy_check", lambda: check_numpy_plant(s))
+    report["single_env"] = section("single_env", lambda: bench_single_env(s))
+    report["vector"], report["kernel"] = section("vector_kernel", lambda: bench_vector(s))
+    report["sb3"] = section("sb3", lambda: bench_sb3(s))
+    report["evaluation"] = section("evaluation", lambda: bench_evaluation(s))
+    report["memory"] = section("memory", lambda: bench_memory(s))
+    report["profile"] = section("profile", lambda: bench_profile(s, report["single_env"]))
+    report["targets"] = evaluate_targets(report)
+    report["loadavg"] = {"start": list(load_start), "end": list(os.getloadavg())}
+    report["section_seconds"] = timings
+    report["elapsed_s"] = time.perf_counter() - start
+    out = Path(out)
+    atomic_write_json(out, report)
+    print(format_report(report))
+    print(f"\nwrote {out}")
+    return report

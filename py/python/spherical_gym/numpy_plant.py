@@ -1,0 +1,342 @@
+"""The spherical actuator's plant in batched NumPy: the reference a Python user would write.
+
+The same model as env-core's true plant (``env_core::plant``, DESIGN.md section 3): the rotor's
+mass matrix H(q) = EᵀJE, the exact Coriolis/centrifugal split B(q)·v_b + C(q)·v_c for a general
+diagonal inertia, viscous plus smooth Coulomb friction b·q̇ + τc·tanh(q̇/v_s), the actuator's
+torque-gain error and first-order current-loop lag, saturation at ±τ_max and the unbalance
+torque, integrated by classic RK4 with a zero-order hold on the command (``substeps`` RK4 steps
+per control period). Everything is vectorized over N plants with ``np.einsum`` and
+``np.linalg.solve``; parameters may be shared (3,) or per plant (N, 3).
+
+It exists to measure what the Rust kernel buys (``spherical_gym.bench``) and as an executable,
+readable statement of the model; :func:`check_against_rust` verifies it against
+``spherical_gym.plant.simulate``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = [
+    "NOMINAL_PARAMS",
+    "NumpyPlant",
+    "PlantArrays",
+    "acceleration",
+    "centrifugal_matrix",
+    "check_against_rust",
+    "coriolis_matrix",
+    "mass_matrix",
+]
+
+#: The design's nominal actuator (``PlantParams::NOMINAL``), in the layout of ``PlantParams`` JSON.
+NOMINAL_PARAMS: dict[str, Any] = {
+    "inertia": {"ixx": 4.0e-3, "iyy": 4.0e-3, "izz": 2.5e-3},
+    "viscous_nms_per_rad": [2e-3, 2e-3, 2e-3],
+    "coulomb_nm": [0.02, 0.02, 0.02],
+    "coulomb_velocity_rad_s": 0.02,
+    "torque_gain": [1.0, 1.0, 1.0],
+    "actuator_lag_s": 0.0,
+    "torque_limit_nm": [1.5, 1.5, 1.5],
+    "unbalance_nm": 0.0,
+}
+
+
+def _col(x: npt.ArrayLike) -> np.ndarray:
+    """A per-axis parameter as (3,) or (N, 3) float64."""
+    return np.asarray(x, dtype=np.float64)
+
+
+def _scalar(x: npt.ArrayLike) -> np.ndarray:
+    """A scalar parameter as () or (N, 1) float64 (broadcasts against (N, 3))."""
+    a = np.asarray(x, dtype=np.float64)
+    return a if a.ndim == 0 else a.reshape(-1, 1)
+
+
+@dataclass
+class PlantArrays:
+    """Plant parameters as arrays: per-axis ones (3,) or (N, 3), scalar ones () or (N, 1)."""
+
+    inertia: np.ndarray  # (Ixx, Iyy, Izz), kg·m²
+    viscous: np.ndarray  # b, N·m·s/rad
+    coulomb: np.ndarray  # τc, N·m
+    coulomb_velocity: np.ndarray  # v_s, rad/s
+    torque_gain: np.ndarray  # g
+    actuator_lag: np.ndarray  # T, s (0 = none)
+    torque_limit: np.ndarray  # τ_max, N·m
+    unbalance: np.ndarray  # m·g·d, N·m
+    has_unbalance: bool = field(init=False)
+    has_lag: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.has_unbalance = bool(np.any(self.unbalance != 0.0))
+        self.has_lag = bool(np.any(self.actuator_lag > 0.0))
+
+    @classmethod
+    def from_params(
+        cls,
+        params: Mapping[str, Any] | None = None,
+        *,
+        friction: bool = True,
+        unbalance: bool = True,
+        actuator: bool = True,
+    ) -> PlantArrays:
+        """From a ``PlantParams`` dict (e.g. ``info["true_params"]["plant"]``; default nominal).
+
+        Every leaf may also be a per-plant array (N, 3) / (N,). ``friction``, ``unbalance`` and
+        ``actuator`` switch those parts off as ``spherical_gym.plant.simulate`` does.
+        """
+        p = NOMINAL_PARAMS if params is None else params
+        inertia = p["inertia"]
+        if isinstance(inertia, Mapping):
+            j = np.stack([_col(inertia["ixx"]), _col(inertia["iyy"]), _col(inertia["izz"])], axis=-1)
+        else:
+            j = _col(inertia)
+        viscous, coulomb = _col(p["viscous_nms_per_rad"]), _col(p["coulomb_nm"])
+        gain, lag = _col(p["torque_gain"]), _scalar(p["actuator_lag_s"])
+        ub = _scalar(p["unbalance_nm"])
+        if not friction:
+            viscous, coulomb = np.zeros_like(viscous), np.zeros_like(coulomb)
+        if not unbalance:
+            ub = np.zeros_like(ub)
+        if not actuator:
+            gain, lag = np.ones_like(gain), np.zeros_like(lag)
+        return cls(
+            inertia=j,
+            viscous=viscous,
+            coulomb=coulomb,
+            coulomb_velocity=_scalar(p["coulomb_velocity_rad_s"]),
+            torque_gain=gain,
+            actuator_lag=lag,
+            torque_limit=_col(p["torque_limit_nm"]),
+            unbalance=ub,
+        )
+
+
+Trig = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _trig(q: np.ndarray) -> Trig:
+    """(sin β, cos β, sin γ, cos γ), each (N,): computed once per evaluation and shared."""
+    return np.sin(q[:, 1]), np.cos(q[:, 1]), np.sin(q[:, 2]), np.cos(q[:, 2])
+
+
+def _inertia_columns(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    j = np.asarray(inertia, dtype=np.float64)
+    return j[..., 0], j[..., 1], j[..., 2]
+
+
+def mass_matrix(q: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """H(q) = EᵀJE for q (N, 3) and inertia (3,) or (N, 3): (N, 3, 3)."""
+    return _mass_matrix(_trig(q), q.shape[0], inertia)
+
+
+def _mass_matrix(trig: Trig, n: int, inertia: np.ndarray) -> np.ndarray:
+    sb, cb, sg, cg = trig
+    ixx, iyy, izz = _inertia_columns(inertia)
+    d = ixx - iyy
+    i1 = ixx * cg * cg + iyy * sg * sg
+    i2 = ixx * sg * sg + iyy * cg * cg
+    h = np.zeros((n, 3, 3))
+    h[:, 0, 0] = cb * cb * i1 + izz * sb * sb
+    h[:, 0, 1] = h[:, 1, 0] = d * cb * sg * cg
+    h[:, 0, 2] = h[:, 2, 0] = izz * sb
+    h[:, 1, 1] = i2
+    h[:, 2, 2] = izz
+    return h
+
+
+def coriolis_matrix(q: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """B(q), the coefficients of v_b = [α̇β̇, α̇γ̇, β̇γ̇]: (N, 3, 3)."""
+    return _coriolis_matrix(_trig(q), q.shape[0], inertia)
+
+
+def _coriolis_matrix(trig: Trig, n: int, inertia: np.ndarray) -> np.ndarray:
+    sb, cb, sg, cg = trig
+    ixx, iyy, izz = _inertia_columns(inertia)
+    d = ixx - iyy
+    i1 = ixx * cg * cg + iyy * sg * sg
+    s2g, c2g = 2.0 * sg * cg, cg * cg - sg * sg
+    b = np.zeros((n, 3, 3))
+    b[:, 0, 0] = 2.0 * (izz - i1) * sb * cb
+    b[:, 0, 1] = -d * s2g * cb * cb
+    b[:, 0, 2] = (izz + d * c2g) * cb
+    b[:, 1, 1] = (d * c2g - izz) * cb
+    b[:, 1, 2] = d * s2g
+    b[:, 2, 0] = (izz - d * c2g) * cb
+    return b
+
+
+def centrifugal_matrix(q: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """C(q), the coefficients of v_c = [α̇², β̇², γ̇²]: (N, 3, 3)."""
+    return _centrifugal_matrix(_trig(q), q.shape[0], inertia)
+
+
+def _centrifugal_matrix(trig: Trig, n: int, inertia: np.ndarray) -> np.ndarray:
+    sb, cb, sg, cg = trig
+    ixx, iyy, izz = _inertia_columns(inertia)
+    d = ixx - iyy
+    i1 = ixx * cg * cg + iyy * sg * sg
+    sgcg = sg * cg
+    c = np.zeros((n, 3, 3))
+    c[:, 0, 1] = -d * sb * sgcg
+    c[:, 1, 0] = (i1 - izz) * sb * cb
+    c[:, 2, 0] = d * cb * cb * sgcg
+    c[:, 2, 1] = -d * sgcg
+    return c
+
+
+def acceleration(
+    q: np.ndarray, qd: np.ndarray, tau_actuator: np.ndarray, disturbance: np.ndarray, p: PlantArrays
+) -> np.ndarray:
+    """q̈ = H⁻¹(τ_a + τ_d + τ_g(q) − τ_f(q̇) − B·v_b − C·v_c), (N, 3)."""
+    n = q.shape[0]
+    trig = _trig(q)
+    friction = p.viscous * qd + p.coulomb * np.tanh(qd / p.coulomb_velocity)
+    tau = tau_actuator + disturbance - friction
+    if p.has_unbalance:
+        sa, ca = np.sin(q[:, 0]), np.cos(q[:, 0])
+        sb, cb = trig[0], trig[1]
+        ub = p.unbalance.reshape(-1)
+        tau = tau + np.stack([ub * sa * cb, ub * ca * sb, np.zeros_like(sa)], axis=-1)
+    vb = np.stack([qd[:, 0] * qd[:, 1], qd[:, 0] * qd[:, 2], qd[:, 1] * qd[:, 2]], axis=-1)
+    vc = qd * qd
+    rhs = (
+        tau
+        - np.einsum("nij,nj->ni", _coriolis_matrix(trig, n, p.inertia), vb)
+        - np.einsum("nij,nj->ni", _centrifugal_matrix(trig, n, p.inertia), vc)
+    )
+    return np.linalg.solve(_mass_matrix(trig, n, p.inertia), rhs[..., None])[..., 0]
+
+
+class NumpyPlant:
+    """N plants stepped together in NumPy (the state is float64 (N, 3) arrays).
+
+    Args:
+        n: number of plants.
+        params: a ``PlantParams`` dict (default nominal), leaves optionally per plant.
+        dt: control period, s; ``substeps``: RK4 steps per period.
+        friction, saturation, unbalance, actuator: as ``spherical_gym.plant.simulate``.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        params: Mapping[str, Any] | None = None,
+        dt: float = 1e-3,
+        substeps: int = 1,
+        *,
+        friction: bool = True,
+        saturation: bool = True,
+        unbalance: bool = True,
+        actuator: bool = True,
+    ) -> None:
+        self.n = int(n)
+        self.params = PlantArrays.from_params(
+            params, friction=friction, unbalance=unbalance, actuator=actuator
+        )
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.saturation = bool(saturation)
+        self.q = np.zeros((self.n, 3))
+        self.qd = np.zeros((self.n, 3))
+        self.actuator_torque = np.zeros((self.n, 3))
+        self._zeros = np.zeros((self.n, 3))
+
+    def reset(self, q: npt.ArrayLike | None = None, qd: npt.ArrayLike | None = None) -> None:
+        """Sets the state (broadcast to (N, 3); default at rest at 0) and zeroes the actuator torque."""
+        self.q = np.broadcast_to(np.asarray(0.0 if q is None else q, dtype=np.float64), (self.n, 3)).copy()
+        self.qd = np.broadcast_to(np.asarray(0.0 if qd is None else qd, dtype=np.float64), (self.n, 3)).copy()
+        self.actuator_torque = np.zeros((self.n, 3))
+
+    def step(self, tau_cmd: np.ndarray, disturbance: np.ndarray | None = None) -> None:
+        """Advances every plant by one control period under commanded torques (N, 3), N·m."""
+        p, h = self.params, self.dt / self.substeps
+        tau_sat = np.clip(tau_cmd, -p.torque_limit, p.torque_limit) if self.saturation else tau_cmd
+        target = p.torque_gain * tau_sat
+        keep: np.ndarray | float = 0.0
+        if p.has_lag:
+            lag = p.actuator_lag
+            keep = np.where(lag > 0.0, np.exp(-h / np.where(lag > 0.0, lag, 1.0)), 0.0)
+        dist = self._zeros if disturbance is None else disturbance
+        q, v = self.q, self.qd
+        for _ in range(self.substeps):
+            self.actuator_torque = target + (self.actuator_torque - target) * keep
+            tau = self.actuator_torque
+            a1 = acceleration(q, v, tau, dist, p)
+            q2, v2 = q + v * (0.5 * h), v + a1 * (0.5 * h)
+            a2 = acceleration(q2, v2, tau, dist, p)
+            q3, v3 = q + v2 * (0.5 * h), v + a2 * (0.5 * h)
+            a3 = acceleration(q3, v3, tau, dist, p)
+            q4, v4 = q + v3 * h, v + a3 * h
+            a4 = acceleration(q4, v4, tau, dist, p)
+            q = q + (v + (v2 + v3) * 2.0 + v4) * (h / 6.0)
+            v = v + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0)
+        self.q, self.qd = q, v
+
+    def simulate(
+        self, torques: np.ndarray, disturbance: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Steps through torques (T, N, 3); returns q and q̇ trajectories (T + 1, N, 3)."""
+        qs, qds = [self.q.copy()], [self.qd.copy()]
+        for k in range(torques.shape[0]):
+            self.step(torques[k], None if disturbance is None else disturbance[k])
+            qs.append(self.q.copy())
+            qds.append(self.qd.copy())
+        return np.stack(qs), np.stack(qds)
+
+
+def _max_abs_diff(a: np.ndarray, b: np.ndarray) -> float:
+    """max |a − b|, infinite when either holds a non-finite value (a diverged run never agrees)."""
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        return float("inf")
+    return float(np.max(np.abs(a - b)))
+
+
+def check_against_rust(
+    steps: int = 1000,
+    n: int = 4,
+    seed: int = 0,
+    params: Mapping[str, Any] | None = None,
+    dt: float = 1e-3,
+    substeps: int = 1,
+) -> dict[str, Any]:
+    """Simulates ``n`` plants for ``steps`` control periods of random torques in NumPy and with
+    ``spherical_gym.plant.simulate`` (env-core's RK4), and compares the angles and rates.
+
+    The torques are uniform in ±0.1 N·m with 2 % of the samples at ±2.5 N·m (beyond τ_max, so
+    the saturation is exercised); the initial states are random (|q| ≤ 0.5 rad, |q̇| ≤ 1 rad/s).
+    Returns ``max_abs_diff_q_rad``, ``max_abs_diff_qd_rad_s`` (infinite if a run diverged), the
+    setup and ``passed`` (angles within 1e-9 rad, rates within 1e-6 rad/s).
+    """
+    from spherical_gym.plant import simulate
+
+    rng = np.random.default_rng(seed)
+    torques = rng.uniform(-0.1, 0.1, (steps, n, 3))
+    spikes = rng.random((steps, n, 3)) < 0.02
+    torques[spikes] = rng.choice([-2.5, 2.5], size=int(spikes.sum()))
+    q0 = rng.uniform(-0.5, 0.5, (n, 3))
+    qd0 = rng.uniform(-1.0, 1.0, (n, 3))
+    plant = NumpyPlant(n, params, dt, substeps)
+    plant.reset(q0, qd0)
+    q_np, qd_np = plant.simulate(torques)
+    diff_q = diff_qd = 0.0
+    for i in range(n):
+        q_rs, qd_rs = simulate(q0[i], qd0[i], torques[:, i, :], dt, substeps, params=params)
+        diff_q = max(diff_q, _max_abs_diff(q_rs, q_np[:, i]))
+        diff_qd = max(diff_qd, _max_abs_diff(qd_rs, qd_np[:, i]))
+    return {
+        "steps": steps,
+        "plants": n,
+        "seed": seed,
+        "max_abs_diff_q_rad": diff_q,
+        "max_abs_diff_qd_rad_s": diff_qd,
+        "max_abs_q_rad": float(np.max(np.abs(q_np))),
+        "saturated_fraction": float(spikes.mean()),
+        "tolerance_rad": 1e-9,
+        "passed": bool(diff_q < 1e-9 and diff_qd < 1e-6),
+    }

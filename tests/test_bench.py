@@ -1,0 +1,220 @@
+"""The benchmark harness (quick mode), the NumPy reference plant and the native bench helpers."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from spherical_gym import _native, plant
+from spherical_gym.bench import run_benchmarks
+from spherical_gym.numpy_plant import (
+    NOMINAL_PARAMS,
+    NumpyPlant,
+    PlantArrays,
+    acceleration,
+    centrifugal_matrix,
+    check_against_rust,
+    coriolis_matrix,
+    mass_matrix,
+)
+
+SECTIONS = (
+    "single_env",
+    "vector",
+    "kernel",
+    "sb3",
+    "evaluation",
+    "memory",
+    "numpy_check",
+    "profile",
+    "targets",
+)
+
+
+def _numbers(value: Any) -> list[float]:
+    if isinstance(value, bool):
+        return []
+    if isinstance(value, int | float):
+        return [float(value)]
+    if isinstance(value, dict):
+        return [x for v in value.values() for x in _numbers(v)]
+    if isinstance(value, list):
+        return [x for v in value for x in _numbers(v)]
+    return []
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], dict[str, Any]]:
+    out = tmp_path_factory.mktemp("bench") / "bench.json"
+    returned = run_benchmarks(out, quick=True)
+    return returned, json.loads(out.read_text(encoding="utf-8"))
+
+
+def test_quick_harness_writes_every_section_with_finite_numbers(quick_report: Any) -> None:
+    returned, written = quick_report
+    for name in SECTIONS:
+        assert name in written, name
+        numbers = _numbers(written[name])
+        assert numbers, name
+        assert all(math.isfinite(x) for x in numbers), name
+    assert written["settings"]["quick"] is True
+    assert written["targets"].keys() == returned["targets"].keys()
+    for target in written["targets"].values():
+        assert isinstance(target["met"], bool)
+    rows = written["vector"]["rows"]
+    assert [r["n"] for r in rows] == [r["n"] for r in written["kernel"]["rows"]]
+    for row in rows:
+        for key in ("native_t1", "native_t2", "numpy"):
+            assert row[key]["median"] > 0
+    assert any("sync" in r for r in rows)
+    assert written["numpy_check"]["passed"] is True
+    assert written["sb3"]["spherical_vec_env"]["steps_per_s"]["median"] > 0
+    assert 0 < written["sb3"]["dummy_vec_env"]["env_share"]["median"] < 1
+    assert written["memory"]["env_state_bytes"] == _native.env_state_bytes()
+
+
+def test_numpy_plant_agrees_with_rust_plant() -> None:
+    check = check_against_rust(steps=1000, n=3, seed=4)
+    assert check["passed"]
+    assert check["max_abs_diff_q_rad"] < 1e-9
+    assert check["saturated_fraction"] > 0  # the saturation is exercised
+
+
+def test_numpy_plant_general_model_agrees_with_rust_plant() -> None:
+    params = dict(NOMINAL_PARAMS)
+    params.update(
+        inertia={"ixx": 3e-3, "iyy": 5e-3, "izz": 2e-3},
+        torque_gain=[0.9, 1.1, 1.0],
+        actuator_lag_s=2e-3,
+        unbalance_nm=0.002,
+    )
+    check = check_against_rust(steps=500, n=2, seed=5, params=params, substeps=3)
+    assert check["passed"], check
+
+
+def test_numpy_terms_match_native_terms(rng: np.random.Generator) -> None:
+    q = rng.uniform(-1.0, 1.0, (16, 3))
+    qd = rng.uniform(-5.0, 5.0, (16, 3))
+    tau = rng.uniform(-1.0, 1.0, (16, 3))
+    inertia = np.array([3e-3, 5e-3, 2e-3])
+    np.testing.assert_allclose(mass_matrix(q, inertia), plant.mass_matrix(q, inertia), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        coriolis_matrix(q, inertia), plant.coriolis_matrix(q, inertia), rtol=0, atol=1e-15
+    )
+    np.testing.assert_allclose(
+        centrifugal_matrix(q, inertia), plant.centrifugal_matrix(q, inertia), rtol=0, atol=1e-15
+    )
+    ideal = PlantArrays.from_params({**NOMINAL_PARAMS, "inertia": list(inertia)}, friction=False)
+    np.testing.assert_allclose(
+        acceleration(q, qd, tau, np.zeros_like(tau), ideal),
+        plant.forward_dynamics(q, qd, tau, inertia),
+        rtol=1e-12,
+        atol=1e-9,
+    )
+
+
+def test_numpy_plant_per_plant_parameters_and_saturation() -> None:
+    params = {**NOMINAL_PARAMS, "torque_limit_nm": np.array([[1.5, 1.5, 1.5], [0.5, 0.5, 0.5]])}
+    p = NumpyPlant(2, params)
+    p.step(np.full((2, 3), 3.0))
+    assert p.qd[1, 0] < p.qd[0, 0]  # the second plant saturates lower
+    assert np.all(np.isfinite(p.q))
+
+
+def test_kernel_throughput_is_positive() -> None:
+    config = _native.EnvConfig.preset("uncertain")
+    for threads in (1, 2):
+        rate = _native.kernel_throughput(config, 64, 20, threads)
+        assert math.isfinite(rate) and rate > 0
+    assert _native.kernel_throughput(config, 8, 5, 1, autoreset_mode="same_step", action_scale=0.0) > 0
+
+
+def test_kernel_throughput_rejects_invalid_arguments() -> None:
+    config = _native.EnvConfig.preset("nominal")
+    with pytest.raises(ValueError, match="`n`"):
+        _native.kernel_throughput(config, 0, 10)
+    with pytest.raises(ValueError, match="`steps`"):
+        _native.kernel_throughput(config, 4, 0)
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        _native.kernel_throughput(config, 4, 10, autoreset_mode="disabled")
+    with pytest.raises(ValueError, match="action_scale"):
+        _native.kernel_throughput(config, 4, 10, action_scale=2.0)
+
+
+def test_hot_path_profile_reports_every_piece() -> None:
+    prof = _native.hot_path_profile(_native.EnvConfig.preset("uncertain"), iters=500, repeats=3)
+    for key in ("env_step", "rk4_advance", "dynamics_eval", "observation_encode"):
+        assert prof[key] > 0
+    assert prof["substeps"] == 1
+
+
+def test_env_state_bytes_breakdown_is_consistent() -> None:
+    parts = _native.env_state_breakdown()
+    assert _native.env_state_bytes() == parts["total"] == parts["slot"] + parts["binding"]
+    assert parts["env"] <= parts["slot"]
+    # Regression guard at the current layout (see docs/performance.md: about 2.1 KiB).
+    assert _native.env_state_bytes() < 4096
+
+
+@pytest.mark.xfail(strict=True, reason="target not met: about 2.1 KiB per env (docs/performance.md)")
+def test_env_state_bytes_meets_the_one_kib_target() -> None:
+    assert _native.env_state_bytes() < 1024
+
+
+def _same_info(a: Any, b: Any, path: str = "") -> None:
+    assert type(a) is type(b), path
+    if isinstance(a, dict):
+        assert list(a) == list(b), path
+        for key in a:
+            _same_info(a[key], b[key], f"{path}/{key}")
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape, path
+        if a.dtype == object:
+            assert list(a) == list(b), path
+        else:
+            assert a.tobytes() == b.tobytes(), path
+    else:
+        assert a == b, path
+
+
+@pytest.mark.parametrize("scenario", ["nominal", "uncertain", "noisy", "stress"])
+def test_vector_reset_info_is_what_add_info_builds(scenario: str, rng: np.random.Generator) -> None:
+    # The vector env builds the true_params reset info column-wise (natively); it must equal
+    # Gymnasium's _add_info over parse_true_params of each environment, bit for bit.
+    from spherical_gym._common import parse_true_params
+    from spherical_gym.vector import SphericalVectorEnv
+
+    env = SphericalVectorEnv(num_envs=40, scenario=scenario)
+    env.reset(seed=7)
+    for p in (0.0, 0.05, 0.5, 1.0):
+        mask = rng.random(40) < p
+        reference: dict[str, Any] = {}
+        for i in np.flatnonzero(mask):
+            info = {"true_params": parse_true_params(env.native.true_params_json(int(i)))}
+            reference = env._add_info(reference, info, int(i))
+        _same_info(reference, env._reset_info(mask))
+        texts = [json.loads(env.native.true_params_json(int(i))) for i in np.flatnonzero(mask)]
+        generic = env._stack_infos(
+            [{"true_params": t} for t in texts], [int(i) for i in np.flatnonzero(mask)], lists_as_arrays=True
+        )
+        _same_info(reference, generic)
+
+
+def test_stack_infos_matches_add_info_on_irregular_infos() -> None:
+    from spherical_gym.vector import SphericalVectorEnv
+
+    env = SphericalVectorEnv(num_envs=6)
+    infos = [
+        {"a": 1.5, "b": {"c": np.arange(3.0), "d": "x", "e": 2}, "f": True},
+        {"a": 2, "g": np.float32(1.0)},
+        {"b": {"c": np.ones(3), "h": None}, "f": False},
+    ]
+    rows = [0, 3, 5]
+    reference: dict[str, Any] = {}
+    for i, info in zip(rows, infos, strict=True):
+        reference = env._add_info(reference, info, i)
+    _same_info(reference, env._stack_infos(infos, rows))
