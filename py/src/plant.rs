@@ -60,6 +60,19 @@ fn same_rows(obj: &Bound<'_, PyAny>, name: &str, n: usize, batched: bool) -> PyR
     Ok(rows)
 }
 
+/// Evaluates a configuration-dependent matrix for one (3,) or N (N, 3) angle vectors.
+fn matrix_of_angles<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    inertia: Option<&Bound<'py, PyAny>>,
+    matrix: fn(&Vec3, &Inertia) -> Mat3,
+) -> PyResult<Bound<'py, PyAny>> {
+    let inertia = read_inertia(inertia)?;
+    let (qs, batched) = read_vec3_rows(q, "q")?;
+    let mats: Vec<Mat3> = qs.iter().map(|q| matrix(q, &inertia)).collect();
+    matrices(py, &mats, batched)
+}
+
 /// Mass matrix H(q) = EᵀJE, (3, 3) or (N, 3, 3).
 #[pyfunction]
 #[pyo3(signature = (q, inertia = None))]
@@ -68,10 +81,7 @@ pub fn mass_matrix<'py>(
     q: &Bound<'py, PyAny>,
     inertia: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let inertia = read_inertia(inertia)?;
-    let (qs, batched) = read_vec3_rows(q, "q")?;
-    let mats: Vec<Mat3> = qs.iter().map(|q| dynamics::mass_matrix(q, &inertia)).collect();
-    matrices(py, &mats, batched)
+    matrix_of_angles(py, q, inertia, dynamics::mass_matrix)
 }
 
 /// Coriolis matrix B(q), coefficients of v_b = [α̇β̇, α̇γ̇, β̇γ̇], (3, 3) or (N, 3, 3).
@@ -82,10 +92,7 @@ pub fn coriolis_matrix<'py>(
     q: &Bound<'py, PyAny>,
     inertia: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let inertia = read_inertia(inertia)?;
-    let (qs, batched) = read_vec3_rows(q, "q")?;
-    let mats: Vec<Mat3> = qs.iter().map(|q| dynamics::coriolis_matrix(q, &inertia)).collect();
-    matrices(py, &mats, batched)
+    matrix_of_angles(py, q, inertia, dynamics::coriolis_matrix)
 }
 
 /// Centrifugal matrix C(q), coefficients of v_c = [α̇², β̇², γ̇²], (3, 3) or (N, 3, 3).
@@ -96,10 +103,7 @@ pub fn centrifugal_matrix<'py>(
     q: &Bound<'py, PyAny>,
     inertia: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let inertia = read_inertia(inertia)?;
-    let (qs, batched) = read_vec3_rows(q, "q")?;
-    let mats: Vec<Mat3> = qs.iter().map(|q| dynamics::centrifugal_matrix(q, &inertia)).collect();
-    matrices(py, &mats, batched)
+    matrix_of_angles(py, q, inertia, dynamics::centrifugal_matrix)
 }
 
 /// Body-rate matrix E(q) with ω = E(q)·q̇, (3, 3) or (N, 3, 3).
