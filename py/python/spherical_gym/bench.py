@@ -254,6 +254,18 @@ def bench_single_env(s: BenchSettings) -> dict[str, Any]:
 # 2./3. vector environments, NumPy plant and Rust kernel
 
 
+def _timed_steps(step: Any, pool: Any) -> Any:
+    """A ``run(steps) -> seconds`` closure stepping ``step`` with the pre-generated actions."""
+
+    def run(steps: int) -> float:
+        start = time.perf_counter()
+        for k in range(steps):
+            step(pool[k % ACTION_POOL])
+        return time.perf_counter() - start
+
+    return run
+
+
 def _vector_case(n: int, threads: int, rng: np.random.Generator, warmup: int) -> _Case:
     from spherical_gym.vector import SphericalVectorEnv
 
@@ -261,12 +273,7 @@ def _vector_case(n: int, threads: int, rng: np.random.Generator, warmup: int) ->
     env.reset(seed=0)
     pool = _action_pool(rng, n)
 
-    def run(steps: int) -> float:
-        step = env.step
-        start = time.perf_counter()
-        for k in range(steps):
-            step(pool[k % ACTION_POOL])
-        return time.perf_counter() - start
+    run = _timed_steps(env.step, pool)
 
     return _Case(f"native_t{threads}", n, run, min_steps=3, warmup=warmup)
 
@@ -279,12 +286,7 @@ def _sync_case(n: int, rng: np.random.Generator, warmup: int) -> _Case:
     env.reset(seed=0)
     pool = _action_pool(rng, n)
 
-    def run(steps: int) -> float:
-        step = env.step
-        start = time.perf_counter()
-        for k in range(steps):
-            step(pool[k % ACTION_POOL])
-        return time.perf_counter() - start
+    run = _timed_steps(env.step, pool)
 
     return _Case("sync", n, run, min_steps=2, warmup=warmup)
 
