@@ -19,6 +19,7 @@ from spherical_gym._common import (
     parse_true_params,
 )
 from spherical_gym.config import ConfigLike, resolve_config
+from spherical_gym.registration import scenario_for
 
 __all__ = ["SphericalActuatorEnv"]
 
@@ -135,7 +136,8 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
     ```
 
     - ``scenario``: scenario preset (default ``uncertain``, the paper's uncertain case).
-    - ``config``: a full configuration (``EnvConfig``, its JSON or dict) instead of a preset.
+    - ``config``: a full configuration (``EnvConfig``, its JSON or dict) instead of a preset; it
+      replaces a registered id's scenario (passing ``scenario`` too is an error).
     - ``trajectory``, ``dt``, ``substeps``, ``horizon``, ``reward_weights``,
       ``observation_scales``, ``overrides``: see :func:`spherical_gym.make_config`.
     - ``action_mode``, ``residual_controller``, ``residual_scale``, ``action_clip``: see Action Space.
@@ -174,7 +176,8 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
         render_window: int = 1000,
     ) -> None:
         self.config: _native.EnvConfig = resolve_config(
-            scenario=scenario,
+            # An id's registered default scenario yields to an explicit `config`.
+            scenario=scenario_for(scenario, config),
             config=config,
             trajectory=trajectory,
             dt=dt,

@@ -22,6 +22,7 @@ from spherical_gym._common import (
 )
 from spherical_gym._native import METRIC_NAMES, REWARD_TERM_NAMES, TERMINATION_NAMES
 from spherical_gym.config import ConfigLike, resolve_config
+from spherical_gym.registration import scenario_for
 
 __all__ = ["SphericalVectorEnv", "make_native_batch"]
 
@@ -173,7 +174,8 @@ class SphericalVectorEnv(VectorEnv):
                 raise ValueError("pass either `horizon` or `max_episode_steps`, not both")
             horizon = max_episode_steps
         self.config: _native.EnvConfig = resolve_config(
-            scenario=scenario,
+            # An id's registered default scenario yields to an explicit `config`.
+            scenario=scenario_for(scenario, config),
             config=config,
             trajectory=trajectory,
             dt=dt,
