@@ -147,9 +147,9 @@ class ControllerPolicy:
             raise TypeError(f"`observation` must be a real numeric array, got dtype {obs.dtype}")
         if obs.ndim == 1:
             return obs[None, :], True
-        if obs.ndim == 2:
+        if obs.ndim == 2 and obs.shape[0] > 0:
             return obs, False
-        raise ValueError(f"`observation` must have shape (26,) or (N, 26), got shape {obs.shape}")
+        raise ValueError(f"`observation` must have shape (26,) or (N, 26) with N >= 1, got shape {obs.shape}")
 
     @staticmethod
     def _starts(episode_start: Any, n: int) -> np.ndarray | None:

@@ -43,6 +43,18 @@ __all__ = [
 SEVEN_TERM_NAMES = ("NB", "NM", "NS", "Z", "PS", "PM", "PB")
 
 
+def _real(name: str, value: Any) -> np.ndarray:
+    """``value`` as a float64 array; bool, complex, str and object dtypes raise ``TypeError`` naming
+    ``name``, as in the native module (``np.asarray(value, dtype=np.float64)`` would accept them:
+    complex numbers lose their imaginary part, strings are parsed)."""
+    array = np.asarray(value)
+    if array.dtype.kind not in "fiu":
+        raise TypeError(
+            f"`{name}` must be a real numeric array (float32 or float64), got dtype {array.dtype}"
+        )
+    return array.astype(np.float64, copy=False)
+
+
 def triangle(a: float, b: float, c: float, shoulder: str | None = None) -> dict[str, Any]:
     """A triangular set with feet ``a``, ``c`` and peak ``b``; ``shoulder`` ``"left"`` keeps degree 1
     for x ≤ b, ``"right"`` for x ≥ b."""
@@ -184,15 +196,16 @@ class MamdaniEngine:
     # ------------------------------------------------------------------ inference
     def infer(self, x: float | np.ndarray, y: float | np.ndarray) -> float | np.ndarray:
         """Crisp output u*(x, y): a float for scalars, else an array of the broadcast shape."""
-        if np.ndim(x) == 0 and np.ndim(y) == 0:
+        x, y = _real("x", x), _real("y", y)
+        if x.ndim == 0 and y.ndim == 0:
             return float(self._native.infer(float(x), float(y)))
-        xs, ys = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+        xs, ys = np.broadcast_arrays(x, y)
         out = self._native.infer_many(np.ascontiguousarray(xs).ravel(), np.ascontiguousarray(ys).ravel())
         return out.reshape(xs.shape)
 
     def surface(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """The control surface on the grid ``xs × ys``: (len(xs), len(ys)), x along rows."""
-        return self._native.surface(np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64))
+        return self._native.surface(_real("xs", xs), _real("ys", ys))
 
     def aggregated(self, x: float, y: float) -> np.ndarray:
         """The aggregated output set μ(u_p) at every point of :attr:`universe`."""
