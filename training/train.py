@@ -167,6 +167,9 @@ def _save(model: Any, venv: Any, stem: Path, cfg: TrainConfig, extra: dict[str, 
         "algo": cfg.algo,
         "env_options": cfg.env_options,
         "action_repeat": cfg.action_repeat,
+        # Always true: the statistics are saved just above, and the evaluation refuses to run the
+        # model without them (spherical_gym.evaluation.policies).
+        "vecnormalize": True,
         **(extra or {}),
     }
     stem.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")

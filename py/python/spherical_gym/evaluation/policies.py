@@ -6,12 +6,19 @@ Policy strings accepted by the CLI:
   with gain overrides as JSON after ``@``: ``smc_sat@{"phi": [0.05, 0.05, 0.05]}``;
 - the path of a stable-baselines3 ``.zip`` model file. The algorithm is read from the file (or
   given as ``ALGO:PATH``, e.g. ``sac:models/sac.zip``); VecNormalize statistics saved beside it
-  (``<stem>_vecnormalize.pkl`` or ``vecnormalize.pkl``) are applied to the observations, and a
-  ``<stem>.json`` sidecar may set environment options (``{"action_mode": "residual",
-  "residual_controller": "aflsmc"}``). **Loading a model file unpickles objects from it and can
-  execute code: load only files you trust.**
+  (``<stem>_vecnormalize.pkl`` or ``vecnormalize.pkl``) are applied to the observations. A
+  ``<stem>.json`` sidecar (a JSON object, as the training recipes write it) may give the
+  decision hold ``action_repeat`` (an integer in [1, 1000]), whether the model was trained with
+  VecNormalize (``vecnormalize``: true/false; without the key, or without a sidecar, it is taken
+  to be true, so missing statistics are an error unless ``normalization=False``) and
+  ``env_options`` limited to :data:`POLICY_ENV_OPTIONS`. **Loading a model file unpickles objects
+  from it and can execute code: load only files you trust.**
 - ``module:callable``: a function ``f(obs (N, 26) float32) -> actions (N, 3)``, or an object (or a
-  zero-argument factory returning one) with a stable-baselines3 style ``predict``.
+  zero-argument factory returning one) with a stable-baselines3 style ``predict``; an
+  ``env_options`` attribute is limited to :data:`POLICY_ENV_OPTIONS` as well.
+
+The suite defines the environment (scenario, trajectory, horizon, control period, physics,
+metrics): a policy only brings how its actions become torque and how its observations are scaled.
 """
 
 from __future__ import annotations
@@ -23,15 +30,92 @@ import json
 import pickle
 import zipfile
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["BuiltinPolicy", "CallablePolicy", "Policy", "SB3Policy", "builtin_names", "resolve_policy"]
+__all__ = [
+    "MAX_ACTION_REPEAT",
+    "POLICY_ENV_OPTIONS",
+    "SIDECAR_KEYS",
+    "BuiltinPolicy",
+    "CallablePolicy",
+    "Policy",
+    "SB3Policy",
+    "builtin_names",
+    "check_env_options",
+    "resolve_policy",
+]
 
 SB3_ALGORITHMS = ("ppo", "sac", "td3", "a2c", "ddpg", "dqn", "tqc", "trpo", "ars", "crossq", "recurrentppo")
+
+#: Environment options a policy may bring to a suite: how its action becomes torque (the action
+#: mode, the residual mode's controller and share of τ_max) and how its observations are scaled.
+#: None of them changes the plant, the trajectory, the horizon, the control period or the metrics,
+#: which the suite (and its digest) define; observation scales change only what the policy sees
+#: and the (unscored) training reward.
+POLICY_ENV_OPTIONS = ("action_mode", "residual_controller", "residual_scale", "observation_scales")
+
+#: Largest decision hold (control steps per decision) a sidecar may ask for: 1 s at 1 kHz.
+MAX_ACTION_REPEAT = 1000
+
+#: Keys of a model sidecar: the evaluation reads ``env_options``, ``action_repeat`` and
+#: ``vecnormalize``; the others are what the training recipes record about the run.
+SIDECAR_KEYS = (
+    "env_options",
+    "action_repeat",
+    "vecnormalize",
+    "config",
+    "algo",
+    "timesteps",
+    "validation_score",
+    "validation_suite",
+)
+
+
+def check_env_options(options: Any, source: str) -> dict[str, Any]:
+    """Validates the environment options a policy brings; returns them as a new dict.
+
+    Args:
+        options: the options (a mapping).
+        source: what they come from, for the messages (a sidecar path, a policy name).
+
+    Raises:
+        ValueError: not a mapping, a key outside :data:`POLICY_ENV_OPTIONS` (the message names
+            the keys and lists the allowed ones), or an invalid value.
+    """
+    if not isinstance(options, Mapping):
+        raise ValueError(f"{source}: `env_options` must be a JSON object, got {type(options).__name__}")
+    unknown = sorted((k for k in options if k not in POLICY_ENV_OPTIONS), key=str)
+    if unknown:
+        raise ValueError(
+            f"{source}: `env_options` key(s) {', '.join(repr(k) for k in unknown)} not allowed: the suite "
+            f"defines the environment; a policy may set only {', '.join(POLICY_ENV_OPTIONS)}"
+        )
+    from spherical_gym._common import ActionOptions
+    from spherical_gym.config import make_config
+
+    try:
+        ActionOptions.build(
+            options.get("action_mode", "torque"),
+            options.get("residual_controller"),
+            options.get("residual_scale"),
+        )
+        if "observation_scales" in options:
+            make_config(observation_scales=options["observation_scales"])
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"{source}: invalid `env_options`: {err}") from None
+    return dict(options)
+
+
+def _check_action_repeat(value: Any, source: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_ACTION_REPEAT:
+        raise ValueError(
+            f"{source}: invalid `action_repeat` = {value!r}: allowed an integer in [1, {MAX_ACTION_REPEAT}]"
+        )
+    return value
 
 
 def builtin_names() -> list[str]:
@@ -137,41 +221,121 @@ def _algorithm_class(algo: str) -> type:
     return classes[algo]
 
 
-class SB3Policy(Policy):
-    """A stable-baselines3 model file, with VecNormalize statistics when saved beside it."""
+def _read_sidecar(path: Path) -> dict[str, Any]:
+    """The validated sidecar of a model (``{}`` when there is none)."""
+    if not path.is_file():
+        return {}
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{str(path)!r} is not valid JSON: {err}") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{str(path)!r}: a model sidecar must be a JSON object, got a {type(meta).__name__}")
+    unknown = sorted(k for k in meta if k not in SIDECAR_KEYS)
+    if unknown:
+        raise ValueError(
+            f"{str(path)!r}: unknown sidecar key(s) {', '.join(map(repr, unknown))}; allowed: "
+            f"{', '.join(SIDECAR_KEYS)} (environment options go under env_options)"
+        )
+    if "vecnormalize" in meta and not isinstance(meta["vecnormalize"], bool):
+        raise ValueError(
+            f"{str(path)!r}: invalid `vecnormalize` = {meta['vecnormalize']!r}: allowed true or false"
+        )
+    return meta
 
-    def __init__(self, path: str | Path, algo: str | None = None) -> None:
+
+def _load_vecnormalize(path: Path) -> Any:
+    """VecNormalize statistics from ``path``, checked to be VecNormalize for 26 observations.
+
+    Raises:
+        ValueError: unreadable, corrupt or of another type (one line naming the file).
+    """
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from spherical_gym._native import OBS_DIM
+
+    try:
+        with open(path, "rb") as fh:
+            stats = pickle.load(fh)
+    except OSError:
+        raise
+    except Exception as err:  # unpickling corrupt data fails with arbitrary exception types
+        reason = " ".join(f"{type(err).__name__}: {err}".split())
+        raise ValueError(f"{str(path)!r} is not readable VecNormalize statistics ({reason})") from None
+    if not isinstance(stats, VecNormalize):
+        raise ValueError(f"{str(path)!r} holds a {type(stats).__name__}, not VecNormalize statistics")
+    mean = getattr(getattr(stats, "obs_rms", None), "mean", None)
+    if stats.norm_obs and np.shape(mean) != (OBS_DIM,):
+        raise ValueError(
+            f"{str(path)!r}: VecNormalize statistics for observations of shape {np.shape(mean)}, "
+            f"this environment's are ({OBS_DIM},)"
+        )
+    stats.training = False
+    return stats
+
+
+class SB3Policy(Policy):
+    """A stable-baselines3 model file, with the VecNormalize statistics saved beside it.
+
+    Args:
+        path: the ``.zip`` model file.
+        algo: the algorithm (read from the file when omitted).
+        normalization: apply the VecNormalize statistics. Statistics are required unless the
+            sidecar says ``"vecnormalize": false``; ``False`` evaluates on raw observations
+            (the policy's id and label then say ``unnormalized``).
+
+    Raises:
+        ValueError: missing, corrupt or wrong-type model, statistics or sidecar (one line naming
+            the file and the field).
+    """
+
+    def __init__(self, path: str | Path, algo: str | None = None, normalization: bool = True) -> None:
         self.path = Path(path)
+        if self.path.is_dir():
+            raise ValueError(f"model file {str(self.path)!r} is a directory, not a model file (PATH.zip)")
+        if not self.path.is_file():
+            raise ValueError(f"model file {str(self.path)!r} does not exist")
         self.algo = (algo or detect_algorithm(self.path)).lower()
         if self.algo not in SB3_ALGORITHMS:
             raise ValueError(f"unknown algorithm {self.algo!r}; one of {', '.join(SB3_ALGORITHMS)}")
+        sidecar = self.path.with_suffix(".json")
+        meta = _read_sidecar(sidecar)
+        self.env_options = check_env_options(meta.get("env_options", {}), repr(str(sidecar)))
+        self.action_repeat = _check_action_repeat(meta.get("action_repeat", 1), repr(str(sidecar)))
+        # Without the key (or without a sidecar) the model is taken to be trained with
+        # VecNormalize, as every training recipe is: missing statistics must not pass unnoticed.
+        trained_normalized = meta.get("vecnormalize", True)
+        candidates = (
+            self.path.with_name(self.path.stem + "_vecnormalize.pkl"),
+            self.path.with_name("vecnormalize.pkl"),
+        )
+        stats_path = next((c for c in candidates if c.is_file()), None)
+        self.vecnormalize_skipped = not normalization and trained_normalized
+        if normalization and trained_normalized and stats_path is None:
+            why = (
+                "its sidecar says it was trained with VecNormalize"
+                if "vecnormalize" in meta
+                else "it has no sidecar saying it was trained without VecNormalize"
+            )
+            looked = " or ".join(c.name for c in candidates)
+            raise ValueError(
+                f"no VecNormalize statistics for {str(self.path)!r} ({looked} beside it), and {why}: "
+                "restore the statistics, or pass --no-normalization "
+                "(normalization=False) to evaluate on raw observations"
+            )
         digest = _file_digest(self.path)
         try:
             self.model = _algorithm_class(self.algo).load(self.path, device="cpu")
         except Exception as err:
+            reason = " ".join(str(err).split())
             raise ValueError(
-                f"cannot load {str(self.path)!r} as a {self.algo.upper()} model: {err}"
+                f"cannot load {str(self.path)!r} as a {self.algo.upper()} model: {reason}"
             ) from None
         self.vecnormalize = None
-        for stats in (
-            self.path.with_name(self.path.stem + "_vecnormalize.pkl"),
-            self.path.with_name("vecnormalize.pkl"),
-        ):
-            if stats.is_file():
-                with open(stats, "rb") as fh:
-                    self.vecnormalize = pickle.load(fh)
-                digest += "+" + _file_digest(stats)
-                break
-        sidecar = self.path.with_suffix(".json")
-        self.env_options = {}
-        self.action_repeat = 1
+        if normalization and trained_normalized and stats_path is not None:
+            self.vecnormalize = _load_vecnormalize(stats_path)
+            digest += "+" + _file_digest(stats_path)
         if sidecar.is_file():
-            try:
-                meta = json.loads(sidecar.read_text())
-            except json.JSONDecodeError as err:
-                raise ValueError(f"{str(sidecar)!r} is not valid JSON: {err}") from None
-            self.env_options = dict(meta.get("env_options", {}))
-            self.action_repeat = int(meta.get("action_repeat", 1))
             digest += "+" + _file_digest(sidecar)
         self._hold = None
         if self.action_repeat > 1:
@@ -180,6 +344,9 @@ class SB3Policy(Policy):
             self._hold = ActionHold(self._predict, self.action_repeat)
         self.id = f"sb3:{self.algo}:{self.path.name}:{digest}"
         self.label = self.path.stem
+        if self.vecnormalize_skipped:
+            self.id += ":unnormalized"
+            self.label += "-unnormalized"
         self._state = None
 
     def describe(self) -> dict[str, Any]:
@@ -189,6 +356,7 @@ class SB3Policy(Policy):
             "algorithm": self.algo,
             "path": str(self.path),
             "vecnormalize": self.vecnormalize is not None,
+            "vecnormalize_skipped": self.vecnormalize_skipped,
             "env_options": self.env_options,
             "action_repeat": self.action_repeat,
         }
@@ -228,7 +396,7 @@ class CallablePolicy(Policy):
             pass
         self.id = f"callable:{target}:{hashlib.sha256(source.encode()).hexdigest()[:12]}"
         self.label = attr
-        self.env_options = dict(getattr(obj, "env_options", {}) or {})
+        self.env_options = check_env_options(getattr(obj, "env_options", None) or {}, f"policy {target!r}")
         self._state = None
 
     def describe(self) -> dict[str, Any]:
@@ -257,11 +425,15 @@ def _takes_no_args(fn: Callable[..., Any]) -> bool:
     )
 
 
-def resolve_policy(spec: str) -> Policy:
+def resolve_policy(spec: str, normalization: bool = True) -> Policy:
     """Turns a CLI policy string into a :class:`Policy` (see the module docstring).
 
+    ``normalization=False`` evaluates stable-baselines3 models without their VecNormalize
+    statistics (``--no-normalization``); other policies ignore it.
+
     Raises:
-        ValueError: unknown name, missing or corrupt model file, bad gain JSON, import failure.
+        ValueError: unknown name, a directory or non-model file, missing or corrupt model file or
+            statistics, bad sidecar, bad gain JSON, import failure.
     """
     if "@" in spec and not spec.endswith(".zip"):
         name, _, gains_json = spec.partition("@")
@@ -274,9 +446,21 @@ def resolve_policy(spec: str) -> Policy:
         return BuiltinPolicy(name, gains)
     head, sep, tail = spec.partition(":")
     if sep and head.lower() in SB3_ALGORITHMS:
-        return SB3Policy(tail, head)
-    if spec.endswith(".zip") or Path(spec).suffix == ".zip":
-        return SB3Policy(spec)
+        return SB3Policy(tail, head, normalization=normalization)
+    if spec in builtin_names():
+        return BuiltinPolicy(spec)
+    path = Path(spec)
+    if spec and path.is_dir():
+        models = sorted(p.name for p in path.glob("*.zip"))[:3]
+        hint = f", e.g. {', '.join(str(path / m) for m in models)}" if models else ""
+        raise ValueError(f"policy {spec!r} is a directory: give a model file (PATH.zip){hint}")
+    if path.suffix == ".zip":
+        return SB3Policy(spec, normalization=normalization)
+    if spec and path.is_file():
+        raise ValueError(
+            f"policy {spec!r} is a file but not a stable-baselines3 model: give a PATH.zip model file "
+            "(or ALGO:PATH for a model saved under another name)"
+        )
     if sep and head and tail and "/" not in head:
         return CallablePolicy(spec)
     return BuiltinPolicy(spec)

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .policies import BuiltinPolicy, Policy
+from .policies import BuiltinPolicy, Policy, check_env_options
 from .suites import Episode, Suite
 
 __all__ = ["evaluate_policy", "record_trace", "suite_config"]
@@ -45,7 +45,8 @@ def _closed_loop_batched(policy: Policy, config: Any, episodes: list[Episode], t
     from spherical_gym.vector import SphericalVectorEnv
 
     n = len(episodes)
-    venv = SphericalVectorEnv(num_envs=n, config=config, threads=threads, **policy.env_options)
+    options = check_env_options(policy.env_options, f"policy {policy.label!r}")
+    venv = SphericalVectorEnv(num_envs=n, config=config, threads=threads, **options)
     try:
         obs, _ = venv.reset(seed=[e.seed for e in episodes])
         done = np.zeros(n, dtype=bool)
@@ -71,7 +72,11 @@ def _closed_loop_batched(policy: Policy, config: Any, episodes: list[Episode], t
 def evaluate_policy(
     policy: Policy, suite: Suite, threads: int = 0, on_group: Callable[[int], None] | None = None
 ) -> list[dict[str, Any]]:
-    """Per-episode metric rows of ``policy`` on every episode of ``suite``, in suite order."""
+    """Per-episode metric rows of ``policy`` on every episode of ``suite``, in suite order.
+
+    The suite's configuration is simulated as defined; the policy's ``env_options`` may only be
+    those of :data:`~spherical_gym.evaluation.policies.POLICY_ENV_OPTIONS` (``ValueError``).
+    """
     rows: dict[tuple[str, str, int], dict] = {}
     for (scenario, trajectory), episodes in suite.groups().items():
         config = suite_config(suite, scenario, trajectory)
@@ -102,7 +107,8 @@ def record_trace(policy: Policy, suite: Suite, episode: Episode) -> dict[str, np
 
     from spherical_gym.env import SphericalActuatorEnv
 
-    env = SphericalActuatorEnv(config=config, **policy.env_options)
+    options = check_env_options(policy.env_options, f"policy {policy.label!r}")
+    env = SphericalActuatorEnv(config=config, **options)
     obs, _ = env.reset(seed=episode.seed)
     rows: dict[str, list] = {"t": [], "q": [], "q_ref": [], "tau": []}
     start = np.ones(1, dtype=bool)
