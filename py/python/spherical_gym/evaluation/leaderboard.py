@@ -10,18 +10,28 @@ Outputs under ``out`` (each written atomically):
 
 A run (policy, suite) already in ``results.json`` with the same policy identity and suite digest
 is reused, so adding a policy ranks it without re-running the others.
+
+Several runs may share one ``out``: each evaluates what it does not find cached, then, holding a
+lock on ``out`` (the file ``.leaderboard.lock``), re-reads ``results.json`` and writes the union of
+the rows on disk and its own (its own replace those of the same policy and suite). A row whose
+suite digest differs from the suite's current definition is dropped, and so are the traces and
+figures of rows that are gone or replaced, so nothing shown belongs to a row that is not there.
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import io
 import subprocess
+import zipfile
+from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from filelock import FileLock, Timeout
 
 from .io import atomic_write, atomic_write_json, atomic_write_text, read_json
 from .plots import plot_error_distributions, plot_metric_bars, plot_torques, plot_tracking
@@ -30,10 +40,27 @@ from .report import LeaderboardRow, aggregate, episodes_csv, leaderboard_markdow
 from .runner import evaluate_policy, record_trace
 from .suites import Suite, get_suite
 
-__all__ = ["SCHEMA", "SCHEMA_VERSION", "draw_figures", "load_results", "run_leaderboard", "write_outputs"]
+__all__ = [
+    "LOCK_NAME",
+    "SCHEMA",
+    "SCHEMA_VERSION",
+    "draw_figures",
+    "load_results",
+    "locked",
+    "run_leaderboard",
+    "write_outputs",
+]
 
 SCHEMA = "spherical-gym/results"
 SCHEMA_VERSION = 1
+
+#: The lock file in an output directory, held while its results are read, merged and written.
+LOCK_NAME = ".leaderboard.lock"
+#: How long a run waits for another one to finish writing the same output directory.
+LOCK_TIMEOUT_S = 600.0
+
+#: Figure names this module writes into ``figures/`` (only these are ever removed there).
+_FIGURE_PATTERNS = ("metrics.png", "rmse_distribution.png", "tracking_*.png", "torque_*.png")
 
 
 def _git_commit() -> str:
@@ -54,6 +81,34 @@ def _package_version() -> str:
         return version("spherical-gym")
     except PackageNotFoundError:
         return "unknown"
+
+
+def _check_out_dir(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output directory `out` = {str(out)!r} is an existing file, not a directory")
+
+
+@contextlib.contextmanager
+def locked(out: Path, timeout_s: float = LOCK_TIMEOUT_S) -> Iterator[None]:
+    """Holds the lock on the output directory ``out`` (created if needed).
+
+    Raises:
+        ValueError: ``out`` is a file, or another run held the lock for ``timeout_s``.
+    """
+    _check_out_dir(out)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(str(out / LOCK_NAME), timeout=timeout_s)
+    try:
+        lock.acquire()
+    except Timeout:
+        raise ValueError(
+            f"another run has held the lock on {str(out)!r} ({LOCK_NAME}) for {timeout_s:g} s; "
+            "wait for it to finish or choose another output directory"
+        ) from None
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 def load_results(out: Path) -> dict[str, Any]:
@@ -85,10 +140,13 @@ def _load_traces(out: Path) -> dict[str, dict[str, np.ndarray]]:
     if not path.exists():
         return {}
     traces: dict[str, dict[str, np.ndarray]] = {}
-    with np.load(path) as data:
-        for key in data.files:
-            run, _, field = key.rpartition("/")
-            traces.setdefault(run, {})[field] = data[key]
+    try:
+        with np.load(path) as data:
+            for key in data.files:
+                run, _, field = key.rpartition("/")
+                traces.setdefault(run, {})[field] = data[key]
+    except (ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise ValueError(f"{path} is not a readable traces file ({err}): delete it and run again") from None
     return traces
 
 
@@ -99,21 +157,26 @@ def _save_traces(out: Path, traces: dict[str, dict[str, np.ndarray]]) -> None:
     atomic_write(out / "traces.npz", lambda fh: fh.write(buf.getvalue()), mode="wb")
 
 
-def draw_figures(doc: dict[str, Any], traces: dict[str, dict[str, np.ndarray]], out: Path) -> list[Path]:
-    """Draws every figure of a results document into ``out/figures``; returns the paths."""
+def _figure_plan(
+    doc: dict[str, Any], traces: dict[str, dict[str, np.ndarray]], out: Path
+) -> list[tuple[Path, Callable[[], None]]]:
+    """Every figure of a results document: (path, function that draws it)."""
     figures = out / "figures"
     labels = {pid: p["label"] for pid, p in doc["policies"].items()}
-    written: list[Path] = []
+    plan: list[tuple[Path, Callable[[], None]]] = []
     rows = _rows(doc)
     if rows:
-        plot_metric_bars(rows, figures / "metrics.png")
-        written.append(figures / "metrics.png")
         per_run = {(r["suite"], labels[r["policy"]]): r["episodes"] for r in doc["runs"]}
-        plot_error_distributions(per_run, figures / "rmse_distribution.png")
-        written.append(figures / "rmse_distribution.png")
+        plan.append((figures / "metrics.png", lambda: plot_metric_bars(rows, figures / "metrics.png")))
+        plan.append(
+            (
+                figures / "rmse_distribution.png",
+                lambda: plot_error_distributions(per_run, figures / "rmse_distribution.png"),
+            )
+        )
     suites = list(dict.fromkeys(r["suite"] for r in doc["runs"]))
     # Tracking: one episode per policy, on the disturbed suite when it was run (the paper's case).
-    tracking_suite = {}
+    tracking_suite: dict[str, str] = {}
     for run in doc["runs"]:
         if f"{run['policy']}|{run['suite']}" in traces:
             current = tracking_suite.get(run["policy"])
@@ -126,8 +189,8 @@ def draw_figures(doc: dict[str, Any], traces: dict[str, dict[str, np.ndarray]], 
         ep = doc["suites"][suite]["definition"]["episodes"][0]
         path = figures / f"tracking_{_slug(label)}.png"
         title = f"{label} on {suite} ({ep['scenario']}, {ep['trajectory']}, seed {ep['seed']})"
-        plot_tracking(traces[f"{policy}|{suite}"], title, path)
-        written.append(path)
+        trace = traces[f"{policy}|{suite}"]
+        plan.append((path, lambda trace=trace, title=title, path=path: plot_tracking(trace, title, path)))
     for suite in suites:
         suite_traces = {
             labels[run["policy"]]: traces[f"{run['policy']}|{suite}"]
@@ -136,8 +199,35 @@ def draw_figures(doc: dict[str, Any], traces: dict[str, dict[str, np.ndarray]], 
         }
         if suite_traces:
             path = figures / f"torque_{suite}.png"
-            plot_torques(suite_traces, f"Applied torque on {suite} (first episode)", path)
-            written.append(path)
+            title = f"Applied torque on {suite} (first episode)"
+            plan.append((path, lambda st=suite_traces, title=title, path=path: plot_torques(st, title, path)))
+    return plan
+
+
+def _prune_figures(out: Path, keep: set[Path]) -> list[Path]:
+    """Removes this module's figures in ``out/figures`` that are not in ``keep``; returns them."""
+    removed = []
+    figures = out / "figures"
+    for pattern in _FIGURE_PATTERNS:
+        for path in figures.glob(pattern):
+            if path not in keep and path.is_file():
+                path.unlink(missing_ok=True)
+                removed.append(path)
+    return removed
+
+
+def draw_figures(doc: dict[str, Any], traces: dict[str, dict[str, np.ndarray]], out: Path) -> list[Path]:
+    """Draws every figure of a results document into ``out/figures``; returns the paths.
+
+    Figures of earlier runs that no longer belong to a row of ``doc`` (a policy or suite that is
+    gone, a trace that was dropped) are removed. Call it holding :func:`locked` when other runs
+    may write ``out``.
+    """
+    plan = _figure_plan(doc, traces, out)
+    for _, draw in plan:
+        draw()
+    written = [path for path, _ in plan]
+    _prune_figures(out, set(written))
     return written
 
 
@@ -160,6 +250,55 @@ def write_outputs(doc: dict[str, Any], out: Path) -> str:
     return table
 
 
+def _unique(items: list[Any], key: Callable[[Any], str]) -> list[Any]:
+    seen: dict[str, Any] = {}
+    for item in items:
+        seen.setdefault(key(item), item)
+    return list(seen.values())
+
+
+def _merge(
+    doc: dict[str, Any],
+    traces: dict[str, dict[str, np.ndarray]],
+    policies: list[Policy],
+    suites: list[Suite],
+    new_runs: dict[tuple[str, str], dict[str, Any]],
+    new_traces: dict[str, dict[str, np.ndarray]],
+) -> None:
+    """Merges this run's policies, suites, rows and traces into ``doc`` and ``traces`` (from disk).
+
+    This run's rows replace those of the same (policy, suite); rows whose suite digest is not the
+    suite's recorded one and traces of rows that are gone or replaced are dropped.
+    """
+    for policy in policies:
+        doc["policies"][policy.id] = {"label": policy.label, **policy.describe()}
+    for suite in suites:
+        doc["suites"][suite.name] = {
+            "version": suite.version,
+            "digest": suite.digest,
+            "definition": suite.definition(),
+        }
+    runs = {(r["policy"], r["suite"]): r for r in doc["runs"]}
+    for key, run in new_runs.items():
+        runs[key] = run
+        trace_key = f"{key[0]}|{key[1]}"
+        traces.pop(trace_key, None)
+        if trace_key in new_traces:
+            traces[trace_key] = new_traces[trace_key]
+    doc["runs"] = [
+        r for r in runs.values() if doc["suites"].get(r["suite"], {}).get("digest") == r["suite_digest"]
+    ]
+    live = {f"{r['policy']}|{r['suite']}" for r in doc["runs"]}
+    for key in [k for k in traces if k not in live]:
+        del traces[key]
+    current = {p.id for p in policies} | {r["policy"] for r in doc["runs"]}
+    doc["policies"] = {pid: p for pid, p in doc["policies"].items() if pid in current}
+    order = {(p.id, s.name): i for i, (p, s) in enumerate((p, s) for s in suites for p in policies)}
+    doc["runs"].sort(
+        key=lambda r: (order.get((r["policy"], r["suite"]), len(order)), r["suite"], r["policy"])
+    )
+
+
 def run_leaderboard(
     policies: list[Policy],
     suites: list[Suite],
@@ -167,63 +306,93 @@ def run_leaderboard(
     threads: int = 0,
     progress: bool = True,
     figures: bool = True,
+    lock_timeout_s: float = LOCK_TIMEOUT_S,
 ) -> tuple[dict[str, Any], list[LeaderboardRow], list[tuple[str, str]]]:
     """Evaluates every (policy, suite) pair not cached in ``out`` and rewrites the outputs.
 
+    Policies with the same id and suites with the same name are taken once. The evaluation runs
+    without the lock on ``out``; the merge with the results on disk and every write hold it, so
+    concurrent runs into one ``out`` keep each other's rows. With ``figures=False`` no trace or
+    figure is drawn, and when this run evaluated something, the figures it made out of date are
+    removed: the summary figures, the torque figures of the suites and the tracking figures of
+    the policies it evaluated (``spherical-gym plot`` redraws what the remaining traces allow).
+
     Returns the results document, the ranked rows and the (policy id, suite) pairs evaluated now.
+
+    Raises:
+        ValueError: ``out`` is a file, its results.json is not a results file, or the lock on
+            ``out`` was not free within ``lock_timeout_s``.
     """
     from tqdm.auto import tqdm
 
-    out.mkdir(parents=True, exist_ok=True)
-    doc = load_results(out)
-    traces = _load_traces(out)
-    cached = {(r["policy"], r["suite"], r["suite_digest"]) for r in doc["runs"]}
+    policies = _unique(policies, key=lambda p: p.id)
+    suites = _unique(suites, key=lambda s: s.name)
+    with locked(out, lock_timeout_s):
+        cached = {(r["policy"], r["suite"], r["suite_digest"]) for r in load_results(out)["runs"]}
     todo = [(p, s) for p in policies for s in suites if (p.id, s.name, s.digest) not in cached]
     total = sum(len(s.episodes) for _, s in todo)
-    evaluated = []
+    new_runs: dict[tuple[str, str], dict[str, Any]] = {}
+    new_traces: dict[str, dict[str, np.ndarray]] = {}
     with tqdm(total=total, disable=not progress or not todo, unit="episode", desc="leaderboard") as bar:
         for policy, suite in todo:
             bar.set_postfix_str(f"{policy.label} on {suite.name}")
             episodes = evaluate_policy(policy, suite, threads=threads, on_group=bar.update)
-            doc["runs"] = [
-                r for r in doc["runs"] if not (r["policy"] == policy.id and r["suite"] == suite.name)
-            ]
-            doc["runs"].append(
-                {"policy": policy.id, "suite": suite.name, "suite_digest": suite.digest, "episodes": episodes}
-            )
-            doc["policies"][policy.id] = {"label": policy.label, **policy.describe()}
-            doc["suites"][suite.name] = {
-                "version": suite.version,
-                "digest": suite.digest,
-                "definition": suite.definition(),
+            new_runs[(policy.id, suite.name)] = {
+                "policy": policy.id,
+                "suite": suite.name,
+                "suite_digest": suite.digest,
+                "episodes": episodes,
             }
             if figures:
-                traces[f"{policy.id}|{suite.name}"] = record_trace(policy, suite, suite.episodes[0])
-            evaluated.append((policy.id, suite.name))
-    for policy in policies:
-        doc["policies"].setdefault(policy.id, {"label": policy.label, **policy.describe()})
-    order = {(p.id, s.name): i for i, (p, s) in enumerate((p, s) for s in suites for p in policies)}
-    doc["runs"].sort(
-        key=lambda r: (order.get((r["policy"], r["suite"]), len(order)), r["suite"], r["policy"])
-    )
-    doc["package_version"] = _package_version()
-    doc["git_commit"] = _git_commit()
-    doc["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-    if figures and evaluated:
-        _save_traces(out, traces)
-    write_outputs(doc, out)
-    if figures:
-        draw_figures(doc, traces, out)
+                new_traces[f"{policy.id}|{suite.name}"] = record_trace(policy, suite, suite.episodes[0])
+    evaluated = list(new_runs)
+    with locked(out, lock_timeout_s):
+        # Re-read: another run may have written since this one looked at the cache.
+        doc = load_results(out)
+        traces = _load_traces(out)
+        before = set(traces)
+        _merge(doc, traces, policies, suites, new_runs, new_traces)
+        doc["package_version"] = _package_version()
+        doc["git_commit"] = _git_commit()
+        doc["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        if traces and (new_traces or before != set(traces)):
+            _save_traces(out, traces)
+        elif not traces:
+            (out / "traces.npz").unlink(missing_ok=True)
+        write_outputs(doc, out)
+        if figures:
+            draw_figures(doc, traces, out)
+        else:
+            keep = {path for path, _ in _figure_plan(doc, traces, out)}
+            if new_runs:
+                touched = {suite for _, suite in new_runs}
+                keep -= {out / "figures" / "metrics.png", out / "figures" / "rmse_distribution.png"}
+                keep -= {out / "figures" / f"torque_{suite}.png" for suite in touched}
+                keep -= {
+                    out / "figures" / f"tracking_{_slug(doc['policies'][pid]['label'])}.png"
+                    for pid, _ in new_runs
+                }
+            _prune_figures(out, keep)
     return doc, _rows(doc), evaluated
 
 
 def resolve_suites(name: str) -> list[Suite]:
-    """``all`` → every leaderboard suite; otherwise a comma-separated list of suite names."""
+    """``all`` → every leaderboard suite; otherwise a comma-separated list of suite names.
+
+    Raises:
+        ValueError: no suite named (empty or only commas), or an unknown suite.
+    """
     from .suites import SUITES
 
-    if name == "all":
+    if name.strip() == "all":
         return list(SUITES.values())
-    return [get_suite(n.strip()) for n in name.split(",") if n.strip()]
+    names = [n.strip() for n in name.split(",") if n.strip()]
+    if not names:
+        raise ValueError(
+            f"--suite {name!r} is empty: give a suite name, comma-separated names, or 'all' "
+            "(spherical-gym suites --all lists them)"
+        )
+    return [get_suite(n) for n in names]
 
 
 def rows_as_dicts(rows: list[LeaderboardRow]) -> list[dict[str, Any]]:
