@@ -1,13 +1,27 @@
-"""The ``spherical-gym`` command line: suites, leaderboard, evaluate, plot, bench, train."""
+"""The ``spherical-gym`` command line: suites, leaderboard, evaluate, plot, bench, train.
+
+Every failure is one line on stderr and a non-zero exit status: 2 for a usage or input error
+(argument, suite, policy, model, sidecar, statistics, output directory), 130 when interrupted
+(Ctrl-C), 141 when stdout is a closed pipe (``spherical-gym suites | head -1``, quietly). Any
+other exception is a bug and keeps its traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import NoReturn
 
 __all__ = ["build_parser", "main"]
+
+#: Most worker threads (the native pools' limit).
+MAX_THREADS = 1024
+#: Largest training seed (NumPy's legacy seeding, which stable-baselines3 uses, takes 32 bits).
+MAX_SEED = 2**32 - 1
 
 DEFAULT_POLICIES = ("smc", "smc_sat", "smc_tanh", "smc_integral", "aflsmc", "pid", "ctc")
 
@@ -17,9 +31,43 @@ _POLICY_HELP = (
 )
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (``PROG: error: MESSAGE (see --help)``)."""
+
+    def error(self, message: str) -> NoReturn:
+        """Prints the one-line error and exits with status 2."""
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def _int_in(low: int, high: int, meaning: str = "") -> Callable[[str], int]:
+    """An argparse type: an integer in [low, high]; the error names the range."""
+    allowed = f"an integer in [{low}, {high}]{meaning}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"invalid value {text!r}: allowed {allowed}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"invalid value {value}: allowed {allowed}")
+        return value
+
+    return parse
+
+
+def _out_dir(text: str) -> Path:
+    """An argparse type: an output directory (new or existing), not an existing file."""
+    path = Path(text)
+    if not text:
+        raise argparse.ArgumentTypeError("empty path: give an output directory")
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is an existing file, not a directory")
+    return path
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    parser = argparse.ArgumentParser(prog="spherical-gym", description=__doc__)
+    parser = _Parser(prog="spherical-gym", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("suites", help="list the evaluation suites and their episodes")
@@ -37,14 +85,29 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             p.add_argument("--policy", required=True, help=_POLICY_HELP)
         p.add_argument(
-            "--out", type=Path, default=Path("results"), help="output directory (default: results)"
+            "--out", type=_out_dir, default=Path("results"), help="output directory (default: results)"
         )
-        p.add_argument("--threads", type=int, default=0, help="worker threads (0 = all cores)")
+        p.add_argument(
+            "--threads",
+            type=_int_in(0, MAX_THREADS, " (0 = all cores)"),
+            default=0,
+            help=f"worker threads, 0 to {MAX_THREADS} (0 = all cores)",
+        )
         p.add_argument("--no-figures", action="store_true", help="skip traces and figures")
-        p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
+        p.add_argument(
+            "--no-normalization",
+            action="store_true",
+            help="evaluate stable-baselines3 models on raw observations, without their VecNormalize "
+            "statistics (by default missing statistics are an error)",
+        )
+        p.add_argument(
+            "--quiet", action="store_true", help="no progress bar or table; print only errors and notices"
+        )
 
     p = sub.add_parser("plot", help="redraw the figures from a results directory")
-    p.add_argument("--out", type=Path, default=Path("results"), help="results directory (default: results)")
+    p.add_argument(
+        "--out", type=_out_dir, default=Path("results"), help="results directory (default: results)"
+    )
 
     p = sub.add_parser("bench", help="run the performance benchmarks and write a JSON report")
     p.add_argument("--out", type=Path, default=Path("results/bench.json"))
@@ -53,8 +116,18 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train an agent from a config in training/configs")
     p.add_argument("config", help="path of a training config (YAML or JSON) or its name in training/configs")
     p.add_argument("--out", type=Path, default=None, help="run directory (default: runs/<config name>)")
-    p.add_argument("--timesteps", type=int, default=None, help="override the config's total timesteps")
-    p.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    p.add_argument(
+        "--timesteps",
+        type=_int_in(1, 10**12),
+        default=None,
+        help="override the config's total timesteps",
+    )
+    p.add_argument(
+        "--seed",
+        type=_int_in(0, MAX_SEED),
+        default=None,
+        help=f"override the config's seed (0 to {MAX_SEED})",
+    )
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     p.add_argument("--quiet", action="store_true")
     return parser
@@ -87,13 +160,30 @@ def _cmd_suites(args: argparse.Namespace) -> int:
     return 0
 
 
+def _notice(args: argparse.Namespace, message: str) -> None:
+    print(f"spherical-gym {args.command}: note: {message}", file=sys.stderr)
+
+
 def _cmd_evaluate(args: argparse.Namespace, leaderboard: bool) -> int:
     from spherical_gym.evaluation.leaderboard import resolve_suites, run_leaderboard
-    from spherical_gym.evaluation.policies import resolve_policy
+    from spherical_gym.evaluation.policies import Policy, resolve_policy
 
     specs = (args.policy or list(DEFAULT_POLICIES)) if leaderboard else [args.policy]
     suites = resolve_suites(args.suite)
-    policies = [resolve_policy(s) for s in specs]
+    names = [s.name for s in suites]
+    for name in dict.fromkeys(n for n in names if names.count(n) > 1):
+        _notice(args, f"suite {name} given {names.count(name)} times: evaluated once")
+    suites = list({s.name: s for s in suites}.values())
+    # Duplicates are told by identity: `smc` and `smc@{}` are one policy.
+    by_id: dict[str, tuple[Policy, list[str]]] = {}
+    for spec in specs:
+        policy = resolve_policy(spec, normalization=not args.no_normalization)
+        by_id.setdefault(policy.id, (policy, []))[1].append(spec)
+    for given in (given for _, given in by_id.values() if len(given) > 1):
+        spellings = list(dict.fromkeys(given))
+        also = f" (as {', '.join(spellings)})" if len(spellings) > 1 else ""
+        _notice(args, f"policy {given[0]} given {len(given)} times{also}: evaluated once")
+    policies = [policy for policy, _ in by_id.values()]
     _, _rows, evaluated = run_leaderboard(
         policies, suites, args.out, threads=args.threads, progress=not args.quiet, figures=not args.no_figures
     )
@@ -109,11 +199,12 @@ def _cmd_evaluate(args: argparse.Namespace, leaderboard: bool) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from spherical_gym.evaluation.leaderboard import _load_traces, draw_figures, load_results
+    from spherical_gym.evaluation.leaderboard import _load_traces, draw_figures, load_results, locked
 
-    if not (args.out / "results.json").exists():
+    if not (args.out / "results.json").is_file():
         raise ValueError(f"no results.json in {args.out}")
-    paths = draw_figures(load_results(args.out), _load_traces(args.out), args.out)
+    with locked(args.out):
+        paths = draw_figures(load_results(args.out), _load_traces(args.out), args.out)
     for p in paths:
         print(p)
     return 0
@@ -140,24 +231,53 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return train_from_cli(args)
 
 
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.command == "suites":
+        return _cmd_suites(args)
+    if args.command in ("leaderboard", "evaluate"):
+        return _cmd_evaluate(args, leaderboard=args.command == "leaderboard")
+    if args.command == "plot":
+        return _cmd_plot(args)
+    if args.command == "bench":
+        return _cmd_bench(args)
+    if args.command == "train":
+        return _cmd_train(args)
+    raise AssertionError(f"unhandled command {args.command!r}")
+
+
+def _stdout_to_devnull() -> None:
+    """After a broken pipe: points stdout at /dev/null so that the flush at exit cannot fail
+    again (the Python documentation's recipe for SIGPIPE)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # stdout without a descriptor (captured in tests)
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit status (2 on a usage or input error)."""
+    """Entry point of the console script; returns the exit status.
+
+    0 on success, 2 on a usage or input error (one line on stderr), 130 on Ctrl-C, 141 when
+    stdout is a closed pipe. Unexpected exceptions (bugs) propagate with their traceback.
+    """
     args = build_parser().parse_args(argv)
     try:
-        if args.command == "suites":
-            return _cmd_suites(args)
-        if args.command in ("leaderboard", "evaluate"):
-            return _cmd_evaluate(args, leaderboard=args.command == "leaderboard")
-        if args.command == "plot":
-            return _cmd_plot(args)
-        if args.command == "bench":
-            return _cmd_bench(args)
-        if args.command == "train":
-            return _cmd_train(args)
-    except (ValueError, TypeError, FileNotFoundError) as err:
-        print(f"spherical-gym {args.command}: error: {err}", file=sys.stderr)
+        try:
+            status = _dispatch(args)
+            sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+            return status
+        except BrokenPipeError:
+            _stdout_to_devnull()
+            return 141
+    except KeyboardInterrupt:
+        print(f"spherical-gym {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, TypeError, OSError) as err:
+        # OSError: the environment refused (permissions, disk full, a path component is a file).
+        print(f"spherical-gym {args.command}: error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
-    return 1
 
 
 if __name__ == "__main__":
