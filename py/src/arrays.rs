@@ -77,7 +77,7 @@ impl Spec<'_> {
     }
 }
 
-/// Copies a float array into `out` (C order), returning its shape.
+/// Copies a float array into `out` in logical C order whatever its memory layout, returning its shape.
 fn copy_typed<T: numpy::Element + Copy + Into<f64>>(
     array: &Bound<'_, PyArrayDyn<T>>,
     spec: &Spec<'_>,
@@ -87,9 +87,14 @@ fn copy_typed<T: numpy::Element + Copy + Into<f64>>(
     spec.check_shape(&shape)?;
     let view = array.try_readonly().map_err(|e| PyValueError::new_err(format!("`{}`: {e}", spec.name)))?;
     out.clear();
-    match view.as_slice() {
-        Ok(s) => out.extend(s.iter().map(|&v| v.into())),
-        Err(_) => out.extend(view.as_array().iter().map(|&v| v.into())),
+    // `PyReadonlyArray::as_slice` also succeeds for Fortran-contiguous arrays and would hand back
+    // memory order, assigning values to the wrong environments and axes. The ndarray view iterates
+    // in logical (C) order for every layout: C, F, negative strides, non-contiguous slices; its
+    // `as_slice` is only `Some` for standard (C) layout, which keeps the copy-free fast path.
+    let logical = view.as_array();
+    match logical.as_slice() {
+        Some(s) => out.extend(s.iter().map(|&v| v.into())),
+        None => out.extend(logical.iter().map(|&v| v.into())),
     }
     Ok(shape)
 }
