@@ -1,0 +1,272 @@
+//! Multi-sine generator: a sum of sinusoids per axis plus an optional constant spin on γ.
+
+use std::f64::consts::TAU;
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::limits::{
+    angle_bound, check_phase, check_scale, check_spin_rate, field_i, field_ik, MAX_FREQUENCY_HZ,
+};
+use super::{default_true, uniform, unit_scale, Reference, Trajectory, TrajectoryLimits};
+use crate::error::{check_positive, check_range, ConfigError};
+use crate::Vec3;
+
+/// Most sinusoidal components per axis of a multi-sine.
+pub const MAX_COMPONENTS: usize = 4;
+
+/// Sum of sinusoids per axis, plus an optional constant spin on γ (JSON `kind`: `multi_sine`):
+///
+/// q_d,i(t) = o_i + s_i · Σ_k A_ik · sin(2π f_ik t + φ_ik) + [i = γ] · ω_spin · t
+///
+/// with q̇ and q̈ the exact derivatives ([`MultiSineTrajectory::sample`]). The amplitude factors
+/// s_i and the phases φ_ik may be random ([`MultiSineSpec::instantiate`] gives the draw order);
+/// [`MultiSineSpec::validate`] bounds the result for every draw.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MultiSineSpec {
+    /// Offsets o (rad). Default 0.
+    #[serde(default)]
+    pub offset_rad: [f64; 3],
+    /// Amplitudes A_ik ≥ 0 (rad), at most [`MAX_COMPONENTS`] per axis; an empty axis stays at
+    /// its offset.
+    pub amplitude_rad: [Vec<f64>; 3],
+    /// Frequencies f_ik in (0, 50] Hz, same counts as `amplitude_rad`.
+    pub frequency_hz: [Vec<f64>; 3],
+    /// Phases φ_ik (rad); per axis either empty (zeros) or the same count as `amplitude_rad`.
+    /// Default empty.
+    #[serde(default)]
+    pub phase_rad: [Vec<f64>; 3],
+    /// Add a uniform random phase to every component. Default true.
+    #[serde(default = "default_true")]
+    pub random_phase: bool,
+    /// Range [lo, hi] of the random per-axis amplitude factor, 0 ≤ lo ≤ hi ≤ 10. Default [1, 1].
+    #[serde(default = "unit_scale")]
+    pub amplitude_scale: [f64; 2],
+    /// Constant spin rate ω_spin added to γ (rad/s). Default 0.
+    #[serde(default)]
+    pub spin_rate_rad_s: f64,
+}
+
+impl MultiSineSpec {
+    /// Checks the spec against `limits` (assumed valid: [`super::TrajectorySpec::validate`]
+    /// checks them first). With s_max = `amplitude_scale[1]`, ω_ik = 2π f_ik and ΣA the sum over
+    /// the components of an axis, the analytic peaks must satisfy
+    ///
+    /// |o_i| + s_max·Σ_k A_ik ≤ angle (α, β),
+    /// s_max·Σ_k A_ik·ω_ik + [i = γ]·|ω_spin| ≤ rate,
+    /// s_max·Σ_k A_ik·ω_ik² ≤ accel,
+    ///
+    /// besides the per-field ranges (counts, frequencies, phases, offsets).
+    pub fn validate(&self, limits: &TrajectoryLimits) -> Result<(), ConfigError> {
+        let Self {
+            offset_rad,
+            amplitude_rad,
+            frequency_hz,
+            phase_rad,
+            random_phase: _,
+            amplitude_scale,
+            spin_rate_rad_s,
+        } = self;
+        check_scale(amplitude_scale)?;
+        check_spin_rate(*spin_rate_rad_s, limits)?;
+        let s_max = amplitude_scale[1];
+        for i in 0..3 {
+            let bound = angle_bound(i, limits);
+            check_range(&field_i("offset_rad", i), offset_rad[i], -bound, bound, "rad")?;
+            let (amps, freqs, phases) = (&amplitude_rad[i], &frequency_hz[i], &phase_rad[i]);
+            if amps.len() > MAX_COMPONENTS {
+                return Err(ConfigError::new(
+                    field_i("amplitude_rad", i),
+                    format!("{} components", amps.len()),
+                    format!("at most {MAX_COMPONENTS} components"),
+                ));
+            }
+            if freqs.len() != amps.len() {
+                return Err(ConfigError::new(
+                    field_i("frequency_hz", i),
+                    format!("{} entries", freqs.len()),
+                    format!("as many entries as amplitude_rad[{i}] ({})", amps.len()),
+                ));
+            }
+            if !phases.is_empty() && phases.len() != amps.len() {
+                return Err(ConfigError::new(
+                    field_i("phase_rad", i),
+                    format!("{} entries", phases.len()),
+                    format!("empty or as many entries as amplitude_rad[{i}] ({})", amps.len()),
+                ));
+            }
+            let (mut sum_a, mut sum_rate, mut sum_accel) = (0.0, 0.0, 0.0);
+            for k in 0..amps.len() {
+                check_range(&field_ik("amplitude_rad", i, k), amps[k], 0.0, bound, "rad")?;
+                check_positive(&field_ik("frequency_hz", i, k), freqs[k], MAX_FREQUENCY_HZ, "Hz")?;
+                if let Some(&p) = phases.get(k) {
+                    check_phase(&field_ik("phase_rad", i, k), p)?;
+                }
+                let w = TAU * freqs[k];
+                sum_a += amps[k];
+                sum_rate += amps[k] * w;
+                sum_accel += amps[k] * w * w;
+            }
+            if i < 2 {
+                let peak = offset_rad[i].abs() + s_max * sum_a;
+                limits.check_angle(|| field_i("amplitude_rad", i), i, peak)?;
+            }
+            let spin = if i == 2 { spin_rate_rad_s.abs() } else { 0.0 };
+            let (peak_rate, peak_accel) = (s_max * sum_rate + spin, s_max * sum_accel);
+            limits.check_rate_accel(|| field_i("frequency_hz", i), i, peak_rate, peak_accel)?;
+        }
+        Ok(())
+    }
+
+    /// Draws the random parameters and returns the concrete trajectory. Draws, per axis α, β, γ:
+    /// the amplitude factor `s_i ~ U[amplitude_scale[0], amplitude_scale[1]]` (always one draw),
+    /// then for each component k the phase `φ_ik = phase_rad[i][k] + U[0, 2π)` when
+    /// `random_phase` (else `φ_ik = phase_rad[i][k]`, no draw). The spec must have passed
+    /// [`validate`](Self::validate).
+    pub fn instantiate<R: Rng + ?Sized>(&self, rng: &mut R) -> Trajectory {
+        let mut traj = MultiSineTrajectory {
+            offset: Vec3::from(self.offset_rad),
+            amplitude: [[0.0; MAX_COMPONENTS]; 3],
+            omega: [[0.0; MAX_COMPONENTS]; 3],
+            phase: [[0.0; MAX_COMPONENTS]; 3],
+            count: [0; 3],
+            spin_rate: self.spin_rate_rad_s,
+        };
+        for i in 0..3 {
+            let scale = uniform(rng, self.amplitude_scale[0], self.amplitude_scale[1]);
+            let n = self.amplitude_rad[i].len().min(self.frequency_hz[i].len()).min(MAX_COMPONENTS);
+            traj.count[i] = n;
+            for k in 0..n {
+                let base = self.phase_rad[i].get(k).copied().unwrap_or(0.0);
+                let random = if self.random_phase { uniform(rng, 0.0, TAU) } else { 0.0 };
+                traj.amplitude[i][k] = scale * self.amplitude_rad[i][k];
+                traj.omega[i][k] = TAU * self.frequency_hz[i][k];
+                traj.phase[i][k] = base + random;
+            }
+        }
+        Trajectory::MultiSine(traj)
+    }
+}
+
+/// Concrete multi-sine (see [`MultiSineSpec`]), with the amplitude factor folded into the
+/// amplitudes: a_ik = s_i·A_ik, ω_ik = 2π f_ik.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MultiSineTrajectory {
+    offset: Vec3,
+    amplitude: [[f64; MAX_COMPONENTS]; 3],
+    omega: [[f64; MAX_COMPONENTS]; 3],
+    phase: [[f64; MAX_COMPONENTS]; 3],
+    count: [usize; 3],
+    spin_rate: f64,
+}
+
+impl MultiSineTrajectory {
+    /// The reference at `t` (s):
+    ///
+    /// q_i = o_i + Σ_k a_ik sin(ω_ik t + φ_ik) + [i = γ]·ω_spin·t,
+    /// q̇_i = Σ_k a_ik ω_ik cos(ω_ik t + φ_ik) + [i = γ]·ω_spin,
+    /// q̈_i = −Σ_k a_ik ω_ik² sin(ω_ik t + φ_ik).
+    pub fn sample(&self, t: f64) -> Reference {
+        let mut q = self.offset;
+        let mut qd = Vec3::zeros();
+        let mut qdd = Vec3::zeros();
+        for i in 0..3 {
+            for k in 0..self.count[i] {
+                let (a, w) = (self.amplitude[i][k], self.omega[i][k]);
+                let (s, c) = (w * t + self.phase[i][k]).sin_cos();
+                q[i] += a * s;
+                qd[i] += a * w * c;
+                qdd[i] -= a * w * w * s;
+            }
+        }
+        q[2] += self.spin_rate * t;
+        qd[2] += self.spin_rate;
+        Reference { q, qd, qdd }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::expect_field;
+    use super::super::{preset_multi_sine, TrajectorySpec};
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// The `multi_sine` preset's spec, modified by `edit`.
+    fn edited(edit: impl FnOnce(&mut MultiSineSpec)) -> TrajectorySpec {
+        let mut spec = preset_multi_sine();
+        edit(&mut spec);
+        TrajectorySpec::MultiSine(spec)
+    }
+
+    #[test]
+    fn invalid_multi_sines_are_rejected_with_the_field_named() {
+        let l = TrajectoryLimits::default();
+        let cases: [(&str, TrajectorySpec); 12] = [
+            ("trajectory.amplitude_rad[1]", edited(|s| s.amplitude_rad[1][0] = 0.9)),
+            ("trajectory.amplitude_rad[0][1]", edited(|s| s.amplitude_rad[0][1] = -0.1)),
+            ("trajectory.frequency_hz[2]", edited(|s| s.frequency_hz[2][1] = 3.0)),
+            (
+                "trajectory.frequency_hz[0]",
+                edited(|s| {
+                    s.frequency_hz[0].pop();
+                }),
+            ),
+            ("trajectory.frequency_hz[0][0]", edited(|s| s.frequency_hz[0][0] = f64::NAN)),
+            ("trajectory.phase_rad[1]", edited(|s| s.phase_rad[1] = vec![0.0])),
+            ("trajectory.amplitude_rad[0]", edited(|s| s.offset_rad[0] = 0.5)),
+            ("trajectory.offset_rad[1]", edited(|s| s.offset_rad[1] = -1.5)),
+            ("trajectory.amplitude_scale[1]", edited(|s| s.amplitude_scale = [1.0, 0.5])),
+            // The spin adds to γ's peak rate, blamed on γ's frequencies ...
+            ("trajectory.frequency_hz[2]", edited(|s| s.spin_rate_rad_s = 4.5)),
+            // ... unless it alone exceeds the rate limit.
+            ("trajectory.spin_rate_rad_s", edited(|s| s.spin_rate_rad_s = 6.0)),
+            (
+                "trajectory.amplitude_rad[0]",
+                edited(|s| {
+                    s.amplitude_rad[0] = vec![0.01; 5];
+                    s.frequency_hz[0] = vec![0.1; 5];
+                }),
+            ),
+        ];
+        for (field, spec) in &cases {
+            expect_field(spec, &l, field);
+        }
+    }
+
+    #[test]
+    fn omitted_fields_take_their_defaults() {
+        let spec: TrajectorySpec = serde_json::from_str(
+            r#"{"kind": "multi_sine", "amplitude_rad": [[0.3], [0.2], []], "frequency_hz": [[0.5], [0.4], []]}"#,
+        )
+        .unwrap();
+        let TrajectorySpec::MultiSine(m) = &spec else { panic!("{spec:?}") };
+        assert!(m.random_phase);
+        assert_eq!((m.amplitude_scale, m.spin_rate_rad_s, m.offset_rad), ([1.0, 1.0], 0.0, [0.0; 3]));
+        assert_eq!(m.phase_rad, [vec![], vec![], vec![]] as [Vec<f64>; 3]);
+        spec.validate(&TrajectoryLimits::default()).unwrap();
+    }
+
+    #[test]
+    fn deterministic_multi_sine_follows_its_equation() {
+        let spec = MultiSineSpec {
+            offset_rad: [0.1, -0.1, 0.0],
+            amplitude_rad: [vec![0.2, 0.1], vec![0.3], vec![]],
+            frequency_hz: [vec![0.5, 1.0], vec![0.25], vec![]],
+            phase_rad: [vec![0.3, 0.0], vec![], vec![]],
+            random_phase: false,
+            amplitude_scale: [0.5, 0.5],
+            spin_rate_rad_s: 1.5,
+        };
+        let traj = spec.instantiate(&mut ChaCha8Rng::seed_from_u64(0));
+        for t in [0.0, 0.4, 1.7] {
+            let r = traj.sample(t);
+            let alpha = 0.1 + 0.5 * (0.2 * (TAU * 0.5 * t + 0.3).sin() + 0.1 * (TAU * t).sin());
+            let beta = -0.1 + 0.5 * 0.3 * (TAU * 0.25 * t).sin();
+            assert!((r.q - Vec3::new(alpha, beta, 1.5 * t)).norm() < 1e-12, "{t}: {:?}", r.q);
+            assert_eq!((r.qd[2], r.qdd[2]), (1.5, 0.0));
+        }
+    }
+}
