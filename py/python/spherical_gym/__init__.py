@@ -13,7 +13,8 @@ Gymnasium's ``TimeLimit`` (the environments truncate themselves at their horizon
 Main entry points: :class:`SphericalActuatorEnv` (``spherical_gym.env``),
 :class:`SphericalVectorEnv` (``spherical_gym.vector``), ``SphericalVecEnv``
 (``spherical_gym.sb3``, imported on demand because it pulls in stable-baselines3 and torch),
-:func:`make_config` (``spherical_gym.config``), the plant functions (``spherical_gym.plant``).
+:func:`make_config` (``spherical_gym.config``), :class:`EnvOptions` (``spherical_gym.options``, the
+options the three environment classes share), the plant functions (``spherical_gym.plant``).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from spherical_gym._native import (
 )
 from spherical_gym.config import make_config
 from spherical_gym.env import SphericalActuatorEnv
+from spherical_gym.options import EnvOptions
 from spherical_gym.registration import ENV_IDS, register_envs
 from spherical_gym.vector import SphericalVectorEnv
 
@@ -51,6 +53,7 @@ __all__ = [
     "TERMINATION_NAMES",
     "TRAJECTORY_PRESETS",
     "EnvConfig",
+    "EnvOptions",
     "EpisodeOverError",
     "SphericalActuatorEnv",
     "SphericalVectorEnv",

@@ -30,6 +30,7 @@ __all__ = [
     "ConfigLike",
     "config_to_dict",
     "make_config",
+    "parse_config",
     "resolve_config",
     "trajectory_preset",
 ]
@@ -124,14 +125,24 @@ def _checked_mapping(name: str, value: Any, allowed: Mapping[str, Any]) -> dict[
     return {key: _number(f"{name}[{key!r}]", v, field=f"{section}.{key}") for key, v in value.items()}
 
 
-def _from_config_like(config: ConfigLike) -> dict[str, Any]:
+def parse_config(config: ConfigLike) -> EnvConfig:
+    """``config`` as a native configuration: an ``EnvConfig`` as is, its JSON text or dict parsed.
+
+    Raises:
+        ValueError: invalid JSON or an invalid configuration (the message names the field).
+        TypeError: ``config`` is none of these types.
+    """
     if isinstance(config, EnvConfig):
-        return config_to_dict(config)
+        return config
     if isinstance(config, str):
-        return config_to_dict(EnvConfig.from_json(config))
+        return EnvConfig.from_json(config)
     if isinstance(config, Mapping):
-        return config_to_dict(EnvConfig.from_json(json.dumps(config)))
+        return EnvConfig.from_json(json.dumps(config, default=_json_default))
     raise TypeError(f"`config` must be an EnvConfig, a JSON str or a dict, got {type(config).__name__}")
+
+
+def _from_config_like(config: ConfigLike) -> dict[str, Any]:
+    return config_to_dict(parse_config(config))
 
 
 def resolve_config(
@@ -145,7 +156,10 @@ def resolve_config(
     observation_scales: Mapping[str, float] | None = None,
     overrides: Mapping[str, Any] | None = None,
 ) -> EnvConfig:
-    """The configuration the environment classes build from their keyword arguments.
+    """The configuration of the environment options' configuration keywords.
+
+    :class:`spherical_gym.options.EnvOptions` resolves its configuration with this function (the
+    environment classes build their options, so they resolve through it too).
 
     ``config`` (a native config, its JSON or its dict) replaces the scenario preset as the base;
     passing both ``scenario`` and ``config`` is an error. The other arguments modify the base as

@@ -18,8 +18,8 @@ from spherical_gym._common import (
     observation_space,
     parse_true_params,
 )
-from spherical_gym.config import ConfigLike, resolve_config
-from spherical_gym.registration import scenario_for
+from spherical_gym.config import ConfigLike
+from spherical_gym.options import EnvOptions
 
 __all__ = ["SphericalActuatorEnv"]
 
@@ -132,7 +132,7 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
     gymnasium.make("SphericalActuator-v0", scenario=None, config=None, trajectory=None, dt=None,
                    substeps=None, horizon=None, reward_weights=None, observation_scales=None,
                    overrides=None, action_mode="torque", residual_controller=None,
-                   residual_scale=None, action_clip=False, render_mode=None)
+                   residual_scale=None, action_clip=False, render_mode=None, options=None)
     ```
 
     - ``scenario``: scenario preset (default ``uncertain``, the paper's uncertain case).
@@ -144,12 +144,18 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``render_mode``: ``"rgb_array"`` (an (H, W, 3) uint8 frame: 3D rotor, shaft and reference
       shaft, error and torque traces) or ``"human"`` (a matplotlib window). ``render_width``,
       ``render_height`` and ``render_window`` (steps shown in the traces) size it.
+    - ``options``: an :class:`~spherical_gym.options.EnvOptions` holding every argument above
+      but the render settings, instead of passing them one by one (not both).
+
+    Every argument except the render settings is validated, and the configuration resolved, by
+    :class:`~spherical_gym.options.EnvOptions` (``ValueError``/``TypeError`` naming the argument and
+    what it allows); the result is ``env.options``, its configuration ``env.config``.
 
     ## Pickling
 
-    Pickling keeps the configuration, the action options, the render settings and
-    ``np_random``'s state; the restored environment must be ``reset()`` before stepping (the
-    running episode is not kept; reset it with a seed to reproduce an episode).
+    Pickling keeps the options (``env.options``: configuration and action settings), the render
+    settings and ``np_random``'s state; the restored environment must be ``reset()`` before
+    stepping (the running episode is not kept; reset it with a seed to reproduce an episode).
     ``copy.deepcopy`` copies the exact running state, episode included.
     """
 
@@ -174,10 +180,12 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
         render_width: int = 720,
         render_height: int = 480,
         render_window: int = 1000,
+        options: EnvOptions | None = None,
     ) -> None:
-        self.config: _native.EnvConfig = resolve_config(
-            # An id's registered default scenario yields to an explicit `config`.
-            scenario=scenario_for(scenario, config),
+        #: The validated options (configuration and action settings) of this environment.
+        self.options: EnvOptions = EnvOptions.from_keywords(
+            options,
+            scenario=scenario,
             config=config,
             trajectory=trajectory,
             dt=dt,
@@ -186,10 +194,13 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
             reward_weights=reward_weights,
             observation_scales=observation_scales,
             overrides=overrides,
+            action_mode=action_mode,
+            residual_controller=residual_controller,
+            residual_scale=residual_scale,
+            action_clip=action_clip,
         )
-        self.action_options = ActionOptions.build(
-            action_mode, residual_controller, residual_scale, action_clip
-        )
+        #: The resolved native configuration (``options.env_config``).
+        self.config: _native.EnvConfig = self.options.env_config
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"unknown render_mode {render_mode!r}; valid: {', '.join(self.metadata['render_modes'])}"
@@ -199,18 +210,15 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = observation_space(self.config)
         self.action_space = action_space()
         self.torque_limit_nm = np.asarray(self.config.torque_limit_nm, dtype=np.float64)
-        self._native = self._make_native()
+        self._native = self.options.native_env()
         self._needs_reset = True
         self._native_seeded = False
         self._renderer: Any = None
 
-    def _make_native(self) -> _native.Env:
-        opts = self.action_options
-        if opts.action_mode == "residual":
-            from spherical_gym import _residual
-
-            return _residual.make_env(self.config, opts)
-        return _native.Env(self.config, 0, action_clip=opts.action_clip, action_scale=opts.action_scale)
+    @property
+    def action_options(self) -> ActionOptions:
+        """How actions are read (``options.action``: mode, controller, scale, clipping)."""
+        return self.options.action
 
     @property
     def native(self) -> _native.Env:
@@ -335,14 +343,10 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ----------------------------------------------------------------- copying
     def _init_kwargs(self) -> dict[str, Any]:
-        opts = self.action_options
+        """The constructor keywords that rebuild this environment (options and render settings)."""
         width, height, window = self._render_size
         return {
-            "config": self.config.to_json(),
-            "action_mode": opts.action_mode,
-            "residual_controller": opts.residual_controller,
-            "residual_scale": opts.residual_scale if opts.action_mode == "residual" else None,
-            "action_clip": opts.action_clip,
+            "options": self.options,
             "render_mode": self.render_mode,
             "render_width": width,
             "render_height": height,
@@ -354,6 +358,7 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
         return {"kwargs": self._init_kwargs(), "np_random_state": rng, "spec": self.spec}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        # Also reads the states of earlier versions, whose kwargs held the option keywords.
         self.__init__(**state["kwargs"])  # type: ignore[misc]
         self.spec = state.get("spec")
         if state.get("np_random_state") is not None:
@@ -368,8 +373,8 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
                 new.__dict__[key] = value.clone()
             elif key == "_renderer":
                 new.__dict__[key] = None
-            elif key == "config":
-                new.__dict__[key] = value
+            elif key in ("config", "options"):
+                new.__dict__[key] = value  # immutable
             else:
                 new.__dict__[key] = copy.deepcopy(value, memo)
         return new

@@ -19,8 +19,8 @@ from spherical_gym._common import (
     parse_true_params,
 )
 from spherical_gym._native import REWARD_TERM_NAMES, TERMINATION_NAMES
-from spherical_gym.config import ConfigLike, resolve_config
-from spherical_gym.vector import make_native_batch
+from spherical_gym.config import ConfigLike
+from spherical_gym.options import EnvOptions
 
 __all__ = ["SphericalVecEnv"]
 
@@ -35,6 +35,7 @@ class _EnvView:
         self.observation_space = owner.observation_space
         self.action_space = owner.action_space
         self.config = owner.config
+        self.options = owner.options
         self.spec = None
 
     def true_params(self) -> dict[str, Any]:
@@ -70,9 +71,11 @@ class SphericalVecEnv(VecEnv):
     """N spherical-actuator environments as a stable-baselines3 ``VecEnv``, stepped in Rust.
 
     Same arguments, observation, action and reward as
-    :class:`spherical_gym.env.SphericalActuatorEnv`. Episodes that end are reset within the same
-    step (stable-baselines3's convention): ``dones[i]`` is ``terminated or truncated`` and
-    ``infos[i]`` carries
+    :class:`spherical_gym.env.SphericalActuatorEnv`; the options (every argument but
+    ``num_envs``, ``seed``, ``threads``, ``render_mode`` and ``info_reward_terms``) are an
+    :class:`~spherical_gym.options.EnvOptions`, ``venv.options``. Episodes that end are reset
+    within the same step (stable-baselines3's convention): ``dones[i]`` is
+    ``terminated or truncated`` and ``infos[i]`` carries
 
     - ``terminal_observation``: the last observation of the ended episode (float32 (26,));
     - ``TimeLimit.truncated``: the episode hit its horizon (and did not terminate);
@@ -89,12 +92,16 @@ class SphericalVecEnv(VecEnv):
             random. ``seed(s)`` sets the seeds of the next ``reset()`` the same way.
         threads: 1 (calling thread), 0 (every core) or k threads; results do not depend on it.
         render_mode: ``"rgb_array"`` enables ``render()`` / ``get_images()``.
+        info_reward_terms: put the per-step ``reward_terms`` in ``infos`` (default True).
+        options: an :class:`~spherical_gym.options.EnvOptions` instead of the option keywords
+            one by one (not both).
         other arguments: as :class:`~spherical_gym.env.SphericalActuatorEnv`.
 
     ``get_attr``, ``set_attr`` and ``env_method`` address lightweight per-environment views
-    (attributes ``render_mode``, ``observation_space``, ``action_space``, ``config``; methods
-    ``true_params()``, ``episode_metrics()``, ``true_state()``, ``render()``). Pickling keeps
-    the configuration and options; the restored environment must be reset.
+    (attributes ``render_mode``, ``observation_space``, ``action_space``, ``config``,
+    ``options``; methods ``true_params()``, ``episode_metrics()``, ``true_state()``,
+    ``render()``). Pickling keeps the options and the batch settings; the restored environment
+    must be reset.
     """
 
     def __init__(
@@ -117,8 +124,11 @@ class SphericalVecEnv(VecEnv):
         threads: int = 1,
         render_mode: str | None = None,
         info_reward_terms: bool = True,
+        options: EnvOptions | None = None,
     ) -> None:
-        self.config: _native.EnvConfig = resolve_config(
+        #: The validated options (configuration and action settings) of every environment.
+        self.options: EnvOptions = EnvOptions.from_keywords(
+            options,
             scenario=scenario,
             config=config,
             trajectory=trajectory,
@@ -128,14 +138,17 @@ class SphericalVecEnv(VecEnv):
             reward_weights=reward_weights,
             observation_scales=observation_scales,
             overrides=overrides,
+            action_mode=action_mode,
+            residual_controller=residual_controller,
+            residual_scale=residual_scale,
+            action_clip=action_clip,
         )
-        self.action_options = ActionOptions.build(
-            action_mode, residual_controller, residual_scale, action_clip
-        )
+        #: The resolved native configuration (``options.env_config``).
+        self.config: _native.EnvConfig = self.options.env_config
         if render_mode is not None and render_mode != "rgb_array":
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: rgb_array")
         self._init_seed = None if seed is None else native_seed(seed)
-        self._batch = make_native_batch(self.config, num_envs, 0, "same_step", threads, self.action_options)
+        self._batch = self.options.native_batch(num_envs, 0, "same_step", threads)
         self.threads = int(threads)
         self.info_reward_terms = bool(info_reward_terms)
         self.render_mode = render_mode
@@ -149,6 +162,11 @@ class SphericalVecEnv(VecEnv):
         super().__init__(n, single_obs, single_act)
         if self._init_seed is not None:
             self.seed(self._init_seed)
+
+    @property
+    def action_options(self) -> ActionOptions:
+        """How actions are read (``options.action``: mode, controller, scale, clipping)."""
+        return self.options.action
 
     @property
     def native(self) -> _native.BatchEnv:
@@ -292,16 +310,11 @@ class SphericalVecEnv(VecEnv):
 
     # -------------------------------------------------------------- pickling
     def __getstate__(self) -> dict[str, Any]:
-        opts = self.action_options
         return {
             "kwargs": {
                 "num_envs": self.num_envs,
                 "seed": self._init_seed,
-                "config": self.config.to_json(),
-                "action_mode": opts.action_mode,
-                "residual_controller": opts.residual_controller,
-                "residual_scale": opts.residual_scale if opts.action_mode == "residual" else None,
-                "action_clip": opts.action_clip,
+                "options": self.options,
                 "threads": self.threads,
                 "render_mode": self.render_mode,
                 "info_reward_terms": self.info_reward_terms,

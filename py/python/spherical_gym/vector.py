@@ -21,8 +21,8 @@ from spherical_gym._common import (
     parse_true_params,
 )
 from spherical_gym._native import METRIC_NAMES, REWARD_TERM_NAMES, TERMINATION_NAMES
-from spherical_gym.config import ConfigLike, resolve_config
-from spherical_gym.registration import scenario_for
+from spherical_gym.config import ConfigLike
+from spherical_gym.options import EnvOptions, native_batch
 
 __all__ = ["SphericalVectorEnv", "make_native_batch"]
 
@@ -57,28 +57,12 @@ def make_native_batch(
     threads: int,
     options: ActionOptions,
 ) -> _native.BatchEnv:
-    """The native batch for the given options (residual mode adds the built-in controller)."""
-    if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer):
-        raise TypeError(f"`num_envs` must be an int, got {type(num_envs).__name__}")
-    if isinstance(threads, bool) or not isinstance(threads, int | np.integer):
-        raise TypeError(f"`threads` must be an int, got {type(threads).__name__}")
-    if num_envs < 1:
-        raise ValueError(f"invalid `num_envs` = {num_envs}: allowed an integer >= 1")
-    if threads < 0:
-        raise ValueError(f"invalid `threads` = {threads}: allowed an integer >= 0 (0 = every core)")
-    if options.action_mode == "residual":
-        from spherical_gym import _residual
+    """The native batch for the given action options (residual mode adds the built-in controller).
 
-        return _residual.make_batch(config, int(num_envs), seed, autoreset_mode, int(threads), options)
-    return _native.BatchEnv(
-        config,
-        int(num_envs),
-        seed=seed,
-        autoreset_mode=autoreset_mode,
-        threads=int(threads),
-        action_clip=options.action_clip,
-        action_scale=options.action_scale,
-    )
+    Kept for callers with a configuration and ``ActionOptions``; :meth:`EnvOptions.native_batch
+    <spherical_gym.options.EnvOptions.native_batch>` is the same for an ``EnvOptions``.
+    """
+    return native_batch(config, num_envs, seed, autoreset_mode, threads, options)
 
 
 def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
@@ -109,7 +93,9 @@ class SphericalVectorEnv(VectorEnv):
 
     The vector counterpart of :class:`spherical_gym.env.SphericalActuatorEnv` (same arguments,
     same observation, action, reward, termination; see its docstring), used by
-    ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
+    ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``. The options
+    (every argument but ``num_envs``, ``autoreset_mode``, ``threads`` and the render settings) are
+    an :class:`~spherical_gym.options.EnvOptions`, ``venv.options``.
 
     Args:
         num_envs: number of environments N.
@@ -119,6 +105,8 @@ class SphericalVectorEnv(VectorEnv):
             threads. Results do not depend on it; the GIL is released while Rust steps.
         max_episode_steps: alias of ``horizon`` (the environments truncate themselves).
         render_envs: how many environments (the first ones) ``render()`` draws.
+        options: an :class:`~spherical_gym.options.EnvOptions` instead of the option keywords
+            one by one (not both; ``max_episode_steps`` then sets its horizon).
         other arguments: as :class:`~spherical_gym.env.SphericalActuatorEnv`.
 
     Seeding (as ``SyncVectorEnv``): ``reset(seed=s)`` seeds environment i with s + i; a list gives
@@ -137,8 +125,8 @@ class SphericalVectorEnv(VectorEnv):
     ``episode_metrics`` are under ``final_info`` and its observation under ``final_obs`` (object
     array), as Gymnasium's ``SyncVectorEnv`` does.
 
-    Rewards are float32 (the native batch's precision). Pickling keeps the configuration and
-    options; the restored environment must be reset.
+    Rewards are float32 (the native batch's precision). Pickling keeps the options and the
+    vector settings; the restored environment must be reset.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -168,14 +156,16 @@ class SphericalVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
         render_envs: int = 1,
+        options: EnvOptions | None = None,
     ) -> None:
-        if max_episode_steps is not None:
+        if max_episode_steps is not None and options is None:
             if horizon is not None and horizon != max_episode_steps:
                 raise ValueError("pass either `horizon` or `max_episode_steps`, not both")
             horizon = max_episode_steps
-        self.config: _native.EnvConfig = resolve_config(
-            # An id's registered default scenario yields to an explicit `config`.
-            scenario=scenario_for(scenario, config),
+        #: The validated options (configuration and action settings) of every environment.
+        self.options: EnvOptions = EnvOptions.from_keywords(
+            options,
+            scenario=scenario,
             config=config,
             trajectory=trajectory,
             dt=dt,
@@ -184,16 +174,21 @@ class SphericalVectorEnv(VectorEnv):
             reward_weights=reward_weights,
             observation_scales=observation_scales,
             overrides=overrides,
+            action_mode=action_mode,
+            residual_controller=residual_controller,
+            residual_scale=residual_scale,
+            action_clip=action_clip,
         )
-        self.action_options = ActionOptions.build(
-            action_mode, residual_controller, residual_scale, action_clip
-        )
+        if max_episode_steps is not None and options is not None:
+            if options.horizon is not None and options.horizon != max_episode_steps:
+                raise ValueError("pass either `options.horizon` or `max_episode_steps`, not both")
+            self.options = options.replace(horizon=max_episode_steps)
+        #: The resolved native configuration (``options.env_config``).
+        self.config: _native.EnvConfig = self.options.env_config
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: rgb_array")
-        self._batch = make_native_batch(
-            self.config, num_envs, 0, _MODES[self.autoreset_mode], threads, self.action_options
-        )
+        self._batch = self.options.native_batch(num_envs, 0, _MODES[self.autoreset_mode], threads)
         self.num_envs = self._batch.num_envs
         self.threads = int(threads)
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
@@ -206,6 +201,11 @@ class SphericalVectorEnv(VectorEnv):
         self._renderer: Any = None
         self._needs_reset = True
         self._native_seeded = False
+
+    @property
+    def action_options(self) -> ActionOptions:
+        """How actions are read (``options.action``: mode, controller, scale, clipping)."""
+        return self.options.action
 
     @property
     def native(self) -> _native.BatchEnv:
@@ -464,14 +464,9 @@ class SphericalVectorEnv(VectorEnv):
             self._renderer = None
 
     def __getstate__(self) -> dict[str, Any]:
-        opts = self.action_options
         kwargs = {
             "num_envs": self.num_envs,
-            "config": self.config.to_json(),
-            "action_mode": opts.action_mode,
-            "residual_controller": opts.residual_controller,
-            "residual_scale": opts.residual_scale if opts.action_mode == "residual" else None,
-            "action_clip": opts.action_clip,
+            "options": self.options,
             "autoreset_mode": _MODES[self.autoreset_mode],
             "threads": self.threads,
             "render_mode": self.render_mode,
