@@ -53,9 +53,10 @@ def trained_model(tmp_path_factory) -> Path:
     """A tiny PPO model saved by the training code: ``m.zip``, ``m_vecnormalize.pkl``, ``m.json``."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
-    from training.train import TrainConfig, _save
 
     from spherical_gym.sb3 import SphericalVecEnv
+    from spherical_gym.training import TrainConfig
+    from spherical_gym.training.train import _save
 
     cfg = TrainConfig(name="tiny", algo="ppo", total_timesteps=16, num_envs=2, env={"scenario": "uncertain"})
     venv = VecNormalize(SphericalVecEnv(num_envs=2, scenario="uncertain", seed=0))

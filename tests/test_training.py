@@ -1,17 +1,24 @@
 """Training recipes: every algorithm trains a few thousand steps, saves, reloads and is evaluated
-through the leaderboard path; a reloaded model with its VecNormalize statistics acts identically."""
+through the leaderboard path; a reloaded model with its VecNormalize statistics acts identically.
+The training library and the shipped recipes work from outside the checkout."""
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from training.train import TrainConfig, load_config, train
 
+import spherical_gym
 from spherical_gym.cli import main as cli_main
 from spherical_gym.evaluation.policies import resolve_policy
+from spherical_gym.training import RECIPE_DIR, TrainConfig, load_config, recipe_names, train
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _tiny(algo: str, **env: object) -> TrainConfig:
@@ -96,8 +103,10 @@ def test_resume_continues_from_checkpoint(tmp_path: Path):
 
 
 def test_shipped_configs_load_and_bad_configs_are_rejected(tmp_path: Path):
-    for path in Path("training/configs").glob("*.toml"):
-        cfg = load_config(str(path))
+    assert recipe_names() == ["ppo", "residual_sac_aflsmc", "sac", "td3"]
+    for name in recipe_names():
+        cfg = load_config(name)
+        assert cfg.name == name and load_config(RECIPE_DIR / f"{name}.toml") == cfg
         assert cfg.validation_suite.startswith("validation-"), "select models on the validation split only"
     bad = tmp_path / "bad.toml"
     bad.write_text('algo = "ppo"\ntotal_timesteps = 10\nlearning_rat = 1\n')
@@ -105,6 +114,94 @@ def test_shipped_configs_load_and_bad_configs_are_rejected(tmp_path: Path):
         load_config(str(bad))
     with pytest.raises(ValueError, match="not found"):
         load_config("no_such_recipe")
+
+
+def test_recipes_are_package_data_with_no_copy_in_the_checkout():
+    package = Path(spherical_gym.__file__).resolve().parent
+    assert RECIPE_DIR == package / "training" / "recipes"
+    assert not (REPO / "training" / "configs").exists(), "the recipes live in the package only"
+
+
+@pytest.mark.parametrize(
+    "env, needles",
+    [
+        ("horizon = -1", ["invalid [env]", "horizon_steps"]),
+        ('scenario = "windy"', ["invalid [env]", "windy", "nominal"]),
+        ('action_mode = "residual"\nresidual_scale = 3.0', ["invalid [env]", "residual_scale", "(0, 1]"]),
+        ("horizn = 100", ["unknown [env] keys ['horizn']", "horizon"]),
+    ],
+)
+def test_recipe_env_is_validated_when_loaded(tmp_path: Path, env: str, needles: list[str]):
+    bad = tmp_path / "bad_env.toml"
+    bad.write_text(f'algo = "sac"\ntotal_timesteps = 10\n\n[env]\n{env}\n')
+    with pytest.raises(ValueError) as err:
+        load_config(bad)
+    for needle in needles:
+        assert needle in str(err.value), (needle, str(err.value))
+    assert str(bad) in str(err.value)
+
+
+def test_unknown_recipe_says_where_it_looked(tmp_path: Path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert cli_main(["train", "training/configs/sac.toml", "--timesteps", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not found" in err
+    assert f"relative to {tmp_path}" in err and str(RECIPE_DIR) in err
+    assert "ppo, residual_sac_aflsmc, sac, td3" in err and "did you mean the shipped recipe 'sac'" in err
+    with pytest.raises(ValueError, match="is a directory"):
+        load_config(tmp_path)
+
+
+def _outside_checkout_env() -> dict[str, str]:
+    """The environment of a process that sees the installed package, not the checkout."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["MPLBACKEND"] = "Agg"
+    return env
+
+
+def test_training_package_imports_outside_the_checkout(tmp_path: Path):
+    code = """
+import importlib.util, json, sys
+import spherical_gym.training as t
+heavy = [m for m in ("stable_baselines3", "torch", "matplotlib") if m in sys.modules]
+checkout = importlib.util.find_spec("training") is not None
+print(json.dumps({"file": t.__file__, "recipes": t.recipe_names(), "checkout": checkout, "heavy": heavy}))
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env=_outside_checkout_env(),
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    seen = json.loads(done.stdout)
+    assert not seen["checkout"], "the checkout's top-level training/ must not be importable here"
+    assert Path(seen["file"]).resolve().parent == RECIPE_DIR.parent
+    assert seen["recipes"] == recipe_names()
+    assert seen["heavy"] == [], "importing spherical_gym.training stays light"
+
+
+def test_cli_trains_a_shipped_recipe_outside_the_checkout(tmp_path: Path):
+    script = Path(sys.executable).with_name("spherical-gym")
+    command = [str(script)] if script.is_file() else [sys.executable, "-m", "spherical_gym.cli"]
+    # td3 (8 environments, decisions every 10 steps): one decision per environment, no update,
+    # a validation before and after; the run directory is complete.
+    done = subprocess.run(
+        [*command, "train", "td3", "--timesteps", "8", "--out", "run", "--quiet"],
+        cwd=tmp_path,
+        env=_outside_checkout_env(),
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    run = tmp_path / "run"
+    assert done.stdout.strip() == f"best model: {Path('run') / 'best_model.zip'}"
+    assert (run / "best_model.zip").is_file() and (run / "final_model_vecnormalize.pkl").is_file()
+    meta = json.loads((run / "final_model.json").read_text())
+    assert meta["config"] == "td3" and meta["algo"] == "td3" and meta["action_repeat"] == 10
+    assert json.loads((run / "config.json").read_text())["total_timesteps"] == 8
+    assert len((run / "validation.csv").read_text().strip().splitlines()) == 3, "header + 2 validations"
 
 
 def test_action_repeat_sums_rewards_and_keeps_final_infos():

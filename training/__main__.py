@@ -1,7 +1,7 @@
-"""``python -m training`` is ``python -m training.train``."""
+"""``python -m training ARGS`` is ``spherical-gym train ARGS``."""
 
 import sys
 
-from training.train import main
+from spherical_gym.training.train import main
 
 sys.exit(main())

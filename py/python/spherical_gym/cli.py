@@ -113,8 +113,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("results/bench.json"))
     p.add_argument("--quick", action="store_true", help="fewer sizes and repeats (for smoke tests)")
 
-    p = sub.add_parser("train", help="train an agent from a config in training/configs")
-    p.add_argument("config", help="path of a training config (YAML or JSON) or its name in training/configs")
+    from spherical_gym.training.config import recipe_names
+
+    p = sub.add_parser("train", help="train a stable-baselines3 agent from a recipe")
+    p.add_argument(
+        "config",
+        help=f"a shipped recipe's name ({', '.join(recipe_names())}) or the path of a recipe TOML file",
+    )
     p.add_argument("--out", type=Path, default=None, help="run directory (default: runs/<config name>)")
     p.add_argument(
         "--timesteps",
@@ -218,16 +223,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    # The recipes are the repository's training/ package, not part of the installed wheel.
-    if (Path.cwd() / "training" / "train.py").is_file() and str(Path.cwd()) not in sys.path:
-        sys.path.insert(0, str(Path.cwd()))
-    try:
-        from training.train import train_from_cli
-    except ImportError:
-        raise ValueError(
-            "the training recipes live in the repository's training/ package: "
-            "run from the repository root (python -m training.train)"
-        ) from None
+    from spherical_gym.training.train import train_from_cli
+
     return train_from_cli(args)
 
 
