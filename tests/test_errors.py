@@ -139,7 +139,7 @@ def test_unknown_names_list_valid_ones():
 @pytest.mark.parametrize(
     "kwargs, error, message",
     [
-        ({"dt": -1}, ValueError, r"invalid `dt_s` = -1: allowed finite, in \(0, 0.1\] s"),
+        ({"dt": -1}, ValueError, r"invalid `dt_s` = -1: allowed finite, in \[1e-6, 0.1\] s"),
         ({"dt": float("nan")}, ValueError, "`dt_s` = nan"),
         ({"dt": "fast"}, TypeError, "`dt` must be a real number"),
         ({"substeps": 0}, ValueError, "`substeps` = 0"),
@@ -221,3 +221,128 @@ def test_reset_arguments():
         venv.reset(options={"reset_mask": np.ones(2, bool)})
     env.reset(seed=0)
     venv.reset(seed=0)
+
+
+def _edited_config_json(pointer: str, value: object) -> str:
+    """The ``uncertain`` preset's JSON with the value at JSON pointer ``pointer`` replaced."""
+    import json
+
+    doc = json.loads(EnvConfig.preset("uncertain").to_json())
+    *parents, last = pointer.strip("/").split("/")
+    node = doc
+    for key in parents:
+        node = node[int(key)] if isinstance(node, list) else node[key]
+    if isinstance(node, list):
+        node[int(last)] = value
+    else:
+        node[last] = value
+    return json.dumps(doc)
+
+
+@pytest.mark.parametrize(
+    "pointer, value, message",
+    [
+        ("/scenario/friction_scale/0", "abc", 'scenario.friction_scale[0]: expected a number, got "abc"'),
+        ("/scenario/nominal/inertia/ixx", True, "scenario.nominal.inertia.ixx: expected a number, got true"),
+        (
+            "/trajectory/amplitude_rad",
+            "x",
+            'trajectory.amplitude_rad: expected an array of 3 elements, got "x"',
+        ),
+        ("/horizon_steps", -5, "invalid `horizon_steps` = -5: allowed an integer in [1, 100000000]"),
+        (
+            "/horizon_steps",
+            5_000_000_000,
+            "invalid `horizon_steps` = 5000000000: allowed an integer in [1, 100000000]",
+        ),
+        ("/horizon_steps", 2.5, "horizon_steps: expected an integer in [1, 100000000], got 2.5"),
+        ("/dt_s", 1e300, "invalid `dt_s` = 1e300: allowed finite, in [1e-6, 0.1] s"),
+        (
+            "/scenario/inertia_scale/1",
+            [1e300, 2.0],
+            "invalid `scenario.inertia_scale[1]` = [1e300, 2]: "
+            "allowed [min, max] with 0.1 <= min <= max <= 10",
+        ),
+    ],
+)
+def test_json_config_errors_name_the_dotted_field(pointer, value, message):
+    with pytest.raises(ValueError) as info:
+        EnvConfig.from_json(_edited_config_json(pointer, value))
+    assert str(info.value) == message
+
+
+def test_json_config_unknown_and_missing_fields():
+    unknown = r"^unknown field `scenario\.bogus`: allowed one of: name, nominal, "
+    with pytest.raises(ValueError, match=unknown):
+        EnvConfig.from_json(_edited_config_json("/scenario/bogus", 1))
+    with pytest.raises(ValueError, match=r"^missing field `scenario` \(required: it has no default\)$"):
+        EnvConfig.from_json('{"dt_s": 0.001}')
+
+
+def test_huge_thread_counts_name_the_argument():
+    cfg = EnvConfig.preset("nominal")
+    allowed = r"allowed an integer in \[0, 1024\] \(0 = every core, 1 = the calling thread\)"
+    for make in (
+        lambda t: _native.BatchEnv(cfg, 2, threads=t),
+        lambda t: _native.ControllerBatch(_native.ControllerSpec.preset("smc"), cfg, 2, threads=t),
+    ):
+        with pytest.raises(ValueError, match=rf"^invalid `threads` = 1025: {allowed}$"):
+            make(1025)
+        with pytest.raises(ValueError, match=rf"^invalid `threads` = {2**64 - 1}: {allowed}$"):
+            make(2**64 - 1)
+        with pytest.raises(OverflowError):
+            make(2**64)
+
+
+_POOL_FAILURE_SCRIPT = """
+import resource
+import sys
+from spherical_gym import _native
+
+cfg = _native.EnvConfig.preset("nominal")
+controllers = _native.ControllerBatch(_native.ControllerSpec.preset("smc"), cfg, 100, threads=512)
+obs = _native.BatchEnv(cfg, 100).reset()
+calls = {
+    "BatchEnv": lambda: _native.BatchEnv(cfg, 4, threads=512),
+    "ControllerBatch.act": lambda: controllers.act(obs),  # builds its pool on the first call
+}
+# Leave no address space for 512 thread stacks: the pool cannot start its threads.
+with open("/proc/self/status") as status:
+    vm_kib = next(int(line.split()[1]) for line in status if line.startswith("VmSize:"))
+limit = (vm_kib + 16 * 1024) * 1024
+resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+try:
+    calls[sys.argv[1]]()
+    print("no error")
+except BaseException as e:  # a Rust panic would arrive as a PanicException (a BaseException)
+    print(type(e).__name__, e)
+"""
+
+
+@pytest.mark.parametrize("call", ["BatchEnv", "ControllerBatch.act"])
+def test_a_thread_pool_that_cannot_start_is_a_runtime_error(call):
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-c", _POOL_FAILURE_SCRIPT, call]
+    out = subprocess.run(command, capture_output=True, text=True, timeout=120, check=False)
+    assert out.stdout.startswith("RuntimeError could not start a pool of 512 threads (`threads` = 512): "), (
+        out.stdout + out.stderr
+    )
+    assert "pass fewer threads" in out.stdout
+
+
+_HORIZON_RANGE = r"an integer in \[1, 100000000\]"
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"horizon": 10**10}, rf"invalid `horizon_steps` = 10000000000: allowed {_HORIZON_RANGE}"),
+        ({"horizon": -5}, rf"invalid `horizon_steps` = -5: allowed {_HORIZON_RANGE}"),
+        ({"substeps": 2**40}, r"invalid `substeps` = 1099511627776: allowed an integer in \[1, 1000\]"),
+    ],
+)
+def test_integer_settings_state_the_validated_range(kwargs, message):
+    with pytest.raises(ValueError, match=f"^{message}$"):
+        make_config("nominal", **kwargs)

@@ -5,7 +5,7 @@
 //! allocates nothing: the dedicated thread pool for a given `threads > 1` is built on the first
 //! call with that count and reused.
 
-use env_core::batch::BatchError;
+use env_core::batch::{check_threads, thread_pool, BatchError};
 use env_core::error::ConfigError;
 use env_core::observation::{decode, ObservationScales, OBS_DIM};
 use env_core::params::PlantParams;
@@ -73,8 +73,11 @@ impl ControllerBatch {
 
     /// Torques (N×3, N·m) for observations `obs` (N×[`OBS_DIM`]) de-scaled with `scales`.
     /// Controller i is reset first where `episode_start[i]`. `threads`: 1 = calling thread,
-    /// 0 = rayon's global pool, k > 1 = a dedicated pool of k threads (batches of at most 64
+    /// 0 = rayon's global pool, 1 < k <= [`MAX_THREADS`](env_core::batch::MAX_THREADS) = a
+    /// dedicated pool of k threads, built on the first call with k (batches of at most 64
     /// controllers always run on the calling thread: splitting them costs more than it saves).
+    /// A larger `threads` is [`BatchError::Threads`]; a pool the system cannot start is
+    /// [`BatchError::ThreadPool`].
     pub fn act(
         &mut self,
         obs: &[f32],
@@ -87,8 +90,7 @@ impl ControllerBatch {
         self.run(obs, episode_start, torque_out, threads, |c, row, out| {
             let tau = c.act(&decode(row, scales));
             out.copy_from_slice(tau.as_slice());
-        });
-        Ok(())
+        })
     }
 
     /// Normalized actions a = clamp(τ/τ_max, −1, 1) as f32 (N×3): what `predict` returns, see
@@ -105,8 +107,7 @@ impl ControllerBatch {
         let limit = self.torque_limit;
         self.run(obs, episode_start, actions_out, threads, |c, row, out| {
             out.copy_from_slice(&torque_to_action(&c.act(&decode(row, scales)), &limit));
-        });
-        Ok(())
+        })
     }
 
     fn check(&self, obs: &[f32], episode_start: Option<&[bool]>, out_len: usize) -> Result<(), BatchError> {
@@ -132,7 +133,8 @@ impl ControllerBatch {
         out: &mut [T],
         threads: usize,
         f: impl Fn(&mut dyn Controller, &[f32], &mut [T]) + Sync,
-    ) {
+    ) -> Result<(), BatchError> {
+        check_threads(threads)?;
         let work = |(i, (c, out)): (usize, (&mut Box<dyn Controller>, &mut [T]))| {
             if episode_start.is_some_and(|s| s[i]) {
                 c.reset();
@@ -142,7 +144,7 @@ impl ControllerBatch {
         let n = self.controllers.len();
         if threads == 1 || n <= MIN_CHUNK {
             self.controllers.iter_mut().zip(out.chunks_exact_mut(3)).enumerate().for_each(work);
-            return;
+            return Ok(());
         }
         let controllers = &mut self.controllers;
         let mut par = move || {
@@ -155,14 +157,21 @@ impl ControllerBatch {
         };
         if threads == 0 {
             par();
-        } else {
-            if self.pool.as_ref().map(|p| p.0) != Some(threads) {
-                let pool =
-                    rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("rayon pool builds");
+            return Ok(());
+        }
+        // Reuse the pool built for this thread count, else build one (threads > 1 here).
+        let pool = match self.pool.take() {
+            Some((k, pool)) if k == threads => Some(pool),
+            _ => thread_pool(threads)?,
+        };
+        match pool {
+            Some(pool) => {
+                pool.install(par);
                 self.pool = Some((threads, pool));
             }
-            self.pool.as_ref().expect("pool built").1.install(par);
+            None => par(),
         }
+        Ok(())
     }
 }
 

@@ -182,7 +182,7 @@ fn batched_predict_path_matches_the_closed_loop_bit_for_bit() {
         let config = Arc::new(c);
         for name in ["smc", "aflsmc", "pid"] {
             let n = 4;
-            let mut envs = BatchEnv::new(Arc::clone(&config), n, 100, AutoresetMode::Disabled, 1);
+            let mut envs = BatchEnv::new(Arc::clone(&config), n, 100, AutoresetMode::Disabled, 1).unwrap();
             let mut batch =
                 ControllerBatch::new(&spec(name), &config.scenario.nominal, config.dt_s, n).unwrap();
             let mut obs = vec![0.0f32; n * OBS_DIM];

@@ -39,7 +39,7 @@ fn batched_act_does_not_allocate() {
     COUNTED.with(|c| c.set(true));
     let config = Arc::new(EnvConfig::preset("disturbed").unwrap());
     let n = 16;
-    let mut envs = BatchEnv::new(Arc::clone(&config), n, 1, AutoresetMode::SameStep, 1);
+    let mut envs = BatchEnv::new(Arc::clone(&config), n, 1, AutoresetMode::SameStep, 1).unwrap();
     let mut obs = vec![0.0f32; n * OBS_DIM];
     let mut actions = vec![0.0f32; 3 * n];
     let mut torques = vec![0.0f64; 3 * n];

@@ -37,7 +37,8 @@ fn batch_step(c: &mut Criterion) {
         group.throughput(Throughput::Elements(n as u64));
         let actions = vec![0.0; 3 * n];
         for threads in [1usize, 2] {
-            let mut batch = BatchEnv::new(Arc::clone(&config), n, 0, AutoresetMode::SameStep, threads);
+            let mut batch =
+                BatchEnv::new(Arc::clone(&config), n, 0, AutoresetMode::SameStep, threads).unwrap();
             group.bench_with_input(BenchmarkId::new(format!("threads{threads}"), n), &n, |b, _| {
                 b.iter(|| batch.step(black_box(&actions), None).unwrap())
             });

@@ -48,7 +48,50 @@ impl AutoresetMode {
     }
 }
 
-/// Errors of batched stepping.
+/// Most threads of a dedicated pool (the `threads` argument of [`BatchEnv::new`] and of the
+/// baselines' `ControllerBatch`).
+///
+/// A fixed bound, not one derived from this machine's core count, so that a setting valid on one
+/// machine is valid on every other: 1024 is above the hardware threads of any current server
+/// (oversubscribing further only adds context switches), while 1024 thread stacks (2 MiB of
+/// address space each by default) still fit easily. rayon itself would silently cap a pool at
+/// 65535 threads and try to start them all; a larger request is refused up front instead, with an
+/// error that names the argument.
+pub const MAX_THREADS: usize = 1024;
+
+/// Checks a `threads` argument: 0 (rayon's global pool, every core), 1 (the calling thread) or
+/// up to [`MAX_THREADS`] (a dedicated pool).
+pub fn check_threads(threads: usize) -> Result<(), BatchError> {
+    if threads <= MAX_THREADS {
+        Ok(())
+    } else {
+        Err(BatchError::Threads { got: threads })
+    }
+}
+
+/// The dedicated pool of `threads` (> 1) worker threads, or `None` for 0 (rayon's global pool)
+/// and 1 (the calling thread). Fails with [`BatchError::Threads`] above [`MAX_THREADS`] and with
+/// [`BatchError::ThreadPool`] when the system cannot start the threads (e.g. a process or
+/// address-space limit); never panics.
+pub fn thread_pool(threads: usize) -> Result<Option<rayon::ThreadPool>, BatchError> {
+    check_threads(threads)?;
+    if threads <= 1 {
+        return Ok(None);
+    }
+    pool_or_error(rayon::ThreadPoolBuilder::new().num_threads(threads).build(), threads).map(Some)
+}
+
+/// rayon's result of building a pool of `threads` threads, its failure as
+/// [`BatchError::ThreadPool`] (separate from [`thread_pool`] so that a test can build with a
+/// spawn handler that fails).
+fn pool_or_error(
+    built: Result<rayon::ThreadPool, rayon::ThreadPoolBuildError>,
+    threads: usize,
+) -> Result<rayon::ThreadPool, BatchError> {
+    built.map_err(|e| BatchError::ThreadPool { threads, reason: e.to_string() })
+}
+
+/// Errors of batched stepping and of setting up its threads.
 #[derive(Clone, Debug, PartialEq)]
 pub enum BatchError {
     /// A buffer has the wrong length.
@@ -65,6 +108,19 @@ pub enum BatchError {
         /// Environment index.
         index: usize,
     },
+    /// The `threads` argument is above [`MAX_THREADS`] (a bad value: Python's `ValueError`).
+    Threads {
+        /// The rejected thread count.
+        got: usize,
+    },
+    /// The system could not start a dedicated pool of `threads` threads (a resource failure,
+    /// not a bad value: Python's `RuntimeError`).
+    ThreadPool {
+        /// The requested thread count.
+        threads: usize,
+        /// rayon's description of the failure.
+        reason: String,
+    },
 }
 
 impl std::fmt::Display for BatchError {
@@ -76,6 +132,16 @@ impl std::fmt::Display for BatchError {
             BatchError::EpisodeOver { index } => {
                 write!(f, "environment {index} was stepped after its episode ended (autoreset disabled): reset it first")
             }
+            BatchError::Threads { got } => {
+                let allowed =
+                    format!("an integer in [0, {MAX_THREADS}] (0 = every core, 1 = the calling thread)");
+                write!(f, "{}", crate::ConfigError::new("threads", got, allowed))
+            }
+            BatchError::ThreadPool { threads, reason } => write!(
+                f,
+                "could not start a pool of {threads} threads (`threads` = {threads}): {reason}; \
+                 pass fewer threads, 0 (rayon's global pool) or 1 (the calling thread)"
+            ),
         }
     }
 }
@@ -168,15 +234,22 @@ pub struct BatchEnv {
 
 impl BatchEnv {
     /// N environments; environment i is seeded with `seed + i`. `threads` = 1 steps them on the
-    /// calling thread, 0 uses every core, k > 1 a dedicated pool of k threads (panics if the
-    /// system cannot start them). `config` must be valid (see [`Env::new`]).
-    pub fn new(config: Arc<EnvConfig>, n: usize, seed: u64, mode: AutoresetMode, threads: usize) -> Self {
+    /// calling thread, 0 uses every core, 1 < k <= [`MAX_THREADS`] a dedicated pool of k threads.
+    /// `config` must be valid (see [`Env::new`]).
+    ///
+    /// Fails with [`BatchError::Threads`] for `threads` above [`MAX_THREADS`] and with
+    /// [`BatchError::ThreadPool`] when the system cannot start the pool's threads.
+    pub fn new(
+        config: Arc<EnvConfig>,
+        n: usize,
+        seed: u64,
+        mode: AutoresetMode,
+        threads: usize,
+    ) -> Result<Self, BatchError> {
+        let pool = thread_pool(threads)?.map(Arc::new);
         let slots =
             (0..n).map(|i| Slot::new(Env::new(Arc::clone(&config), seed.wrapping_add(i as u64)))).collect();
-        let pool = (threads > 1).then(|| {
-            Arc::new(rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("rayon pool builds"))
-        });
-        Self { slots, mode, pool, threads }
+        Ok(Self { slots, mode, pool, threads })
     }
 
     /// Number of environments.
@@ -306,5 +379,40 @@ impl BatchEnv {
     /// `i >= len()`.
     pub fn was_reset(&self, i: usize) -> bool {
         self.slots[i].was_reset
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thread_counts_above_the_maximum_are_refused_by_name() {
+        let config = Arc::new(EnvConfig::preset("nominal").unwrap());
+        for threads in [MAX_THREADS + 1, usize::MAX] {
+            let err = BatchEnv::new(Arc::clone(&config), 2, 0, AutoresetMode::NextStep, threads).unwrap_err();
+            assert_eq!(err, BatchError::Threads { got: threads });
+            assert_eq!(
+                err.to_string(),
+                format!("invalid `threads` = {threads}: allowed an integer in [0, 1024] (0 = every core, 1 = the calling thread)")
+            );
+        }
+        for threads in [0, 1, 2] {
+            let batch = BatchEnv::new(Arc::clone(&config), 2, 0, AutoresetMode::NextStep, threads).unwrap();
+            assert_eq!(batch.threads(), threads);
+        }
+        assert!(thread_pool(1).unwrap().is_none());
+        assert_eq!(thread_pool(3).unwrap().unwrap().current_num_threads(), 3);
+    }
+
+    #[test]
+    fn a_pool_that_cannot_start_is_an_error_not_a_panic() {
+        let refuse = rayon::ThreadPoolBuilder::new()
+            .num_threads(4)
+            .spawn_handler(|_| Err(std::io::Error::other("no more threads (test)")));
+        let err = pool_or_error(refuse.build(), 4).unwrap_err();
+        let BatchError::ThreadPool { threads: 4, ref reason } = err else { panic!("{err:?}") };
+        assert!(reason.contains("no more threads (test)"), "{reason}");
+        assert!(err.to_string().starts_with("could not start a pool of 4 threads (`threads` = 4)"), "{err}");
     }
 }

@@ -2,12 +2,45 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_positive, check_range, ConfigError};
+use crate::error::{check_positive, check_range, from_json_with_paths, ConfigError};
 use crate::metrics::MetricsConfig;
 use crate::observation::{bounds, ObservationScales, OBS_DIM};
 use crate::reward::RewardWeights;
 use crate::scenario::ScenarioSpec;
 use crate::trajectory::{TrajectoryLimits, TrajectorySpec};
+
+/// Shortest control period, s: 1 µs. Below it a finite-difference rate (angle change / dt) of
+/// sensor noise overflows f32 in the observation (dt may not be 0 either).
+pub const MIN_DT_S: f64 = 1e-6;
+
+/// Longest control period, s.
+pub const MAX_DT_S: f64 = 0.1;
+
+/// Most RK4 substeps per control period (`substeps` is in `[1, SUBSTEPS_MAX]`).
+pub const SUBSTEPS_MAX: u32 = 1000;
+
+/// Longest episode in control steps (`horizon_steps` is in `[1, HORIZON_STEPS_MAX]`): 10⁸ steps
+/// are about 28 h of simulated time at 1 kHz.
+pub const HORIZON_STEPS_MAX: u32 = 100_000_000;
+
+/// The allowed values of `scenario.sensor.delay_steps`, as its validator states them.
+const DELAY_STEPS_ALLOWED: &str = "0 or 1 control steps";
+
+/// The allowed range of a count in `[1, max]`, as its errors state it.
+fn count_range(max: u32) -> String {
+    format!("an integer in [1, {max}]")
+}
+
+/// The allowed range of the integer field at dotted `path`, as [`EnvConfig::validate`] states it:
+/// used for a JSON value that is not even a `u32` there (negative, huge, fractional).
+fn integer_range(path: &str) -> Option<String> {
+    match path {
+        "substeps" => Some(count_range(SUBSTEPS_MAX)),
+        "horizon_steps" => Some(count_range(HORIZON_STEPS_MAX)),
+        "scenario.sensor.delay_steps" => Some(DELAY_STEPS_ALLOWED.to_string()),
+        _ => None,
+    }
+}
 
 /// Everything that defines an environment: the scenario, the reference trajectory, timing, guards,
 /// observation scaling, reward weights and metric constants.
@@ -69,9 +102,14 @@ impl EnvConfig {
     }
 
     /// Parses and validates a JSON document; unknown or missing fields are errors.
+    ///
+    /// Every error names the field by its dotted path: a wrong type reads
+    /// `scenario.friction_scale[0]: expected a number, got "abc"`, an unknown field lists the
+    /// allowed ones, an integer field out of its type's range states the validator's range (e.g.
+    /// ``invalid `horizon_steps` = -5: allowed an integer in [1, 100000000]``). Inside
+    /// `trajectory` (a `kind`-tagged object) a type error is reported at `trajectory`.
     pub fn from_json(json: &str) -> Result<EnvConfig, ConfigError> {
-        let config: EnvConfig = serde_json::from_str(json)
-            .map_err(|e| ConfigError::new("config", e, "a valid EnvConfig JSON document"))?;
+        let config: EnvConfig = from_json_with_paths(json, "config", &integer_range)?;
         config.validate()?;
         Ok(config)
     }
@@ -84,15 +122,15 @@ impl EnvConfig {
     /// Validates every field; the error names the first offending one by its dotted path.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.scenario.validate().map_err(|e| e.within("scenario"))?;
-        check_positive("dt_s", self.dt_s, 0.1, "s")?;
-        if !(1..=1000).contains(&self.substeps) {
-            return Err(ConfigError::new("substeps", self.substeps, "an integer in [1, 1000]"));
+        check_range("dt_s", self.dt_s, MIN_DT_S, MAX_DT_S, "s")?;
+        if !(1..=SUBSTEPS_MAX).contains(&self.substeps) {
+            return Err(ConfigError::new("substeps", self.substeps, count_range(SUBSTEPS_MAX)));
         }
-        if !(1..=100_000_000).contains(&self.horizon_steps) {
+        if !(1..=HORIZON_STEPS_MAX).contains(&self.horizon_steps) {
             return Err(ConfigError::new(
                 "horizon_steps",
                 self.horizon_steps,
-                "an integer in [1, 100000000]",
+                count_range(HORIZON_STEPS_MAX),
             ));
         }
         check_range(
@@ -137,5 +175,158 @@ impl EnvConfig {
     /// Episode duration, s.
     pub fn horizon_s(&self) -> f64 {
         f64::from(self.horizon_steps) * self.dt_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use serde_json::{json, Value};
+
+    use super::*;
+
+    /// The preset `uncertain` as JSON with the value at JSON pointer `at` set to `value`.
+    fn edited(at: &str, value: Value) -> String {
+        let mut doc: Value =
+            serde_json::from_str(&EnvConfig::preset("uncertain").unwrap().to_json()).unwrap();
+        let (parent, key) = at.rsplit_once('/').unwrap();
+        match doc.pointer_mut(parent).unwrap() {
+            Value::Object(fields) => {
+                fields.insert(key.to_string(), value);
+            }
+            Value::Array(items) => items[key.parse::<usize>().unwrap()] = value,
+            other => panic!("{parent} is {other}"),
+        }
+        doc.to_string()
+    }
+
+    fn error(at: &str, value: Value) -> String {
+        EnvConfig::from_json(&edited(at, value)).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn type_errors_name_the_dotted_field() {
+        let cases = [
+            (
+                "/scenario/friction_scale/0",
+                json!("abc"),
+                r#"scenario.friction_scale[0]: expected a number, got "abc""#,
+            ),
+            (
+                "/scenario/nominal/inertia/ixx",
+                json!(true),
+                "scenario.nominal.inertia.ixx: expected a number, got true",
+            ),
+            ("/scenario/name", json!(3), "scenario.name: expected a string, got 3"),
+            (
+                "/scenario/torque_gain",
+                json!(1.0),
+                "scenario.torque_gain: expected an interval [min, max] of two numbers, got 1.0",
+            ),
+            ("/trajectory", json!(null), "trajectory: expected an object, got null"),
+            // Inside the `kind`-tagged trajectory object the value is located by what it holds.
+            (
+                "/trajectory/amplitude_rad",
+                json!("x"),
+                r#"trajectory.amplitude_rad: expected an array of 3 elements, got "x""#,
+            ),
+            (
+                "/scenario/sensor/velocity",
+                json!(3),
+                "scenario.sensor.velocity: expected a string (one of the allowed names), got 3",
+            ),
+        ];
+        for (at, value, message) in cases {
+            assert_eq!(error(at, value), message, "{at}");
+        }
+    }
+
+    #[test]
+    fn unknown_fields_and_names_list_the_allowed_ones() {
+        assert_eq!(
+            error("/scenario/bogus", json!(1)),
+            "unknown field `scenario.bogus`: allowed one of: name, nominal, inertia_scale, friction_scale, \
+             torque_gain, actuator_lag_s, unbalance_nm, initial_angle_offset_rad, initial_rate_offset_rad_s, \
+             disturbance, sensor"
+        );
+        let e = error("/trajectory/bogus", json!(1));
+        assert!(
+            e.starts_with("unknown field `trajectory.bogus`: allowed one of: offset_rad, amplitude_rad"),
+            "{e}"
+        );
+        let e = error("/trajectory/kind", json!("zigzag"));
+        assert!(
+            e.starts_with(
+                r#"invalid `trajectory.kind` = "zigzag": allowed one of: multi_sine, smooth_steps"#
+            ),
+            "{e}"
+        );
+        assert_eq!(
+            error("/scenario/sensor/velocity", json!("fast")),
+            r#"invalid `scenario.sensor.velocity` = "fast": allowed one of: noisy, finite_difference"#
+        );
+        let mut doc: Value = serde_json::from_str(&edited("/dt_s", json!(1e-3))).unwrap();
+        doc.as_object_mut().unwrap().remove("dt_s");
+        let e = EnvConfig::from_json(&doc.to_string()).unwrap_err();
+        assert_eq!(e.to_string(), "missing field `dt_s` (required: it has no default)");
+        assert_eq!(
+            EnvConfig::from_json("{").unwrap_err().to_string(),
+            "config: invalid JSON: EOF while parsing an object at line 1 column 1"
+        );
+    }
+
+    #[test]
+    fn integer_fields_state_the_validated_range() {
+        let horizon = format!("an integer in [1, {HORIZON_STEPS_MAX}]");
+        assert_eq!(horizon, "an integer in [1, 100000000]");
+        // Out of u32 (negative, huge) and inside u32 but outside the range read the same.
+        for bad in [json!(-5), json!(5_000_000_000u64), json!(0), json!(HORIZON_STEPS_MAX + 1)] {
+            assert_eq!(
+                error("/horizon_steps", bad.clone()),
+                format!("invalid `horizon_steps` = {bad}: allowed {horizon}")
+            );
+        }
+        assert_eq!(
+            error("/horizon_steps", json!(2.5)),
+            format!("horizon_steps: expected {horizon}, got 2.5")
+        );
+        assert_eq!(
+            error("/horizon_steps", json!(1e300)),
+            format!("horizon_steps: expected {horizon}, got 1e300")
+        );
+        EnvConfig::from_json(&edited("/horizon_steps", json!(HORIZON_STEPS_MAX))).unwrap();
+        assert_eq!(error("/substeps", json!(-1)), "invalid `substeps` = -1: allowed an integer in [1, 1000]");
+        assert_eq!(
+            error("/substeps", json!(1001)),
+            "invalid `substeps` = 1001: allowed an integer in [1, 1000]"
+        );
+        // delay_steps: the type-level message and the validator's agree.
+        let validator = error("/scenario/sensor/delay_steps", json!(2));
+        assert_eq!(
+            validator,
+            format!("invalid `scenario.sensor.delay_steps` = 2: allowed {DELAY_STEPS_ALLOWED}")
+        );
+        assert_eq!(error("/scenario/sensor/delay_steps", json!(-1)), validator.replace("= 2", "= -1"));
+    }
+
+    #[test]
+    fn huge_and_tiny_values_print_short() {
+        assert_eq!(error("/dt_s", json!(1e300)), "invalid `dt_s` = 1e300: allowed finite, in [1e-6, 0.1] s");
+        assert_eq!(
+            error("/dt_s", json!(-1e-300)),
+            "invalid `dt_s` = -1e-300: allowed finite, in [1e-6, 0.1] s"
+        );
+        assert_eq!(
+            error("/scenario/inertia_scale/1", json!([1e300, 2.0])),
+            "invalid `scenario.inertia_scale[1]` = [1e300, 2]: allowed [min, max] with 0.1 <= min <= max <= 10"
+        );
+        let e = EnvConfig::from_json(&edited("/dt_s", json!(1.0)).replace("\"dt_s\":1.0", "\"dt_s\":1e999"));
+        let e = e.unwrap_err().to_string();
+        assert!(
+            e.starts_with(
+                "dt_s: expected a finite number, |x| <= 1.7976931348623157e308, got a number out of range"
+            ),
+            "{e}"
+        );
+        assert!(e.len() < 200, "{e}");
     }
 }

@@ -16,6 +16,12 @@ use crate::sensor::Sensor;
 use crate::trajectory::{Reference, Trajectory};
 use crate::Vec3;
 
+/// A rate beyond any physical meaning, rad/s: 10⁴ × the largest rate guard
+/// (`max_rate_rad_s` <= 1e4). A state past it ends the episode as [`Termination::NonFinite`]: its
+/// observation (rates / scale >= 1e-6) or reward could overflow f32, so the last finite
+/// observation is kept, as for a NaN state.
+pub const DIVERGED_RATE_RAD_S: f64 = 1e8;
+
 /// Why an episode ended early.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -24,7 +30,8 @@ pub enum Termination {
     Workspace,
     /// A rate exceeded the rate guard (divergence).
     RateLimit,
-    /// The state became non-finite.
+    /// The state became non-finite, or diverged numerically: a rate above
+    /// [`DIVERGED_RATE_RAD_S`] (the integration has failed; its observation would not fit f32).
     NonFinite,
 }
 
@@ -38,10 +45,10 @@ impl Termination {
         }
     }
 
-    /// Why the episode ends at `state`, if it does: non-finite first (a NaN compares false with
-    /// every limit), then the workspace on |β|, then the rate guard on every |q̇ᵢ|.
+    /// Why the episode ends at `state`, if it does: non-finite or diverged first (a NaN compares
+    /// false with every limit), then the workspace on |β|, then the rate guard on every |q̇ᵢ|.
     fn of(state: &PlantState, config: &EnvConfig) -> Option<Termination> {
-        if !state.is_finite() {
+        if !state.is_finite() || state.qd.amax() > DIVERGED_RATE_RAD_S {
             Some(Termination::NonFinite)
         } else if state.q.y.abs() > config.workspace_beta_rad {
             Some(Termination::Workspace)

@@ -19,7 +19,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_positive, ConfigError};
+use crate::error::{check_range, ConfigError};
 use crate::trajectory::Reference;
 use crate::Vec3;
 
@@ -84,14 +84,18 @@ impl Default for ObservationScales {
     }
 }
 
+/// Smallest observation scale: a smaller divisor would push in-range components past the f32
+/// range (π / 1e-40 is `inf` as f32), while 1e-6 keeps every [`bounds`] below 1e12.
+pub const MIN_SCALE: f64 = 1e-6;
+
 impl ObservationScales {
-    /// Checks every scale is finite and positive.
+    /// Checks every scale is finite and in [[`MIN_SCALE`], max].
     pub fn validate(&self) -> Result<(), ConfigError> {
-        check_positive("angle_error_rad", self.angle_error_rad, 1e3, "rad")?;
-        check_positive("rate_error_rad_s", self.rate_error_rad_s, 1e3, "rad/s")?;
-        check_positive("angle_rad", self.angle_rad, 1e3, "rad")?;
-        check_positive("rate_rad_s", self.rate_rad_s, 1e3, "rad/s")?;
-        check_positive("accel_rad_s2", self.accel_rad_s2, 1e5, "rad/s²")
+        check_range("angle_error_rad", self.angle_error_rad, MIN_SCALE, 1e3, "rad")?;
+        check_range("rate_error_rad_s", self.rate_error_rad_s, MIN_SCALE, 1e3, "rad/s")?;
+        check_range("angle_rad", self.angle_rad, MIN_SCALE, 1e3, "rad")?;
+        check_range("rate_rad_s", self.rate_rad_s, MIN_SCALE, 1e3, "rad/s")?;
+        check_range("accel_rad_s2", self.accel_rad_s2, MIN_SCALE, 1e5, "rad/s²")
     }
 }
 

@@ -64,7 +64,7 @@ fn batch_equals_sequential_for_any_thread_count() {
         reference.push(trace);
     }
     for threads in [1, 2, 3] {
-        let mut batch = BatchEnv::new(Arc::clone(&cfg), n, 1000, AutoresetMode::NextStep, threads);
+        let mut batch = BatchEnv::new(Arc::clone(&cfg), n, 1000, AutoresetMode::NextStep, threads).unwrap();
         let mut obs = vec![0.0f32; n * OBS_DIM];
         let (mut rew, mut term, mut trunc, mut terms, mut codes) =
             (vec![0.0f32; n], vec![false; n], vec![false; n], vec![0.0f32; 5 * n], vec![0u8; n]);
@@ -100,7 +100,7 @@ fn truncation_at_horizon_and_autoreset_modes() {
     cfg.horizon_steps = 10;
     let cfg = Arc::new(cfg);
     let zeros = vec![0.0; 6];
-    let mut next = BatchEnv::new(Arc::clone(&cfg), 2, 5, AutoresetMode::NextStep, 1);
+    let mut next = BatchEnv::new(Arc::clone(&cfg), 2, 5, AutoresetMode::NextStep, 1).unwrap();
     for _ in 0..9 {
         next.step(&zeros, None).unwrap();
     }
@@ -111,14 +111,14 @@ fn truncation_at_horizon_and_autoreset_modes() {
     next.step(&zeros, None).unwrap();
     assert!(next.was_reset(0) && next.env(0).step_index() == 0);
 
-    let mut same = BatchEnv::new(Arc::clone(&cfg), 2, 5, AutoresetMode::SameStep, 1);
+    let mut same = BatchEnv::new(Arc::clone(&cfg), 2, 5, AutoresetMode::SameStep, 1).unwrap();
     for _ in 0..10 {
         same.step(&zeros, None).unwrap();
     }
     assert!(same.final_observation(1).is_some());
     assert_eq!(same.env(1).step_index(), 0, "same-step mode resets at once");
 
-    let mut off = BatchEnv::new(cfg, 2, 5, AutoresetMode::Disabled, 1);
+    let mut off = BatchEnv::new(cfg, 2, 5, AutoresetMode::Disabled, 1).unwrap();
     for _ in 0..10 {
         off.step(&zeros, None).unwrap();
     }
@@ -186,12 +186,12 @@ fn invalid_configs_name_the_field() {
         assert!(!err.allowed.is_empty());
     }
     let err = EnvConfig::from_json("{\"dt_s\": 0.001}").unwrap_err();
-    assert!(err.value.contains("missing field"), "{err}");
+    assert!(err.to_string().starts_with("missing field `"), "{err}");
     let mut json: serde_json::Value = serde_json::from_str(&base.to_json()).unwrap();
     json["substepz"] = serde_json::json!(2);
     let err = EnvConfig::from_json(&json.to_string()).unwrap_err();
-    assert!(err.value.contains("unknown field `substepz`"), "{err}");
-    assert!(err.value.contains("substeps"), "the message lists the allowed fields: {err}");
+    assert!(err.to_string().starts_with("unknown field `substepz`"), "{err}");
+    assert!(err.allowed.contains("substeps"), "the message lists the allowed fields: {err}");
     assert_eq!(EnvConfig::from_json(&base.to_json()).unwrap(), base);
 }
 

@@ -45,7 +45,7 @@ fn stepping_does_not_allocate() {
     for name in SCENARIO_PRESETS {
         let config = Arc::new(EnvConfig::preset(name).unwrap());
         let mut env = Env::new(Arc::clone(&config), 1);
-        let mut batch = BatchEnv::new(config, 8, 1, AutoresetMode::SameStep, 1);
+        let mut batch = BatchEnv::new(config, 8, 1, AutoresetMode::SameStep, 1).unwrap();
         let mut actions = vec![0.0; 24];
         let mut obs = vec![0.0f32; 8 * OBS_DIM];
         let before = ALLOCATIONS.load(Ordering::SeqCst);

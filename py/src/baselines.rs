@@ -81,19 +81,9 @@ impl PyControllerSpec {
     }
 }
 
-/// Most threads of a dedicated pool.
-const MAX_THREADS: usize = 1024;
-
+/// Checks a `threads` argument against [`env_core::batch::MAX_THREADS`] (`ValueError` naming it).
 fn check_threads(threads: usize) -> PyResult<()> {
-    if threads <= MAX_THREADS {
-        Ok(())
-    } else {
-        Err(invalid_argument(
-            "threads",
-            threads,
-            &format!("an integer in [0, {MAX_THREADS}] (0 = every core)"),
-        ))
-    }
+    env_core::batch::check_threads(threads).map_err(batch_error)
 }
 
 /// Reads observations (N, 26) as float32 into `out` (float64 inputs are rounded to float32, which

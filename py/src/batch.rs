@@ -23,8 +23,6 @@ type Pair2<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
 
 /// Most environments in one batch.
 const MAX_ENVS: usize = 1 << 20;
-/// Most threads of a dedicated pool.
-const MAX_THREADS: usize = 1024;
 
 fn mode_name(mode: AutoresetMode) -> &'static str {
     match mode {
@@ -119,17 +117,12 @@ impl PyBatchEnv {
         if !(1..=MAX_ENVS).contains(&n) {
             return Err(invalid_argument("n", n, &format!("an integer in [1, {MAX_ENVS}]")));
         }
-        if threads > MAX_THREADS {
-            return Err(invalid_argument(
-                "threads",
-                threads,
-                &format!("an integer in [0, {MAX_THREADS}] (0 = every core)"),
-            ));
-        }
+        env_core::batch::check_threads(threads).map_err(batch_error)?;
         let mode = AutoresetMode::parse(autoreset_mode).map_err(config_error)?;
         let residual = residual.map(|spec| Residual::new(&spec, &config.inner, n)).transpose()?;
         let shared = Arc::clone(&config.inner);
-        let batch = py.allow_threads(|| BatchEnv::new(shared, n, seed, mode, threads));
+        let batch =
+            py.allow_threads(|| BatchEnv::new(shared, n, seed, mode, threads)).map_err(batch_error)?;
         Ok(Self {
             batch,
             config,

@@ -89,7 +89,7 @@ pub fn kernel_throughput(
     }
     let shared = Arc::clone(&config.inner);
     py.allow_threads(move || {
-        let mut batch = BatchEnv::new(shared, n, seed, mode, threads);
+        let mut batch = BatchEnv::new(shared, n, seed, mode, threads)?;
         let mut pool = action_pool(n, seed);
         pool.iter_mut().flatten().for_each(|a| *a *= action_scale);
         for k in 0..warmup {
@@ -140,7 +140,8 @@ impl PyKernelBench {
             return Err(invalid_argument("autoreset_mode", autoreset_mode, "next_step or same_step"));
         }
         let shared = Arc::clone(&config.inner);
-        let batch = py.allow_threads(|| BatchEnv::new(shared, n, seed, mode, threads));
+        let batch =
+            py.allow_threads(|| BatchEnv::new(shared, n, seed, mode, threads)).map_err(batch_error)?;
         Ok(Self { batch, pool: action_pool(n, seed), k: 0 })
     }
 

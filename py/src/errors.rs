@@ -5,7 +5,9 @@
 //!
 //! * [`ConfigError`] (an invalid configuration value) → `ValueError`, with its `Display`, e.g.
 //!   ``invalid `dt_s` = -1: allowed finite, in (0, 0.1] s``;
-//! * [`BatchError::Shape`] → `ValueError`;
+//! * [`BatchError::Shape`] and [`BatchError::Threads`] (a `threads` argument above
+//!   [`MAX_THREADS`](env_core::batch::MAX_THREADS)) → `ValueError`;
+//! * [`BatchError::ThreadPool`] (the system could not start the threads) → `RuntimeError`;
 //! * stepping a finished episode ([`EpisodeOver`], [`BatchError::EpisodeOver`]) →
 //!   [`EpisodeOverError`], a `RuntimeError` subclass (a call-order error, not a bad value).
 
@@ -30,8 +32,9 @@ pub fn config_error(e: ConfigError) -> PyErr {
 /// A batched-stepping error as a Python exception.
 pub fn batch_error(e: BatchError) -> PyErr {
     match e {
-        BatchError::Shape { .. } => PyValueError::new_err(e.to_string()),
+        BatchError::Shape { .. } | BatchError::Threads { .. } => PyValueError::new_err(e.to_string()),
         BatchError::EpisodeOver { .. } => EpisodeOverError::new_err(e.to_string()),
+        BatchError::ThreadPool { .. } => PyRuntimeError::new_err(e.to_string()),
     }
 }
 

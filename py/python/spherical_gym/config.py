@@ -9,7 +9,7 @@ preset with the usual knobs as arguments; anything else can be changed with ``ov
                       overrides={"scenario": {"friction_scale": [0.5, 3.0]}})
 
 Invalid values raise ``ValueError`` naming the field by its dotted path and the allowed range
-(e.g. ``invalid `dt_s` = -1: allowed finite, in (0, 0.1] s``); unknown preset names and unknown
+(e.g. ``invalid `dt_s` = -1: allowed finite, in [1e-6, 0.1] s``); unknown preset names and unknown
 keys list the valid ones.
 """
 
@@ -82,9 +82,6 @@ def _deep_merge(base: dict[str, Any], update: Mapping[str, Any], path: str) -> d
     return out
 
 
-_U32_MAX = 2**32 - 1
-
-
 def _number(name: str, value: Any, integer: bool = False, field: str | None = None) -> float | int:
     """``value`` as a float (or int), rejecting other types and non-finite values by name."""
     kind = numbers.Integral if integer else numbers.Real
@@ -93,10 +90,9 @@ def _number(name: str, value: Any, integer: bool = False, field: str | None = No
         raise TypeError(f"`{name}` must be {wanted}, got {type(value).__name__} ({value!r})")
     field = field or name
     if integer:
-        value = int(value)
-        if not 0 <= value <= _U32_MAX:
-            raise ValueError(f"invalid `{field}` = {value}: allowed a positive integer (at most {_U32_MAX})")
-        return value
+        # The range is checked by `EnvConfig.from_json`, whose error names the field and states
+        # the validated range (e.g. `horizon_steps` in [1, 100000000]).
+        return int(value)
     value = float(value)
     if not math.isfinite(value):
         raise ValueError(f"invalid `{field}` = {value}: allowed a finite number")
@@ -273,11 +269,6 @@ def _build(
             raise TypeError(f"`overrides` must be a dict, got {type(overrides).__name__}")
         doc = _deep_merge(doc, overrides, "")
     _check_finite(doc, "")
-    for key in ("substeps", "horizon_steps"):
-        value = doc.get(key)
-        if isinstance(value, int) and not isinstance(value, bool) and not 0 <= value <= _U32_MAX:
-            # Out-of-range integers would fail JSON deserialization with a message naming no field.
-            raise ValueError(f"invalid `{key}` = {value}: allowed a positive integer (at most {_U32_MAX})")
     try:
         text = json.dumps(doc, allow_nan=False, default=_json_default)
     except (TypeError, ValueError) as err:
