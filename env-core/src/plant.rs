@@ -1,7 +1,7 @@
 //! The true plant: rotor dynamics plus friction, actuator, unbalance and disturbance torques,
-//! integrated by classic RK4 with a zero-order hold.
+//! integrated by classic RK4 with a zero-order hold and stiffness-bounded automatic substeps.
 
-use crate::dynamics::forward_dynamics_unbalanced;
+use crate::dynamics::{forward_dynamics_unbalanced, mass_matrix_min_eigenvalue_bound};
 use crate::params::PlantParams;
 use crate::Vec3;
 
@@ -56,41 +56,115 @@ pub fn acceleration(
     forward_dynamics_unbalanced(q, qd, &tau, &params.inertia, params.unbalance_nm)
 }
 
-/// Advances the plant by one control period `dt_s` in `substeps` RK4 steps.
+/// Version of the integration scheme below. Results of different versions are never comparable:
+/// the evaluation suites' digests include it.
+///
+/// - 1: fixed RK4 substeps, the lagged torque of the substep's end held over the substep;
+/// - 2: stiffness-bounded automatic substeps and the exact lagged torque at every RK4 stage.
+pub const INTEGRATOR_VERSION: u32 = 2;
+
+/// Largest h·k_f/λ_min(H) a substep may take (dimensionless): the friction mode's RK4 step size.
+///
+/// Near q̇ = 0 the smooth Coulomb term acts as a damper of slope k_f = max_i(b_i + τc_i/v_s)
+/// (N·m·s/rad) on an inertia as small as λ_min(H), which shrinks like cos²β: the mode decays at
+/// rate k_f/λ_min, up to ≈ 2·10⁴ /s at the stress corner near the workspace bound. Explicit RK4 is
+/// stable for h·rate below ≈ 2.79, and its amplification 1 + z + z²/2 + z³/6 + z⁴/24 is positive
+/// (monotone decay, no overshoot) for every real z in that range. 1.5 leaves room for the two
+/// approximations of [`substeps_for`]: λ_min is taken at the period's start (within a period β moves
+/// by at most 0.05 rad at the rate guard, which can raise the rate by 31 % at β = 68°) and the bound
+/// is below the true λ_min (which only adds substeps). The stiff mode is a fast transient, so its
+/// first-order-looking amplification error (0.47 against e^{−1.5} = 0.22 per substep) barely moves
+/// the path: it agrees with a 200-substep reference to ≤ 3e-8 rad (docs/physics.md).
+pub const FRICTION_STEP_RATIO: f64 = 1.5;
+
+/// Largest h/T of a substep through the actuator lag T (dimensionless).
+///
+/// The lagged torque is exact at every RK4 stage (it is a known exponential), so RK4 integrates its
+/// effect as Simpson's rule integrates e^{−t/T}: the impulse of the transient is off by ≈ (h/T)⁴/2880
+/// relative, 0.56 % of the transient at h/T = 2 (0.2 % of the first period's impulse at T = 0.5 ms),
+/// and a torque step's rate response agrees with a 200-substep reference to 1e-4 (docs/physics.md).
+/// The presets' lags (≥ 0.5 ms at dt = 1 ms) never need an extra substep.
+pub const LAG_STEP_RATIO: f64 = 2.0;
+
+/// Upper bound on the automatic substep count (the configured count may be larger). Reached only
+/// next to the Euler singularity |β| → π/2, far outside every workspace.
+pub const MAX_AUTO_SUBSTEPS: u32 = 1000;
+
+/// Substeps for one control period `dt_s` from state `q`: at least `min_substeps`, and enough that
+/// each substep h keeps h·k_f/λ_min(H(q)) ≤ [`FRICTION_STEP_RATIO`] and h/T ≤ [`LAG_STEP_RATIO`].
+///
+/// λ_min is bounded from below by [`mass_matrix_min_eigenvalue_bound`] at the period's start (β
+/// moves by at most |β̇|·dt ≤ 0.05 rad within a period at the rate guard). At the default scenario
+/// (nominal plant, |β| ≤ 0.6 rad) this is 1.
+#[inline]
+pub fn substeps_for(q: &Vec3, params: &PlantParams, dt_s: f64, min_substeps: u32) -> u32 {
+    let friction_slope = (0..3)
+        .map(|i| params.viscous_nms_per_rad[i] + params.coulomb_nm[i] / params.coulomb_velocity_rad_s)
+        .fold(0.0, f64::max);
+    let mut needed = 1.0f64;
+    if friction_slope > 0.0 {
+        let lambda_min = mass_matrix_min_eigenvalue_bound(q, &params.inertia);
+        needed = needed.max(dt_s * friction_slope / (FRICTION_STEP_RATIO * lambda_min));
+    }
+    if params.actuator_lag_s > 0.0 {
+        needed = needed.max(dt_s / (LAG_STEP_RATIO * params.actuator_lag_s));
+    }
+    // `needed` is +inf (or NaN) at the singularity; `min` maps both to the cap.
+    let auto = if needed.is_finite() { needed.ceil().min(f64::from(MAX_AUTO_SUBSTEPS)) } else { 1e9 };
+    min_substeps.max((auto as u32).min(MAX_AUTO_SUBSTEPS))
+}
+
+/// Advances the plant by one control period `dt_s`; returns the number of RK4 substeps taken.
 ///
 /// The saturated command `tau_sat` and the disturbance are held constant over the period (zero-order
-/// hold). The actuator output follows gain·τ_sat through a first-order lag discretized exactly per
-/// substep, τ_a ← g·τ_sat + (τ_a − g·τ_sat)·exp(−h/T), and is held within the substep.
+/// hold). The period is split into n = [`substeps_for`] equal substeps of length h (at least
+/// `min_substeps`). The actuator output follows the target g·τ_sat through the first-order lag
+/// T·τ̇_a = g·τ_sat − τ_a, whose exact solution over a substep,
+///
+/// ```text
+/// τ_a(t₀ + θ) = g·τ_sat + (τ_a(t₀) − g·τ_sat)·e^{−θ/T},   θ ∈ [0, h],
+/// ```
+///
+/// is evaluated at the RK4 stage times θ = 0, h/2, h (no lag: τ_a = g·τ_sat over the whole period).
 pub fn advance(
     state: &mut PlantState,
     tau_sat: &Vec3,
     disturbance: &Vec3,
     params: &PlantParams,
     dt_s: f64,
-    substeps: u32,
-) {
-    let h = dt_s / f64::from(substeps);
+    min_substeps: u32,
+) -> u32 {
+    let n = substeps_for(&state.q, params, dt_s, min_substeps);
+    let h = dt_s / f64::from(n);
     let target = Vec3::from_fn(|i, _| params.torque_gain[i] * tau_sat[i]);
-    let lag_keep = if params.actuator_lag_s > 0.0 { (-h / params.actuator_lag_s).exp() } else { 0.0 };
-    for _ in 0..substeps {
-        state.actuator_torque = target + (state.actuator_torque - target) * lag_keep;
-        rk4_step(state, disturbance, params, h);
+    let lagged = params.actuator_lag_s > 0.0;
+    let (keep_half, keep_full) = if lagged {
+        ((-0.5 * h / params.actuator_lag_s).exp(), (-h / params.actuator_lag_s).exp())
+    } else {
+        (0.0, 0.0)
+    };
+    for _ in 0..n {
+        let start = if lagged { state.actuator_torque } else { target };
+        let stages = [start, target + (start - target) * keep_half, target + (start - target) * keep_full];
+        rk4_step(state, &stages, disturbance, params, h);
+        state.actuator_torque = stages[2];
     }
+    n
 }
 
-/// One classic fourth-order Runge–Kutta step of (q, q̇) with the actuator torque held.
+/// One classic fourth-order Runge–Kutta step of (q, q̇) over h with the actuator torque given at the
+/// stage times: `tau = [τ_a(0), τ_a(h/2), τ_a(h)]`.
 #[inline]
-pub fn rk4_step(state: &mut PlantState, disturbance: &Vec3, params: &PlantParams, h: f64) {
-    let tau = state.actuator_torque;
-    let accel = |q: &Vec3, qd: &Vec3| acceleration(q, qd, &tau, disturbance, params);
+pub fn rk4_step(state: &mut PlantState, tau: &[Vec3; 3], disturbance: &Vec3, params: &PlantParams, h: f64) {
+    let accel = |q: &Vec3, qd: &Vec3, tau: &Vec3| acceleration(q, qd, tau, disturbance, params);
     let (q0, v0) = (state.q, state.qd);
-    let a1 = accel(&q0, &v0);
+    let a1 = accel(&q0, &v0, &tau[0]);
     let (q2, v2) = (q0 + v0 * (0.5 * h), v0 + a1 * (0.5 * h));
-    let a2 = accel(&q2, &v2);
+    let a2 = accel(&q2, &v2, &tau[1]);
     let (q3, v3) = (q0 + v2 * (0.5 * h), v0 + a2 * (0.5 * h));
-    let a3 = accel(&q3, &v3);
+    let a3 = accel(&q3, &v3, &tau[1]);
     let (q4, v4) = (q0 + v3 * h, v0 + a3 * h);
-    let a4 = accel(&q4, &v4);
+    let a4 = accel(&q4, &v4, &tau[2]);
     state.q = q0 + (v0 + (v2 + v3) * 2.0 + v4) * (h / 6.0);
     state.qd = v0 + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0);
 }
