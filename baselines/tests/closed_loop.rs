@@ -71,9 +71,10 @@ fn sign_smc_chatters_and_aflsmc_does_not() {
             ma.chattering,
             ms.chattering
         );
+        // On the nominal plant AFLSMC also tracks better than sign SMC (≈ 0.002° against 0.03°).
         assert!(
-            ma.rmse_deg < 0.05 || ma.rmse_deg <= 1.25 * ms.rmse_deg,
-            "AFLSMC rmse {} vs SMC {}",
+            ma.rmse_deg <= ms.rmse_deg,
+            "AFLSMC rmse {} not below sign SMC's {}",
             ma.rmse_deg,
             ms.rmse_deg
         );

@@ -189,9 +189,9 @@ mod tests {
         let d = spec.sample(&mut ChaCha8Rng::seed_from_u64(1));
         assert_eq!(d.torque(0.999), Vec3::zeros());
         assert!((d.torque(1.0).abs() - Vec3::repeat(0.2)).norm() < 1e-15);
-        assert!(
-            (d.torque(2.005).abs() - Vec3::repeat(0.7)).norm() < 1e-12 || d.torque(2.005).abs().max() <= 0.7
-        );
+        // During the impulse the torque is the step plus the impulse, each with its sampled sign.
+        assert_eq!(d.impulse.abs(), Vec3::repeat(0.5));
+        assert!((d.torque(2.005) - (d.step + d.impulse)).norm() < 1e-15, "{}", d.torque(2.005));
         assert!((d.torque(2.02).abs() - Vec3::repeat(0.2)).norm() < 1e-15);
     }
 
