@@ -26,6 +26,16 @@ pub mod scenario;
 pub mod sensor;
 pub mod trajectory;
 
+/// Version of the simulation's results: bumped by every change that moves the observations,
+/// rewards or metrics of a fixed configuration and seed (integration scheme, random streams, math
+/// functions). Evaluation suites record the version they were defined on; results of different
+/// versions are never mixed.
+///
+/// - 1: fixed RK4 substeps, the lagged actuator torque of a substep's end held over the substep;
+/// - 2: stiffness-bounded automatic substeps ([`plant::substeps_for`]) and the exact lagged torque
+///   at every RK4 stage ([`plant::advance`]).
+pub const PHYSICS_VERSION: u32 = 2;
+
 /// Three-vector of generalized coordinates, rates or torques (SI units).
 pub type Vec3 = nalgebra::Vector3<f64>;
 /// 3×3 matrix (mass matrix, Coriolis and centrifugal matrices).

@@ -1,8 +1,10 @@
 //! Per-episode metrics (DESIGN.md section 7), accumulated step by step without allocation, so
 //! every policy is scored by the same code.
 //!
-//! Over K control steps of period dt, with e the true tracking error (wrapped) and τ the applied
-//! (saturated) torque command:
+//! Over K control steps of period dt, with e the true tracking error (wrapped) and τ = τ_sat the
+//! saturated torque command the actuator receives (not the torque the lagged, gain-scaled current
+//! loop delivers: a controller is scored on its demand, whatever actuator the episode drew; see
+//! docs/physics.md, "Which torque each quantity uses"):
 //!
 //! | metric | definition |
 //! |---|---|

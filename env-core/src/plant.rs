@@ -56,13 +56,6 @@ pub fn acceleration(
     forward_dynamics_unbalanced(q, qd, &tau, &params.inertia, params.unbalance_nm)
 }
 
-/// Version of the integration scheme below. Results of different versions are never comparable:
-/// the evaluation suites' digests include it.
-///
-/// - 1: fixed RK4 substeps, the lagged torque of the substep's end held over the substep;
-/// - 2: stiffness-bounded automatic substeps and the exact lagged torque at every RK4 stage.
-pub const INTEGRATOR_VERSION: u32 = 2;
-
 /// Largest h·k_f/λ_min(H) a substep may take (dimensionless): the friction mode's RK4 step size.
 ///
 /// Near q̇ = 0 the smooth Coulomb term acts as a damper of slope k_f = max_i(b_i + τc_i/v_s)

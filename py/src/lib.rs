@@ -26,6 +26,7 @@ mod plant;
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("PHYSICS_VERSION", env_core::PHYSICS_VERSION)?;
     m.add("OBS_DIM", env_core::observation::OBS_DIM)?;
     m.add("OBS_NAMES", PyTuple::new(py, env_core::observation::OBS_NAMES)?)?;
     m.add("REWARD_TERM_NAMES", PyTuple::new(py, env_core::reward::RewardTerms::NAMES)?)?;

@@ -6,6 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __version__: str
+PHYSICS_VERSION: int
 OBS_DIM: int
 OBS_NAMES: tuple[str, ...]
 REWARD_TERM_NAMES: tuple[str, ...]
