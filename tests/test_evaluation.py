@@ -8,16 +8,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from spherical_gym._native import PHYSICS_VERSION
 from spherical_gym.cli import main
 from spherical_gym.evaluation import io as eval_io
-from spherical_gym.evaluation.leaderboard import load_results, run_leaderboard
+from spherical_gym.evaluation.leaderboard import load_results, resolve_suites, run_leaderboard
 from spherical_gym.evaluation.policies import BuiltinPolicy, CallablePolicy, resolve_policy
 from spherical_gym.evaluation.report import aggregate, t_quantile_975
 from spherical_gym.evaluation.runner import evaluate_policy
-from spherical_gym.evaluation.suites import SUITES, VALIDATION_SUITES, get_suite
+from spherical_gym.evaluation.suites import SUITES, SUPERSEDED_SUITES, VALIDATION_SUITES, get_suite
 
 # Released suite definitions must never change: a change is a new version.
 RELEASED_DIGESTS = {
+    "nominal-v2": "a7733f479aa27ce7",
+    "uncertain-v2": "bc11afe6d17e001c",
+    "disturbed-v2": "df6171932e0ee13c",
+    "noisy-v2": "7c5ca8b95a8e8700",
+    "stress-v2": "9515608a1e7175c8",
+}
+# The superseded physics-1 suites keep the digests they were released with (old results files).
+SUPERSEDED_DIGESTS = {
     "nominal-v1": "ff7235a6e722af3c",
     "uncertain-v1": "2297b4b57f7662c3",
     "disturbed-v1": "4009a6e3a8a85576",
@@ -27,11 +36,29 @@ RELEASED_DIGESTS = {
 
 
 def test_suites_are_frozen_and_large_enough():
+    assert set(SUITES) == set(RELEASED_DIGESTS)
     for name, suite in SUITES.items():
         assert len(suite.episodes) >= 32
         assert suite.horizon_steps == 5000 and suite.dt_s == 1e-3
+        assert suite.physics_version == PHYSICS_VERSION == 2
         assert len({e.seed for e in suite.episodes}) == len(suite.episodes)
         assert suite.digest == RELEASED_DIGESTS[name], f"{name} changed: release a new version instead"
+
+
+def test_superseded_suites_keep_their_digests_and_refuse_evaluation(tmp_path: Path):
+    for name, digest in SUPERSEDED_DIGESTS.items():
+        suite = get_suite(name)
+        assert suite.digest == digest and suite.physics_version == 1
+        assert suite.superseded_by == name.replace("-v1", "-v2")
+        # Same episodes as the replacement, different digest: the physics version is covered.
+        replacement = get_suite(suite.superseded_by)
+        assert suite.episodes == replacement.episodes and suite.digest != replacement.digest
+        with pytest.raises(ValueError, match=rf"physics v1.*use {suite.superseded_by}"):
+            resolve_suites(name)
+        with pytest.raises(ValueError, match="physics v1"):
+            evaluate_policy(resolve_policy("pid"), suite)
+    assert set(SUPERSEDED_SUITES) >= set(SUPERSEDED_DIGESTS)
+    assert _run_cli("evaluate", "--suite", "stress-v1", "--policy", "pid", "--out", str(tmp_path)) == 2
 
 
 def test_validation_seeds_are_disjoint_from_leaderboard_seeds():
@@ -41,7 +68,7 @@ def test_validation_seeds_are_disjoint_from_leaderboard_seeds():
 
 
 def test_unknown_suite_lists_known_ones():
-    with pytest.raises(ValueError, match="nominal-v1"):
+    with pytest.raises(ValueError, match="nominal-v2"):
         get_suite("nominal-v9")
 
 
@@ -88,16 +115,16 @@ def test_cli_end_to_end_on_smoke_suite(tmp_path: Path, capsys):
     out = tmp_path / "board"
     assert (
         _run_cli(
-            "leaderboard", "--suite", "smoke-v1", "--policy", "smc", "--policy", "pid", "--out", str(out)
+            "leaderboard", "--suite", "smoke-v2", "--policy", "smc", "--policy", "pid", "--out", str(out)
         )
         == 0
     )
     table = (out / "leaderboard.md").read_text()
-    assert "| smoke-v1 | 1 |" in table and "smc" in table and "pid" in table
+    assert "| smoke-v2 | 1 |" in table and "smc" in table and "pid" in table
     doc = json.loads((out / "results.json").read_text())
     assert doc["schema"] == "spherical-gym/results" and doc["schema_version"] == 1
     assert {"package_version", "git_commit", "created_utc", "suites", "policies", "runs"} <= set(doc)
-    assert doc["suites"]["smoke-v1"]["digest"] == get_suite("smoke-v1").digest
+    assert doc["suites"]["smoke-v2"]["digest"] == get_suite("smoke-v2").digest
     for run in doc["runs"]:
         assert len(run["episodes"]) == 2
         for ep in run["episodes"]:
@@ -109,12 +136,16 @@ def test_cli_end_to_end_on_smoke_suite(tmp_path: Path, capsys):
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert "metrics.png" in figures and "rmse_distribution.png" in figures
     assert (
-        "tracking_smc.png" in figures and "tracking_pid.png" in figures and "torque_smoke-v1.png" in figures
+        "tracking_smc.png" in figures and "tracking_pid.png" in figures and "torque_smoke-v2.png" in figures
     )
     assert _run_cli("plot", "--out", str(out)) == 0
     assert "metrics.png" in capsys.readouterr().out
     assert _run_cli("suites") == 0
-    assert "disturbed-v1" in capsys.readouterr().out
+    listed = capsys.readouterr().out
+    assert "disturbed-v2" in listed and "disturbed-v1" not in listed
+    assert _run_cli("suites", "--all") == 0
+    listed = capsys.readouterr().out
+    assert "physics v1, digest 4009a6e3a8a85576, superseded by disturbed-v2" in listed
 
 
 def test_same_command_gives_same_results(tmp_path: Path):
@@ -124,7 +155,7 @@ def test_same_command_gives_same_results(tmp_path: Path):
             [
                 "evaluate",
                 "--suite",
-                "smoke-v1",
+                "smoke-v2",
                 "--policy",
                 "aflsmc",
                 "--out",
@@ -140,13 +171,13 @@ def test_same_command_gives_same_results(tmp_path: Path):
 
 
 def test_adding_a_policy_reuses_cached_runs(tmp_path: Path):
-    suite = get_suite("smoke-v1")
+    suite = get_suite("smoke-v2")
     _, _, first = run_leaderboard([resolve_policy("smc")], [suite], tmp_path, progress=False, figures=False)
-    assert first == [("builtin:smc", "smoke-v1")]
+    assert first == [("builtin:smc", "smoke-v2")]
     _doc, rows, second = run_leaderboard(
         [resolve_policy("smc"), resolve_policy("ctc")], [suite], tmp_path, progress=False, figures=False
     )
-    assert second == [("builtin:ctc", "smoke-v1")]
+    assert second == [("builtin:ctc", "smoke-v2")]
     assert {r.policy for r in rows} == {"smc", "ctc"}
     _, _, third = run_leaderboard(
         [resolve_policy('smc@{"k": [0.5, 0.5, 0.5]}')], [suite], tmp_path, progress=False, figures=False
@@ -157,7 +188,7 @@ def test_adding_a_policy_reuses_cached_runs(tmp_path: Path):
 def test_rust_and_batched_paths_agree(tmp_path: Path):
     from spherical_gym import baselines
 
-    suite = get_suite("smoke-v1")
+    suite = get_suite("smoke-v2")
     rust = evaluate_policy(BuiltinPolicy("aflsmc"), suite)
     wrapped = CallablePolicy.__new__(CallablePolicy)
     config_policy = baselines.make("aflsmc", "uncertain")
@@ -180,7 +211,7 @@ def test_rust_and_batched_paths_agree(tmp_path: Path):
 )
 def test_cli_errors_are_clear(tmp_path: Path, capsys, policy: str, message: str):
     assert (
-        _run_cli("evaluate", "--suite", "smoke-v1", "--policy", policy, "--out", str(tmp_path), "--quiet")
+        _run_cli("evaluate", "--suite", "smoke-v2", "--policy", policy, "--out", str(tmp_path), "--quiet")
         == 2
     )
     assert message in capsys.readouterr().err
@@ -189,14 +220,14 @@ def test_cli_errors_are_clear(tmp_path: Path, capsys, policy: str, message: str)
 def test_corrupt_model_and_unknown_suite(tmp_path: Path, capsys):
     bad = tmp_path / "model.zip"
     bad.write_bytes(b"this is not a zip archive")
-    assert _run_cli("evaluate", "--suite", "smoke-v1", "--policy", str(bad), "--out", str(tmp_path)) == 2
+    assert _run_cli("evaluate", "--suite", "smoke-v2", "--policy", str(bad), "--out", str(tmp_path)) == 2
     assert "not a readable stable-baselines3 model" in capsys.readouterr().err
     assert _run_cli("leaderboard", "--suite", "bogus-v1", "--out", str(tmp_path)) == 2
     assert "unknown suite" in capsys.readouterr().err
 
 
 def test_interrupted_write_keeps_previous_results(tmp_path: Path, monkeypatch):
-    suite = get_suite("smoke-v1")
+    suite = get_suite("smoke-v2")
     run_leaderboard([resolve_policy("smc")], [suite], tmp_path, progress=False, figures=False)
     before = (tmp_path / "results.json").read_bytes()
 
@@ -238,7 +269,7 @@ def test_sb3_model_file_is_evaluated_with_vecnormalize(tmp_path: Path):
             [
                 "evaluate",
                 "--suite",
-                "smoke-v1",
+                "smoke-v2",
                 "--policy",
                 str(tmp_path / "ppo_tiny.zip"),
                 "--out",

@@ -71,7 +71,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("suites", help="list the evaluation suites and their episodes")
-    p.add_argument("--all", action="store_true", help="include the validation and smoke suites")
+    p.add_argument(
+        "--all",
+        action="store_true",
+        help="include the validation and smoke suites and the superseded suites of older physics versions",
+    )
     p.add_argument("--json", action="store_true", help="print the full definitions as JSON")
 
     for name, help_text in (
@@ -141,19 +145,29 @@ def build_parser() -> argparse.ArgumentParser:
 def _cmd_suites(args: argparse.Namespace) -> int:
     from spherical_gym.evaluation.suites import get_suite, suite_names
 
-    names = suite_names(include_hidden=args.all)
+    names = suite_names(include_hidden=args.all, include_superseded=args.all)
     if args.json:
         print(
             json.dumps(
-                {n: {**get_suite(n).definition(), "digest": get_suite(n).digest} for n in names}, indent=2
+                {
+                    n: {
+                        **get_suite(n).definition(),
+                        "physics_version": get_suite(n).physics_version,
+                        "superseded_by": get_suite(n).superseded_by,
+                        "digest": get_suite(n).digest,
+                    }
+                    for n in names
+                },
+                indent=2,
             )
         )
         return 0
     for name in names:
         suite = get_suite(name)
+        status = f", superseded by {suite.superseded_by}" if suite.superseded_by else ""
         print(
             f"{suite.name}  ({len(suite.episodes)} episodes, {suite.horizon_steps} steps at "
-            f"{1 / suite.dt_s:.0f} Hz, digest {suite.digest})"
+            f"{1 / suite.dt_s:.0f} Hz, physics v{suite.physics_version}, digest {suite.digest}{status})"
         )
         print(f"    {suite.description}")
         for (scenario, trajectory), eps in suite.groups().items():

@@ -38,7 +38,7 @@ from .plots import plot_error_distributions, plot_metric_bars, plot_torques, plo
 from .policies import Policy
 from .report import LeaderboardRow, aggregate, episodes_csv, leaderboard_markdown, rank_rows
 from .runner import evaluate_policy, record_trace
-from .suites import Suite, get_suite
+from .suites import Suite, check_runnable, get_suite
 
 __all__ = [
     "LOCK_NAME",
@@ -380,7 +380,8 @@ def resolve_suites(name: str) -> list[Suite]:
     """``all`` → every leaderboard suite; otherwise a comma-separated list of suite names.
 
     Raises:
-        ValueError: no suite named (empty or only commas), or an unknown suite.
+        ValueError: no suite named (empty or only commas), an unknown suite, or a superseded one
+            (defined on an older physics version; the message names its replacement).
     """
     from .suites import SUITES
 
@@ -392,7 +393,7 @@ def resolve_suites(name: str) -> list[Suite]:
             f"--suite {name!r} is empty: give a suite name, comma-separated names, or 'all' "
             "(spherical-gym suites --all lists them)"
         )
-    return [get_suite(n) for n in names]
+    return [check_runnable(get_suite(n)) for n in names]
 
 
 def rows_as_dicts(rows: list[LeaderboardRow]) -> list[dict[str, Any]]:

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from .policies import BuiltinPolicy, Policy, check_env_options
-from .suites import Episode, Suite
+from .suites import Episode, Suite, check_runnable
 
 __all__ = ["evaluate_policy", "record_trace", "suite_config"]
 
@@ -76,7 +76,9 @@ def evaluate_policy(
 
     The suite's configuration is simulated as defined; the policy's ``env_options`` may only be
     those of :data:`~spherical_gym.evaluation.policies.POLICY_ENV_OPTIONS` (``ValueError``).
+    A suite of another physics version is a ``ValueError`` (:func:`~.suites.check_runnable`).
     """
+    check_runnable(suite)
     rows: dict[tuple[str, str, int], dict] = {}
     for (scenario, trajectory), episodes in suite.groups().items():
         config = suite_config(suite, scenario, trajectory)
