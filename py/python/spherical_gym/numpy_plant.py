@@ -1,12 +1,14 @@
 """The spherical actuator's plant in batched NumPy: the reference a Python user would write.
 
-The same model as env-core's true plant (``env_core::plant``, DESIGN.md section 3): the rotor's
+The same model as env-core's true plant (``env_core::plant``, docs/physics.md): the rotor's
 mass matrix H(q) = EᵀJE, the exact Coriolis/centrifugal split B(q)·v_b + C(q)·v_c for a general
 diagonal inertia, viscous plus smooth Coulomb friction b·q̇ + τc·tanh(q̇/v_s), the actuator's
 torque-gain error and first-order current-loop lag, saturation at ±τ_max and the unbalance
-torque, integrated by classic RK4 with a zero-order hold on the command (``substeps`` RK4 steps
-per control period). Everything is vectorized over N plants with ``np.einsum`` and
-``np.linalg.solve``; parameters may be shared (3,) or per plant (N, 3).
+torque, integrated by classic RK4 with a zero-order hold on the command and physics v2's
+stiffness-bounded substeps (at least ``substeps`` RK4 steps per control period, more where the
+friction mode is stiff; the lagged actuator torque exact at every RK4 stage). Everything is
+vectorized over N plants with ``np.einsum`` and ``np.linalg.solve``; parameters may be shared
+(3,) or per plant (N, 3).
 
 It exists to measure what the Rust kernel buys (``spherical_gym.bench``) and as an executable,
 readable statement of the model; :func:`check_against_rust` verifies it against
@@ -31,6 +33,8 @@ __all__ = [
     "check_against_rust",
     "coriolis_matrix",
     "mass_matrix",
+    "min_eigenvalue_bound",
+    "substeps_for",
 ]
 
 #: The design's nominal actuator (``PlantParams::NOMINAL``), in the layout of ``PlantParams`` JSON.
@@ -150,6 +154,58 @@ def _mass_matrix(trig: Trig, n: int, inertia: np.ndarray) -> np.ndarray:
     return h
 
 
+def min_eigenvalue_bound(q: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """A lower bound of λ_min(H(q)) per plant, (N,) kg·m² (env-core's
+    ``mass_matrix_min_eigenvalue_bound``): four Newton steps from 0 on the characteristic
+    polynomial I₃ − I₂λ + I₁λ² − λ³, with I₃ = det H = cos²β·Ixx·Iyy·Izz."""
+    h = mass_matrix(q, inertia)
+    ixx, iyy, izz = _inertia_columns(inertia)
+    i1 = h[:, 0, 0] + h[:, 1, 1] + h[:, 2, 2]
+    i2 = (
+        h[:, 0, 0] * h[:, 1, 1]
+        - h[:, 0, 1] * h[:, 0, 1]
+        + h[:, 0, 0] * h[:, 2, 2]
+        - h[:, 0, 2] * h[:, 0, 2]
+        + h[:, 1, 1] * h[:, 2, 2]
+        - h[:, 1, 2] * h[:, 1, 2]
+    )
+    cb = np.cos(q[:, 1])
+    i3 = cb * cb * ixx * iyy * izz
+    lam = np.zeros(q.shape[0])
+    for _ in range(4):
+        p = i3 - lam * (i2 - lam * (i1 - lam))
+        dp = -i2 + lam * (2.0 * i1 - 3.0 * lam)
+        lam = lam - p / dp
+    return np.maximum(lam, 0.0)
+
+
+#: h·k_f/λ_min(H) and h/T limits of a substep and the cap on automatic substeps (env-core's
+#: ``FRICTION_STEP_RATIO``, ``LAG_STEP_RATIO``, ``MAX_AUTO_SUBSTEPS``; docs/physics.md).
+FRICTION_STEP_RATIO = 1.5
+LAG_STEP_RATIO = 2.0
+MAX_AUTO_SUBSTEPS = 1000
+
+
+def substeps_for(q: np.ndarray, p: PlantArrays, dt: float, min_substeps: int = 1) -> np.ndarray:
+    """RK4 substeps per plant for one control period from state q (N, 3): (N,) int.
+
+    n = max(min_substeps, ⌈dt·k_f / (1.5·λ̲_min(H))⌉, ⌈dt / (2·T)⌉), capped at 1000, with the
+    friction slope k_f = maxᵢ(bᵢ + τcᵢ/v_s) and the actuator lag T (docs/physics.md).
+    """
+    n = q.shape[0]
+    slope = np.broadcast_to(p.viscous + p.coulomb / p.coulomb_velocity, (n, 3)).max(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        need = np.where(
+            slope > 0.0, dt * slope / (FRICTION_STEP_RATIO * min_eigenvalue_bound(q, p.inertia)), 1.0
+        )
+        lag = np.broadcast_to(p.actuator_lag, (n, 1))[:, 0]
+        need = np.maximum(
+            need, np.where(lag > 0.0, dt / (LAG_STEP_RATIO * np.where(lag > 0.0, lag, 1.0)), 1.0)
+        )
+    auto = np.where(np.isfinite(need), np.minimum(np.ceil(need), MAX_AUTO_SUBSTEPS), MAX_AUTO_SUBSTEPS)
+    return np.maximum(int(min_substeps), np.maximum(auto, 1.0)).astype(np.int64)
+
+
 def coriolis_matrix(q: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     """B(q), the coefficients of v_b = [α̇β̇, α̇γ̇, β̇γ̇]: (N, 3, 3)."""
     return _coriolis_matrix(_trig(q), q.shape[0], inertia)
@@ -254,29 +310,40 @@ class NumpyPlant:
         self.actuator_torque = np.zeros((self.n, 3))
 
     def step(self, tau_cmd: np.ndarray, disturbance: np.ndarray | None = None) -> None:
-        """Advances every plant by one control period under commanded torques (N, 3), N·m."""
-        p, h = self.params, self.dt / self.substeps
+        """Advances every plant by one control period under commanded torques (N, 3), N·m.
+
+        Plant i takes n_i = :func:`substeps_for` RK4 substeps of h_i = dt/n_i; plants that need
+        fewer than the most are held once they are done (``np.where``), so each follows exactly its
+        own substep sequence.
+        """
+        p = self.params
+        counts = substeps_for(self.q, p, self.dt, self.substeps)
+        h = (self.dt / counts)[:, None]
         tau_sat = np.clip(tau_cmd, -p.torque_limit, p.torque_limit) if self.saturation else tau_cmd
         target = p.torque_gain * tau_sat
-        keep: np.ndarray | float = 0.0
-        if p.has_lag:
-            lag = p.actuator_lag
-            keep = np.where(lag > 0.0, np.exp(-h / np.where(lag > 0.0, lag, 1.0)), 0.0)
+        lag = np.broadcast_to(p.actuator_lag, (self.n, 1))
+        lagged = lag > 0.0
+        safe_lag = np.where(lagged, lag, 1.0)
+        keep_half = np.where(lagged, np.exp(-0.5 * h / safe_lag), 0.0)
+        keep_full = np.where(lagged, np.exp(-h / safe_lag), 0.0)
         dist = self._zeros if disturbance is None else disturbance
-        q, v = self.q, self.qd
-        for _ in range(self.substeps):
-            self.actuator_torque = target + (self.actuator_torque - target) * keep
-            tau = self.actuator_torque
-            a1 = acceleration(q, v, tau, dist, p)
+        q, v, tau_a = self.q, self.qd, self.actuator_torque
+        for k in range(int(counts.max())):
+            active = (k < counts)[:, None]
+            start = np.where(lagged, tau_a, target)
+            tau_half = target + (start - target) * keep_half
+            tau_end = target + (start - target) * keep_full
+            a1 = acceleration(q, v, start, dist, p)
             q2, v2 = q + v * (0.5 * h), v + a1 * (0.5 * h)
-            a2 = acceleration(q2, v2, tau, dist, p)
+            a2 = acceleration(q2, v2, tau_half, dist, p)
             q3, v3 = q + v2 * (0.5 * h), v + a2 * (0.5 * h)
-            a3 = acceleration(q3, v3, tau, dist, p)
+            a3 = acceleration(q3, v3, tau_half, dist, p)
             q4, v4 = q + v3 * h, v + a3 * h
-            a4 = acceleration(q4, v4, tau, dist, p)
-            q = q + (v + (v2 + v3) * 2.0 + v4) * (h / 6.0)
-            v = v + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0)
-        self.q, self.qd = q, v
+            a4 = acceleration(q4, v4, tau_end, dist, p)
+            q = np.where(active, q + (v + (v2 + v3) * 2.0 + v4) * (h / 6.0), q)
+            v = np.where(active, v + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0), v)
+            tau_a = np.where(active, tau_end, tau_a)
+        self.q, self.qd, self.actuator_torque = q, v, tau_a
 
     def simulate(
         self, torques: np.ndarray, disturbance: np.ndarray | None = None
