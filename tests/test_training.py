@@ -41,7 +41,7 @@ def _tiny(algo: str, **env: object) -> TrainConfig:
         env={"scenario": "uncertain", "horizon": 300, **env},
         hyperparams=hyper,
         policy_kwargs={"net_arch": [16, 16]},
-        validation_suite="smoke-v1",
+        validation_suite="smoke-v2",
         eval_every=512,
         checkpoint_every=512,
     )
@@ -66,7 +66,7 @@ def test_train_save_reload_and_evaluate(tmp_path: Path, algo: str, env: dict):
     assert meta["env_options"] == cfg.env_options
     out = tmp_path / "board"
     assert (
-        cli_main(["evaluate", "--suite", "smoke-v1", "--policy", str(best), "--out", str(out), "--quiet"])
+        cli_main(["evaluate", "--suite", "smoke-v2", "--policy", str(best), "--out", str(out), "--quiet"])
         == 0
     )
     doc = json.loads((out / "results.json").read_text())
