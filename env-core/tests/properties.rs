@@ -470,26 +470,32 @@ fn tiny_control_periods_are_rejected() {
     config.validate().unwrap();
 }
 
-/// A step whose integration blows up to a huge but finite state (here |q̇| ~ 1e39 rad/s after one
-/// 51 ms step of a heavy rotor at full torque) ended as `workspace` with `inf` in the observation;
-/// it now ends as `non_finite` with the last finite observation.
+/// A step whose integration blows up to a huge but finite state (here, found by
+/// `valid_configurations_keep_observations_finite`: a heavy rotor, strong friction and a 75 ms
+/// control period; |β| ~ 1e25 rad after one step) ended as `workspace` with `inf` in the f32
+/// observation; it now ends as `non_finite` with the last finite observation.
 #[test]
 fn a_diverged_step_ends_as_non_finite_with_a_finite_observation() {
-    let mut config = EnvConfig::preset("uncertain").unwrap();
-    config.trajectory = TrajectorySpec::preset("lissajous").unwrap();
-    config.trajectory_limits = TrajectoryLimits::stress();
-    config.workspace_beta_rad = 1.1 + 1e-9;
-    config.max_rate_rad_s = 8.0 * (1.0 + 1e-9);
-    config.scenario.nominal.inertia.iyy = 1.0899115114880828;
-    config.dt_s = 10f64.powf(-4.0 + 3.0 * 0.9035471095690413);
-    config.metrics.hf_cutoff_hz = 0.001 * 0.5 / config.dt_s;
-    config.substeps = 3;
-    config.horizon_steps = 1;
-    config.validate().unwrap();
-    let mut env = Env::new(Arc::new(config), 8577198393640956851);
+    let recipe = Recipe {
+        scenario: 0,
+        trajectory: 5,
+        scalars: vec![(8, Draw::Uniform(0.7860462616742104)), (2, Draw::Uniform(0.1945257440622692))],
+        intervals: vec![(2, Draw::Uniform(0.0), Draw::Uniform(0.18732288093521582))],
+        dt: Draw::Uniform(0.7492214478715903),
+        cutoff_share: 0.001,
+        substeps: 1,
+        horizon_steps: 1,
+        workspace_share: 0.0,
+        rate_share: Draw::Uniform(0.0),
+        delay_steps: 0,
+        finite_difference: false,
+    };
+    let mut env = Env::new(recipe.config(), 14077591104838852763);
     let before = *env.observation();
-    let outcome = env.step(&Vec3::new(0.0, 0.0, 1.0), &Vec3::zeros()).unwrap();
-    assert!(env.state().qd.amax() > env_core::env::DIVERGED_RATE_RAD_S, "{:?}", env.state());
+    let outcome = env.step(&Vec3::new(0.0, -1.0, -1.0), &Vec3::zeros()).unwrap();
+    let state = env.state();
+    assert!(state.is_finite() && state.qd.amax() > env_core::env::DIVERGED_RATE_RAD_S, "{state:?}");
+    assert!(env.observation().iter().all(|v| v.is_finite()), "{:?}", env.observation());
     assert_eq!(outcome.termination, Some(Termination::NonFinite));
     assert_eq!(*env.observation(), before);
     assert!(outcome.reward.is_finite());
