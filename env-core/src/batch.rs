@@ -150,7 +150,7 @@ impl std::error::Error for BatchError {}
 
 /// Per-environment result of the last step.
 #[derive(Clone, Debug)]
-struct Slot {
+pub(crate) struct Slot {
     env: Env,
     outcome: StepOutcome,
     /// The observation that ended the episode (same-step autoreset only).

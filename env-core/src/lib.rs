@@ -9,8 +9,11 @@
 //!   by;
 //! * [`env`](mod@env), [`batch`]: one environment and N of them stepped together;
 //!   [`config`]: the validated configuration document; [`error`]: the validation error every
-//!   constructor reports.
+//!   constructor reports;
+//! * [`simulate`](mod@simulate): the plant open loop under a torque sequence, with ablation
+//!   switches; [`bench`](mod@bench): the profiling harness behind `spherical-gym bench`.
 pub mod batch;
+pub mod bench;
 pub mod config;
 pub mod disturbance;
 pub mod dynamics;
@@ -24,6 +27,7 @@ pub mod plant;
 pub mod reward;
 pub mod scenario;
 pub mod sensor;
+pub mod simulate;
 pub mod trajectory;
 
 /// Version of the simulation's results: bumped by every change that moves the observations,
