@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use baselines::closed_loop::evaluate;
-use baselines::ControllerSpec;
+use baselines::{Controller, ControllerSpec};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use env_core::config::EnvConfig;
 use env_core::env::Env;

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use baselines::closed_loop::evaluate;
-use baselines::controller::ControllerSpec;
+use baselines::ControllerSpec;
 use env_core::config::EnvConfig;
 
 fn main() {

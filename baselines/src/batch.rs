@@ -11,7 +11,10 @@ use env_core::observation::{decode, ObservationScales, OBS_DIM};
 use env_core::params::PlantParams;
 use rayon::prelude::*;
 
-use crate::controller::{torque_to_action, Controller, ControllerSpec};
+use crate::action::torque_to_action;
+use crate::any_controller::AnyController;
+use crate::controller::Controller;
+use crate::spec::ControllerSpec;
 
 /// Environments per rayon task (below this, threading costs more than it saves).
 const MIN_CHUNK: usize = 64;
@@ -19,7 +22,7 @@ const MIN_CHUNK: usize = 64;
 /// N controllers built from one spec.
 #[derive(Debug)]
 pub struct ControllerBatch {
-    controllers: Vec<Box<dyn Controller>>,
+    controllers: Vec<AnyController>,
     spec: ControllerSpec,
     torque_limit: [f64; 3],
     pool: Option<(usize, rayon::ThreadPool)>,
@@ -132,14 +135,14 @@ impl ControllerBatch {
         episode_start: Option<&[bool]>,
         out: &mut [T],
         threads: usize,
-        f: impl Fn(&mut dyn Controller, &[f32], &mut [T]) + Sync,
+        f: impl Fn(&mut AnyController, &[f32], &mut [T]) + Sync,
     ) -> Result<(), BatchError> {
         check_threads(threads)?;
-        let work = |(i, (c, out)): (usize, (&mut Box<dyn Controller>, &mut [T]))| {
+        let work = |(i, (c, out)): (usize, (&mut AnyController, &mut [T]))| {
             if episode_start.is_some_and(|s| s[i]) {
                 c.reset();
             }
-            f(c.as_mut(), &obs[i * OBS_DIM..(i + 1) * OBS_DIM], out);
+            f(c, &obs[i * OBS_DIM..(i + 1) * OBS_DIM], out);
         };
         let n = self.controllers.len();
         if threads == 1 || n <= MIN_CHUNK {

@@ -1,10 +1,15 @@
-//! Closed-loop evaluation of a reference controller, entirely in Rust.
+//! Closed-loop evaluation of a reference controller, or of a residual policy on top of one,
+//! entirely in Rust.
 //!
-//! Each step: decode the environment's observation with the configuration's scales, τ =
-//! controller.act(obs), a = `torque_to_action(τ, τ_max)` ([`torque_to_action`])
-//! with the nominal τ_max, `env.step(a, 0)`, until the episode ends; the metrics are the
-//! environment's. This is the same computation as the Python `predict` path, so both give
-//! bit-identical metrics.
+//! Each step of a controller's closed loop: decode the environment's observation with the
+//! configuration's scales, τ = controller.act(obs), a = `torque_to_action(τ, τ_max)`
+//! ([`torque_to_action`]) with the nominal τ_max, `env.step(a, 0)`, until the episode ends; the
+//! metrics are the environment's. This is the same computation as the Python `predict` path, so
+//! both give bit-identical metrics.
+//!
+//! A residual policy ([`run_residual_episode`], [`evaluate_residual`]) maps the raw observation to
+//! a normalized action that a [`ResidualEnv`] adds, scaled, to the controller's torque; with the
+//! zero policy the episode is the controller's own closed loop, bit for bit.
 
 use std::sync::Arc;
 
@@ -12,12 +17,15 @@ use env_core::config::EnvConfig;
 use env_core::env::{Env, Termination};
 use env_core::error::ConfigError;
 use env_core::metrics::EpisodeMetrics;
-use env_core::observation::{angle_error, decode};
+use env_core::observation::{angle_error, decode, OBS_DIM};
 use env_core::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::controller::{action_to_vec, torque_to_action, Controller, ControllerSpec};
+use crate::action::{action_to_vec, torque_to_action};
+use crate::controller::Controller;
+use crate::residual::ResidualEnv;
+use crate::spec::ControllerSpec;
 
 /// What one closed-loop episode gives.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -113,7 +121,7 @@ pub fn run_episode(
     seed: u64,
 ) -> Result<EpisodeResult, ConfigError> {
     let mut controller = spec.build(&config.scenario.nominal, config.dt_s)?;
-    Ok(run_with(config, controller.as_mut(), seed, |_, _| {}))
+    Ok(run_with(config, &mut controller, seed, |_, _| {}))
 }
 
 /// [`run_episode`] recording a [`Trace`] (allocates; not the hot path).
@@ -123,7 +131,7 @@ pub fn run_episode_trace(
     seed: u64,
 ) -> Result<(EpisodeResult, Trace), ConfigError> {
     let mut controller = spec.build(&config.scenario.nominal, config.dt_s)?;
-    Ok(trace_with(config, controller.as_mut(), seed))
+    Ok(trace_with(config, &mut controller, seed))
 }
 
 /// [`run_with`] recording a [`Trace`].
@@ -162,7 +170,73 @@ pub fn evaluate(
     config.validate()?;
     // Build once up front so an invalid spec is reported before any work.
     spec.build(&config.scenario.nominal, config.dt_s)?;
-    let one = |&seed: &u64| run_episode(config, spec, seed);
+    per_seed(seeds, threads, |seed| run_episode(config, spec, seed))
+}
+
+/// Runs one episode of the residual policy `policy` on top of the controller `spec`:
+/// [`ResidualEnv`] over `Env::new(config, seed)` with action scale `action_scale`, stepped with
+/// a = policy(observation) (expected in [−1, 1]³; round it to f32 first to reproduce a float32
+/// Gymnasium policy) until the episode ends, calling `observe(env)` after every step.
+pub fn run_residual_with(
+    config: &Arc<EnvConfig>,
+    spec: &ControllerSpec,
+    action_scale: f64,
+    seed: u64,
+    mut policy: impl FnMut(&[f32; OBS_DIM]) -> Vec3,
+    mut observe: impl FnMut(&Env),
+) -> Result<EpisodeResult, ConfigError> {
+    let mut env = ResidualEnv::new(Env::new(Arc::clone(config), seed), action_scale, Some(spec))?;
+    let termination = loop {
+        let action = policy(env.env().observation());
+        let outcome = env.step(&action, &Vec3::zeros()).expect("the loop stops when the episode ends");
+        observe(env.env());
+        if outcome.terminated || outcome.truncated {
+            break outcome.termination;
+        }
+    };
+    let metrics = *env.env().last_episode_metrics().expect("a finished episode has metrics");
+    Ok(EpisodeResult { seed, metrics, termination })
+}
+
+/// One episode of a residual policy (see [`run_residual_with`]).
+pub fn run_residual_episode(
+    config: &Arc<EnvConfig>,
+    spec: &ControllerSpec,
+    action_scale: f64,
+    seed: u64,
+    policy: impl FnMut(&[f32; OBS_DIM]) -> Vec3,
+) -> Result<EpisodeResult, ConfigError> {
+    run_residual_with(config, spec, action_scale, seed, policy, |_| {})
+}
+
+/// Episodes of the residual policy `policy` on top of `spec`, one per seed, in parallel over
+/// episodes as [`evaluate`] runs them (same `threads`, results in seed order and identical for any
+/// thread count).
+pub fn evaluate_residual<P>(
+    config: &Arc<EnvConfig>,
+    spec: &ControllerSpec,
+    action_scale: f64,
+    seeds: &[u64],
+    threads: usize,
+    policy: &P,
+) -> Result<Vec<EpisodeResult>, ConfigError>
+where
+    P: Fn(&[f32; OBS_DIM]) -> Vec3 + Sync,
+{
+    config.validate()?;
+    // Check the scale and build once up front so that a bad argument is reported before any work.
+    ResidualEnv::new(Env::new(Arc::clone(config), 0), action_scale, Some(spec))?;
+    per_seed(seeds, threads, |seed| run_residual_episode(config, spec, action_scale, seed, policy))
+}
+
+/// `episode(seed)` for every seed, in seed order, on `threads` (1: the calling thread, 0: every
+/// core, k > 1: a dedicated pool of k threads).
+fn per_seed(
+    seeds: &[u64],
+    threads: usize,
+    episode: impl Fn(u64) -> Result<EpisodeResult, ConfigError> + Sync,
+) -> Result<Vec<EpisodeResult>, ConfigError> {
+    let one = |&seed: &u64| episode(seed);
     if threads == 1 || seeds.len() <= 1 {
         return seeds.iter().map(one).collect();
     }

@@ -1,16 +1,25 @@
 //! Reference controllers of spherical-gym and a Mamdani fuzzy inference engine.
 //!
-//! * [`controller`]: the [`Controller`] trait, the serde-tagged
-//!   [`ControllerSpec`] with its presets and factory, and the
-//!   torque → normalized action map;
+//! Layered, each module importing only the ones above it:
+//!
+//! * [`controller`]: the [`Controller`] trait alone;
 //! * [`smc`], [`aflsmc`] (with [`approximator`] and [`supervisor`]), [`pid`], [`ctc`]: the laws
-//!   (equations in `docs/controllers.md`);
-//! * [`model`]: the nominal model they use;
+//!   (equations in `docs/controllers.md`), with [`model`] (the nominal model they use),
+//!   [`gains`] (their validation helpers) and [`filter`] (the optional rate filter in front of
+//!   any of them);
+//! * [`any_controller`]: [`AnyController`], the `Clone` enum of every law;
+//! * [`spec`]: [`ControllerSpec`], the serde-tagged description with its presets, JSON overrides
+//!   and factory; [`action`]: the torque → normalized action map;
 //! * [`batch`]: one controller per environment of a batch;
-//! * [`closed_loop`]: closed-loop episodes and parallel evaluation, entirely in Rust;
+//! * [`residual`]: the residual action mode as environment wrappers ([`ResidualEnv`],
+//!   [`ResidualBatch`]);
+//! * [`closed_loop`]: closed-loop episodes and parallel evaluation of the controllers and of
+//!   residual policies, entirely in Rust;
 //! * [`fuzzy`]: the Mamdani engine.
 
+pub mod action;
 pub mod aflsmc;
+pub mod any_controller;
 pub mod approximator;
 pub mod batch;
 pub mod closed_loop;
@@ -21,9 +30,17 @@ pub mod fuzzy;
 pub mod gains;
 pub mod model;
 pub mod pid;
+pub mod residual;
 pub mod smc;
+pub mod spec;
 pub mod supervisor;
 
+pub use action::torque_to_action;
+pub use any_controller::AnyController;
 pub use batch::ControllerBatch;
-pub use closed_loop::{evaluate, run_episode, run_episode_trace, EpisodeResult, Trace};
-pub use controller::{torque_to_action, Controller, ControllerSpec};
+pub use closed_loop::{
+    evaluate, evaluate_residual, run_episode, run_episode_trace, run_residual_episode, EpisodeResult, Trace,
+};
+pub use controller::Controller;
+pub use residual::{ResidualBatch, ResidualEnv};
+pub use spec::ControllerSpec;

@@ -4,9 +4,12 @@
 
 use std::sync::Arc;
 
+use baselines::action::{action_to_vec, torque_to_action};
 use baselines::aflsmc::{Aflsmc, AflsmcGains};
-use baselines::closed_loop::{evaluate, run_episode_trace, run_with, EpisodeResult};
-use baselines::controller::{action_to_vec, torque_to_action, Controller};
+use baselines::closed_loop::{
+    evaluate, evaluate_residual, run_episode_trace, run_residual_episode, run_with, EpisodeResult,
+};
+use baselines::Controller;
 use baselines::{ControllerBatch, ControllerSpec};
 use env_core::batch::{AutoresetMode, BatchEnv};
 use env_core::config::EnvConfig;
@@ -216,11 +219,11 @@ fn controllers_reset_between_episodes() {
     let config = config("disturbed");
     let s = spec("aflsmc");
     let mut controller = s.build(&config.scenario.nominal, config.dt_s).unwrap();
-    let first = run_with(&config, controller.as_mut(), 7, |_, _| {});
-    run_with(&config, controller.as_mut(), 8, |_, _| {});
-    let again = run_with(&config, controller.as_mut(), 7, |_, _| {});
+    let first = run_with(&config, &mut controller, 7, |_, _| {});
+    run_with(&config, &mut controller, 8, |_, _| {});
+    let again = run_with(&config, &mut controller, 7, |_, _| {});
     assert_eq!(first, again);
-    let _: &dyn Controller = controller.as_ref();
+    let _: &dyn Controller = &controller;
 }
 
 #[test]
@@ -234,4 +237,46 @@ fn rate_filter_reduces_noise_driven_chattering() {
     let b = evaluate(&config, &filtered, &[1], 1).unwrap()[0].metrics;
     assert!(b.chattering < 0.8 * a.chattering, "filtered {} vs plain {}", b.chattering, a.chattering);
     assert!(!b.failed && b.rmse_deg < 0.5);
+}
+
+/// With the zero policy a residual episode is the controller's own closed loop, bit for bit, for
+/// any action scale; a non-zero policy changes the episode.
+#[test]
+fn zero_residual_policy_is_the_controller_bit_for_bit() {
+    let mut c = EnvConfig::preset("disturbed").unwrap();
+    c.horizon_steps = 1500;
+    let config = Arc::new(c);
+    let seeds = [7, 8];
+    for name in ["smc", "aflsmc", "pid", "ctc", "smc_sat"] {
+        let reference = evaluate(&config, &spec(name), &seeds, 1).unwrap();
+        for scale in [1.0, 0.2] {
+            let zero = evaluate_residual(&config, &spec(name), scale, &seeds, 2, &|_| Vec3::zeros()).unwrap();
+            assert_eq!(zero, reference, "{name} at s = {scale}");
+        }
+    }
+    // A policy pushing against the tracking error's first component changes the episode.
+    let scales = config.observation;
+    let push = |obs: &[f32; OBS_DIM]| Vec3::new(decode(obs, &scales).e.x.signum(), 0.0, 0.0);
+    let pushed = run_residual_episode(&config, &spec("ctc"), 0.5, 7, push).unwrap();
+    let reference = evaluate(&config, &spec("ctc"), &[7], 1).unwrap()[0];
+    assert_ne!(pushed.metrics, reference.metrics);
+    assert!(pushed.metrics.rmse_deg > reference.metrics.rmse_deg, "{pushed:?}");
+}
+
+/// `evaluate_residual` is `run_residual_episode` per seed, for any thread count, and reports a
+/// bad action scale or spec before any work.
+#[test]
+fn evaluate_residual_is_identical_for_any_thread_count() {
+    let mut c = EnvConfig::preset("noisy").unwrap();
+    c.horizon_steps = 800;
+    let config = Arc::new(c);
+    let policy = |obs: &[f32; OBS_DIM]| Vec3::new(-f64::from(obs[0]).clamp(-1.0, 1.0), 0.1, -0.1);
+    let seeds = [3, 4, 5];
+    let one = evaluate_residual(&config, &spec("aflsmc"), 0.3, &seeds, 1, &policy).unwrap();
+    assert_eq!(one, evaluate_residual(&config, &spec("aflsmc"), 0.3, &seeds, 0, &policy).unwrap());
+    for (r, &seed) in one.iter().zip(&seeds) {
+        assert_eq!(*r, run_residual_episode(&config, &spec("aflsmc"), 0.3, seed, policy).unwrap());
+    }
+    let err = evaluate_residual(&config, &spec("pid"), 0.0, &seeds, 1, &policy).unwrap_err();
+    assert_eq!(err.field, "action_scale");
 }

@@ -2,7 +2,6 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use baselines::{ControllerBatch, ControllerSpec};
@@ -10,19 +9,25 @@ use env_core::batch::{AutoresetMode, BatchEnv};
 use env_core::config::EnvConfig;
 use env_core::observation::OBS_DIM;
 
-/// Counts allocations made by threads that opted in (the test thread only: the test harness's
-/// main thread allocates concurrently at the start of a test).
+/// Counts the allocations of each thread that opted in, per thread (the test threads only: the
+/// test harness's main thread allocates concurrently at the start of a test, and the tests of
+/// this file run concurrently). Every loop measured here runs on its test thread (`threads` = 1).
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
 thread_local! {
     static COUNTED: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+/// Allocations made so far by the calling thread while it opted in.
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if COUNTED.try_with(Cell::get).unwrap_or(false) {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+            let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
         }
         System.alloc(layout)
     }
@@ -49,7 +54,7 @@ fn batched_act_does_not_allocate() {
         let spec = ControllerSpec::preset(name).unwrap();
         let mut batch = ControllerBatch::new(&spec, &config.scenario.nominal, config.dt_s, n).unwrap();
         envs.reset(Some(1));
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = allocations();
         for _ in 0..500 {
             envs.write_observations(&mut obs).unwrap();
             batch.act(&obs, &config.observation, Some(&starts), &mut torques, 1).unwrap();
@@ -59,7 +64,36 @@ fn batched_act_does_not_allocate() {
             }
             envs.step(&a64, None).unwrap();
         }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = allocations();
         assert_eq!(after - before, 0, "{name}: {} allocations in the control loop", after - before);
+    }
+}
+
+#[test]
+fn residual_stepping_does_not_allocate() {
+    use baselines::{ResidualBatch, ResidualEnv};
+    use env_core::env::Env;
+    use env_core::Vec3;
+
+    COUNTED.with(|c| c.set(true));
+    let config = Arc::new(EnvConfig::preset("noisy").unwrap());
+    let n = 8;
+    let actions = vec![0.1f64; 3 * n];
+    let offsets = vec![0.01f64; 3 * n];
+    for name in ControllerSpec::preset_names() {
+        let spec = ControllerSpec::preset(name).unwrap();
+        let batch = BatchEnv::new(Arc::clone(&config), n, 1, AutoresetMode::NextStep, 1).unwrap();
+        let mut batch = ResidualBatch::new(batch, 0.5, Some(&spec)).unwrap();
+        let mut env = ResidualEnv::new(Env::new(Arc::clone(&config), 1), 0.5, Some(&spec)).unwrap();
+        let before = allocations();
+        for k in 0..500 {
+            batch.step(&actions, (k % 2 == 0).then_some(offsets.as_slice())).unwrap();
+            if env.env().is_done() {
+                env.reset(None);
+            }
+            env.step(&Vec3::new(0.1, -0.1, 0.2), &Vec3::zeros()).unwrap();
+        }
+        let after = allocations();
+        assert_eq!(after - before, 0, "{name}: {} allocations in the residual loop", after - before);
     }
 }

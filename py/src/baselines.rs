@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use baselines::closed_loop::{evaluate as rust_evaluate, run_episode_trace, EpisodeResult};
-use baselines::controller::{ControllerSpec, PRESET_NAMES};
+use baselines::spec::{ControllerSpec, PRESET_NAMES};
 use baselines::ControllerBatch;
 use env_core::config::EnvConfig;
 use env_core::env::Termination;
