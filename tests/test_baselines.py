@@ -195,11 +195,43 @@ def test_residual_action_is_scaled_and_validated():
     assert not np.array_equal(obs[:6], obs0[:6])
     with pytest.raises(ValueError, match=r"\[-1, 1\]"):
         env.step(np.array([2.0, 0.0, 0.0], np.float32))
-    with pytest.raises(TypeError, match="residual mode"):
-        copy.deepcopy(env)
+    copied = copy.deepcopy(env)  # residual mode copies like torque mode (test below)
+    zero = np.zeros(3, np.float32)
+    np.testing.assert_array_equal(copied.step(zero)[0], env.step(zero)[0])
     restored = pickle.loads(pickle.dumps(env))
     assert restored.action_options == env.action_options
     np.testing.assert_array_equal(restored.reset(seed=1)[0], plain.reset(seed=1)[0])
+
+
+@pytest.mark.parametrize("controller", ["aflsmc", "pid", "smc_integral"])
+def test_residual_env_deep_copies_with_its_controller_state(controller: str):
+    # The copy carries the controller's internal state (integrators, adaptive parameters,
+    # filters): stepped alike, it continues bit for bit; stepped apart, the two are independent.
+    env = gym.make(
+        "SphericalActuator-disturbed-v0",
+        action_mode="residual",
+        residual_controller=controller,
+        residual_scale=0.3,
+    )
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(150):
+        env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+    copied = copy.deepcopy(env)
+    assert copied.unwrapped.native is not env.unwrapped.native
+    for _ in range(300):
+        action = rng.uniform(-1, 1, 3).astype(np.float32)
+        obs, reward, terminated, truncated, info = env.step(action)
+        c_obs, c_reward, c_terminated, c_truncated, c_info = copied.step(action)
+        np.testing.assert_array_equal(obs, c_obs)
+        assert (reward, terminated, truncated) == (c_reward, c_terminated, c_truncated)
+        assert info["reward_terms"] == c_info["reward_terms"]
+    np.testing.assert_array_equal(env.unwrapped.native.state()[0], copied.unwrapped.native.state()[0])
+    # Independent: a different action on the copy leaves the original's trajectory alone.
+    before = env.unwrapped.native.observation()
+    copied.step(np.ones(3, np.float32))
+    np.testing.assert_array_equal(env.unwrapped.native.observation(), before)
+    assert not np.array_equal(copied.unwrapped.native.observation(), before)
 
 
 def test_residual_with_custom_spec_and_make():

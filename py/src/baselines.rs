@@ -1,5 +1,5 @@
-//! The reference controllers: `ControllerSpec`, `ControllerBatch`, closed-loop `evaluate`, and
-//! the residual-action helper used by `Env` and `BatchEnv`.
+//! The reference controllers: `ControllerSpec`, `ControllerBatch` and closed-loop `evaluate` (the
+//! residual action mode is `baselines::residual`, wrapped by `Env` and `BatchEnv`).
 
 use std::sync::Arc;
 
@@ -9,7 +9,6 @@ use baselines::ControllerBatch;
 use env_core::config::EnvConfig;
 use env_core::env::Termination;
 use env_core::observation::OBS_DIM;
-use env_core::Vec3;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
@@ -287,65 +286,4 @@ pub fn evaluate_trace<'py>(
     d.set_item("tau_cmd", rows(&trace.tau_cmd)?)?;
     d.set_item("tau", rows(&trace.tau)?)?;
     Ok((result_dict(py, &result)?, d))
-}
-
-/// The built-in controller of the residual action mode, one per environment.
-///
-/// Each step, controller i acts on environment i's current observation (reset when that
-/// environment is at the first step of an episode) and its torque, clamped to ±τ_max and rounded
-/// like the closed loop's action (`clamp(τ/τ_max)` as float32, times τ_max), is the offset the
-/// agent's scaled action is added to. With a zero action the residual environment is therefore
-/// step for step the controller's own closed loop.
-pub struct Residual {
-    batch: ControllerBatch,
-    obs: Vec<f32>,
-    starts: Vec<bool>,
-    actions: Vec<f32>,
-}
-
-impl Residual {
-    /// Controllers of `spec` for `n` environments of `config`.
-    pub fn new(spec: &PyControllerSpec, config: &EnvConfig, n: usize) -> PyResult<Self> {
-        let batch = ControllerBatch::new(&spec.inner, &config.scenario.nominal, config.dt_s, n)
-            .map_err(config_error)?;
-        Ok(Self { batch, obs: vec![0.0; n * OBS_DIM], starts: vec![false; n], actions: vec![0.0; 3 * n] })
-    }
-
-    /// The observation buffer (N × 26) to fill before [`Residual::offsets`].
-    pub fn obs_mut(&mut self) -> &mut [f32] {
-        &mut self.obs
-    }
-
-    /// Episode-start flags (N) to fill before [`Residual::offsets`].
-    pub fn starts_mut(&mut self) -> &mut [bool] {
-        &mut self.starts
-    }
-
-    /// Adds the controllers' torques (N·m) to `offsets` (N × 3).
-    pub fn add_offsets(
-        &mut self,
-        scales: &env_core::observation::ObservationScales,
-        threads: usize,
-        offsets: &mut [f64],
-    ) -> Result<(), env_core::batch::BatchError> {
-        self.batch.act_normalized(&self.obs, scales, Some(&self.starts), &mut self.actions, threads)?;
-        let tau_max = self.batch.torque_limit();
-        for (o, a) in offsets.chunks_exact_mut(3).zip(self.actions.chunks_exact(3)) {
-            let tau = Vec3::new(f64::from(a[0]), f64::from(a[1]), f64::from(a[2]));
-            for i in 0..3 {
-                o[i] += tau[i] * tau_max[i];
-            }
-        }
-        Ok(())
-    }
-
-    /// The spec's kind.
-    pub fn kind(&self) -> &'static str {
-        self.batch.spec().kind()
-    }
-
-    /// The spec.
-    pub fn spec(&self) -> &ControllerSpec {
-        self.batch.spec()
-    }
 }

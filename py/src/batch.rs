@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use baselines::residual::{check_action_scale, ResidualBatch};
 use env_core::batch::{AutoresetMode, BatchEnv, StepBuffers};
 use env_core::metrics::EpisodeMetrics;
 use env_core::observation::OBS_DIM;
@@ -11,9 +12,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
 use crate::arrays::{check_unit_range, read_f64, Spec};
-use crate::baselines::{PyControllerSpec, Residual};
+use crate::baselines::PyControllerSpec;
 use crate::config::{vec3_rows, PyEnvConfig};
-use crate::convert::{metrics_dict, sampled_json, stacked_true_params};
+use crate::convert::{metrics_dict, sampled_json};
 use crate::errors::{batch_error, config_error, invalid_argument};
 
 /// A boolean mask (N,) with a matching (N, k) array.
@@ -23,6 +24,10 @@ type Pair2<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
 
 /// Most environments in one batch.
 const MAX_ENVS: usize = 1 << 20;
+
+/// Bytes of the binding's own buffers per environment: the validated actions and the torque
+/// offsets read from Python (3 + 3 f64), reported by `env_state_breakdown`.
+pub const BUFFER_BYTES_PER_ENV: usize = 6 * std::mem::size_of::<f64>();
 
 fn mode_name(mode: AutoresetMode) -> &'static str {
     match mode {
@@ -38,38 +43,42 @@ fn mode_name(mode: AutoresetMode) -> &'static str {
 /// that environment and ignores its action), `same_step` (reset within the ending step, the final
 /// observation kept aside, as stable-baselines3 expects) or `disabled`. `threads`: 1 steps on the
 /// calling thread, 0 uses every core, k > 1 a dedicated pool of k threads; results are identical
-/// for any thread count. Every call returns fresh NumPy arrays.
+/// for any thread count. Every call returns fresh NumPy arrays. The action scale and the residual
+/// controllers are `baselines::residual::ResidualBatch`'s.
 #[pyclass(name = "BatchEnv", module = "spherical_gym._native")]
 pub struct PyBatchEnv {
-    batch: BatchEnv,
+    batch: ResidualBatch,
     config: PyEnvConfig,
     action_clip: bool,
-    action_scale: f64,
-    residual: Option<Residual>,
     seed: u64,
     actions: Vec<f64>,
     offsets: Vec<f64>,
 }
 
 impl PyBatchEnv {
+    /// The environments.
+    fn envs(&self) -> &BatchEnv {
+        self.batch.batch()
+    }
+
     fn check_index(&self, index: usize) -> PyResult<()> {
-        if index < self.batch.len() {
+        if index < self.envs().len() {
             Ok(())
         } else {
             Err(invalid_argument(
                 "index",
                 index,
-                &format!("an integer in [0, {}]", self.batch.len().saturating_sub(1)),
+                &format!("an integer in [0, {}]", self.envs().len().saturating_sub(1)),
             ))
         }
     }
 
     fn obs_array<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let n = self.batch.len();
+        let n = self.envs().len();
         let obs = PyArray2::<f32>::zeros(py, [n, OBS_DIM], false);
         {
             let mut rw = obs.readwrite();
-            self.batch.write_observations(rw.as_slice_mut()?).map_err(batch_error)?;
+            self.envs().write_observations(rw.as_slice_mut()?).map_err(batch_error)?;
         }
         Ok(obs)
     }
@@ -79,7 +88,7 @@ impl PyBatchEnv {
         py: Python<'py>,
         get: impl Fn(usize) -> Option<EpisodeMetrics>,
     ) -> PyResult<Masked<'py, f64>> {
-        let n = self.batch.len();
+        let n = self.envs().len();
         let names = EpisodeMetrics::NAMES.len();
         let mut mask = vec![false; n];
         let mut values = vec![0.0; n * names];
@@ -113,48 +122,40 @@ impl PyBatchEnv {
         action_scale: f64,
         residual: Option<PyControllerSpec>,
     ) -> PyResult<Self> {
-        crate::env::check_action_scale(action_scale)?;
+        check_action_scale(action_scale).map_err(config_error)?;
         if !(1..=MAX_ENVS).contains(&n) {
             return Err(invalid_argument("n", n, &format!("an integer in [1, {MAX_ENVS}]")));
         }
         env_core::batch::check_threads(threads).map_err(batch_error)?;
         let mode = AutoresetMode::parse(autoreset_mode).map_err(config_error)?;
-        let residual = residual.map(|spec| Residual::new(&spec, &config.inner, n)).transpose()?;
         let shared = Arc::clone(&config.inner);
         let batch =
             py.allow_threads(|| BatchEnv::new(shared, n, seed, mode, threads)).map_err(batch_error)?;
-        Ok(Self {
-            batch,
-            config,
-            action_clip,
-            action_scale,
-            residual,
-            seed,
-            actions: vec![0.0; 3 * n],
-            offsets: vec![0.0; 3 * n],
-        })
+        let batch = ResidualBatch::new(batch, action_scale, residual.as_ref().map(|s| &s.inner))
+            .map_err(config_error)?;
+        Ok(Self { batch, config, action_clip, seed, actions: vec![0.0; 3 * n], offsets: vec![0.0; 3 * n] })
     }
 
     /// Number of environments.
     #[getter]
     fn num_envs(&self) -> usize {
-        self.batch.len()
+        self.envs().len()
     }
 
     fn __len__(&self) -> usize {
-        self.batch.len()
+        self.envs().len()
     }
 
     /// Thread setting given at construction.
     #[getter]
     fn threads(&self) -> usize {
-        self.batch.threads()
+        self.envs().threads()
     }
 
     /// The autoreset mode: `next_step`, `same_step` or `disabled`.
     #[getter]
     fn autoreset_mode(&self) -> &'static str {
-        mode_name(self.batch.autoreset_mode())
+        mode_name(self.envs().autoreset_mode())
     }
 
     /// The seed given at construction.
@@ -172,13 +173,13 @@ impl PyBatchEnv {
     /// Scale s of the applied actions (τ = offset + s·a·τ_max).
     #[getter]
     fn action_scale(&self) -> f64 {
-        self.action_scale
+        self.batch.action_scale()
     }
 
     /// The residual controller's spec (residual action mode), or None.
     #[getter]
     fn residual(&self) -> Option<PyControllerSpec> {
-        self.residual.as_ref().map(|r| PyControllerSpec { inner: r.spec().clone() })
+        self.batch.spec().map(|spec| PyControllerSpec { inner: spec.clone() })
     }
 
     /// The configuration.
@@ -191,7 +192,7 @@ impl PyBatchEnv {
     /// Returns the observations (N, 26) float32.
     #[pyo3(signature = (seed = None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let batch = &mut self.batch;
+        let batch = self.batch.batch_mut();
         py.allow_threads(|| batch.reset(seed));
         self.obs_array(py)
     }
@@ -205,8 +206,8 @@ impl PyBatchEnv {
         seed: Option<u64>,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         self.check_index(index)?;
-        self.batch.reset_one(index, seed);
-        Ok(PyArray1::from_slice(py, self.batch.env(index).observation()))
+        self.batch.batch_mut().reset_one(index, seed);
+        Ok(PyArray1::from_slice(py, self.envs().env(index).observation()))
     }
 
     /// Steps every environment with normalized `actions` (N, 3) and optional torque `offsets`
@@ -220,16 +221,13 @@ impl PyBatchEnv {
         actions: &Bound<'py, PyAny>,
         offsets: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let n = self.batch.len();
+        let n = self.envs().len();
         let shape = read_f64(
             actions,
             &Spec { name: "actions", shape: &[Some(n), Some(3)], labels: &[] },
             &mut self.actions,
         )?;
         check_unit_range("actions", &mut self.actions, &shape, self.action_clip)?;
-        if self.action_scale != 1.0 {
-            self.actions.iter_mut().for_each(|a| *a *= self.action_scale);
-        }
         let with_offsets = match offsets {
             Some(o) if !o.is_none() => {
                 read_f64(
@@ -240,30 +238,6 @@ impl PyBatchEnv {
                 true
             }
             _ => false,
-        };
-        let with_offsets = if let Some(r) = &mut self.residual {
-            let batch = &self.batch;
-            if batch.autoreset_mode() == AutoresetMode::Disabled {
-                if let Some(index) = (0..n).find(|&i| batch.env(i).is_done()) {
-                    return Err(batch_error(env_core::batch::BatchError::EpisodeOver { index }));
-                }
-            }
-            if !with_offsets {
-                self.offsets.fill(0.0);
-            }
-            let (offsets, scales, threads) =
-                (&mut self.offsets, self.config.inner.observation, batch.threads());
-            py.allow_threads(|| {
-                batch.write_observations(r.obs_mut())?;
-                for (i, s) in r.starts_mut().iter_mut().enumerate() {
-                    *s = batch.env(i).step_index() == 0;
-                }
-                r.add_offsets(&scales, threads, offsets)
-            })
-            .map_err(batch_error)?;
-            true
-        } else {
-            with_offsets
         };
         let (batch, a, o) = (&mut self.batch, &self.actions, &self.offsets);
         py.allow_threads(|| batch.step(a, with_offsets.then_some(o.as_slice()))).map_err(batch_error)?;
@@ -284,7 +258,7 @@ impl PyBatchEnv {
                 reward_terms.readwrite(),
                 termination.readwrite(),
             );
-            self.batch
+            self.envs()
                 .write_step(StepBuffers {
                     obs: o.as_slice_mut()?,
                     rewards: r.as_slice_mut()?,
@@ -316,11 +290,11 @@ impl PyBatchEnv {
     /// Final observations of the episodes that ended in the last step (same-step autoreset):
     /// `(mask (N,) bool, obs (N, 26) float32)`, rows without a final observation zero.
     fn final_observations<'py>(&self, py: Python<'py>) -> PyResult<Masked<'py, f32>> {
-        let n = self.batch.len();
+        let n = self.envs().len();
         let mut mask = vec![false; n];
         let mut obs = vec![0f32; n * OBS_DIM];
         for (i, (m, row)) in mask.iter_mut().zip(obs.chunks_exact_mut(OBS_DIM)).enumerate() {
-            if let Some(f) = self.batch.final_observation(i) {
+            if let Some(f) = self.envs().final_observation(i) {
                 *m = true;
                 row.copy_from_slice(f);
             }
@@ -331,12 +305,12 @@ impl PyBatchEnv {
     /// Metrics of the episodes that ended in the last step: `(mask (N,) bool, metrics (N, 9)
     /// float64)` with columns in the order of `METRIC_NAMES`, rows of other environments zero.
     fn final_metrics<'py>(&self, py: Python<'py>) -> PyResult<Masked<'py, f64>> {
-        self.metrics_rows(py, |i| self.batch.final_metrics(i).copied())
+        self.metrics_rows(py, |i| self.envs().final_metrics(i).copied())
     }
 
     /// Metrics of the running episodes so far, `(N, 9)` float64 (see `final_metrics`).
     fn running_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        Ok(self.metrics_rows(py, |i| Some(self.batch.env(i).running_metrics()))?.1)
+        Ok(self.metrics_rows(py, |i| Some(self.envs().env(i).running_metrics()))?.1)
     }
 
     /// Metrics of environment `index`'s last finished episode as a dict, or None.
@@ -346,45 +320,45 @@ impl PyBatchEnv {
         index: usize,
     ) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
         self.check_index(index)?;
-        self.batch.env(index).last_episode_metrics().map(|m| metrics_dict(py, m)).transpose()
+        self.envs().env(index).last_episode_metrics().map(|m| metrics_dict(py, m)).transpose()
     }
 
     /// Which environments the last step reset instead of stepping (next-step autoreset), (N,) bool.
     fn was_reset<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        let mask: Vec<bool> = (0..self.batch.len()).map(|i| self.batch.was_reset(i)).collect();
+        let mask: Vec<bool> = (0..self.envs().len()).map(|i| self.envs().was_reset(i)).collect();
         PyArray1::from_vec(py, mask)
     }
 
     /// Which environments' episodes are over (terminated or truncated, not yet reset), (N,) bool.
     fn done<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        let mask: Vec<bool> = (0..self.batch.len()).map(|i| self.batch.env(i).is_done()).collect();
+        let mask: Vec<bool> = (0..self.envs().len()).map(|i| self.envs().env(i).is_done()).collect();
         PyArray1::from_vec(py, mask)
     }
 
     /// Control steps taken in every environment's current episode, (N,) uint32.
     fn step_indices<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        let steps: Vec<u32> = (0..self.batch.len()).map(|i| self.batch.env(i).step_index()).collect();
+        let steps: Vec<u32> = (0..self.envs().len()).map(|i| self.envs().env(i).step_index()).collect();
         PyArray1::from_vec(py, steps)
     }
 
     /// Torques applied in the last step (after saturation), (N, 3) float64, N·m.
     fn applied_torques<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let rows: Vec<_> = (0..self.batch.len()).map(|i| *self.batch.env(i).applied_torque()).collect();
+        let rows: Vec<_> = (0..self.envs().len()).map(|i| *self.envs().env(i).applied_torque()).collect();
         vec3_rows(py, &rows)
     }
 
     /// True states `(q (N, 3), qd (N, 3))`, float64.
     fn states<'py>(&self, py: Python<'py>) -> PyResult<Pair2<'py>> {
-        let n = self.batch.len();
-        let q: Vec<_> = (0..n).map(|i| self.batch.env(i).state().q).collect();
-        let qd: Vec<_> = (0..n).map(|i| self.batch.env(i).state().qd).collect();
+        let n = self.envs().len();
+        let q: Vec<_> = (0..n).map(|i| self.envs().env(i).state().q).collect();
+        let qd: Vec<_> = (0..n).map(|i| self.envs().env(i).state().qd).collect();
         Ok((vec3_rows(py, &q)?, vec3_rows(py, &qd)?))
     }
 
     /// References `(q_d, qd_d, qdd_d)`, three (N, 3) float64 arrays.
     fn references<'py>(&self, py: Python<'py>) -> PyResult<[Bound<'py, PyArray2<f64>>; 3]> {
-        let n = self.batch.len();
-        let r: Vec<_> = (0..n).map(|i| *self.batch.env(i).reference()).collect();
+        let n = self.envs().len();
+        let r: Vec<_> = (0..n).map(|i| *self.envs().env(i).reference()).collect();
         let q: Vec<_> = r.iter().map(|r| r.q).collect();
         let qd: Vec<_> = r.iter().map(|r| r.qd).collect();
         let qdd: Vec<_> = r.iter().map(|r| r.qdd).collect();
@@ -394,41 +368,16 @@ impl PyBatchEnv {
     /// The true parameters of environment `index`'s current episode, as JSON.
     fn true_params_json(&self, index: usize) -> PyResult<String> {
         self.check_index(index)?;
-        Ok(sampled_json(self.batch.env(index).sampled()))
-    }
-
-    /// The true parameters of the environments in `mask` ((N,) bool) stacked for a Gymnasium
-    /// vector info: `{"true_params": {...}, "_true_params": mask}`, exactly what
-    /// `VectorEnv._add_info` makes of `{"true_params": parse_true_params(true_params_json(i))}`
-    /// added for each masked i in turn (nested dicts of (N,) / (N, 3) arrays with `_key` masks),
-    /// built column-wise in one call. `{}` for an empty mask; None when the documents are
-    /// irregular (the caller then takes the reference path).
-    fn true_params_info<'py>(
-        &self,
-        py: Python<'py>,
-        mask: numpy::PyReadonlyArray1<'py, bool>,
-    ) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
-        let n = self.batch.len();
-        let mask = mask.as_array();
-        if mask.len() != n {
-            return Err(invalid_argument(
-                "mask",
-                format!("{} elements", mask.len()),
-                &format!("a bool array of shape ({n},)"),
-            ));
-        }
-        let rows: Vec<usize> = mask.iter().enumerate().filter_map(|(i, &m)| m.then_some(i)).collect();
-        let sampled: Vec<_> = rows.iter().map(|&i| self.batch.env(i).sampled()).collect();
-        stacked_true_params(py, n, &rows, &sampled)
+        Ok(sampled_json(self.envs().env(index).sampled()))
     }
 
     fn __repr__(&self) -> String {
         format!(
             "BatchEnv(scenario={:?}, n={}, autoreset_mode={:?}, threads={})",
             self.config.inner.scenario.name,
-            self.batch.len(),
-            mode_name(self.batch.autoreset_mode()),
-            self.batch.threads()
+            self.envs().len(),
+            mode_name(self.envs().autoreset_mode()),
+            self.envs().threads()
         )
     }
 }

@@ -2,30 +2,30 @@
 
 use std::sync::Arc;
 
-use env_core::env::{Env, EpisodeOver, Termination};
+use baselines::residual::ResidualEnv;
+use env_core::env::{Env, Termination};
 use env_core::Vec3;
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::arrays::{check_unit_range, read_f64, read_vec3, Spec};
-use crate::baselines::{PyControllerSpec, Residual};
+use crate::baselines::PyControllerSpec;
 use crate::config::PyEnvConfig;
 use crate::convert::{metrics_dict, sampled_json, terms_dict};
-use crate::errors::{batch_error, episode_over};
+use crate::errors::{config_error, episode_over};
 
 /// One spherical-actuator environment (the Rust core behind `SphericalActuatorEnv`).
 ///
 /// `step` takes a normalized action in [-1, 1]³ (float32/float64 or anything array-like);
 /// out-of-range actions raise `ValueError` unless `action_clip=True`, non-finite ones always do.
-/// Observations are fresh float32 arrays.
+/// Observations are fresh float32 arrays. The action scale and the residual controller are
+/// `baselines::residual::ResidualEnv`'s.
 #[pyclass(name = "Env", module = "spherical_gym._native")]
 pub struct PyEnv {
-    env: Env,
+    env: ResidualEnv,
     config: PyEnvConfig,
     action_clip: bool,
-    action_scale: f64,
-    residual: Option<Residual>,
     buf: Vec<f64>,
 }
 
@@ -39,9 +39,9 @@ impl PyEnv {
     /// is τ = offset + s·a·τ_max, and the reward and the observation's previous action see s·a
     /// (the residual mode's bounded correction).
     ///
-    /// `residual`: a `ControllerSpec` whose controller's torque, computed here from the current
-    /// observation every step, is added to the command (the residual action mode; see
-    /// `Residual` in the bindings' docs).
+    /// `residual`: a `ControllerSpec` whose controller's torque, computed from the current
+    /// observation every step, is added to the command (the residual action mode, see
+    /// `baselines::residual`).
     #[new]
     #[pyo3(signature = (config, seed = 0, action_clip = false, action_scale = 1.0, residual = None))]
     fn new(
@@ -51,16 +51,10 @@ impl PyEnv {
         action_scale: f64,
         residual: Option<PyControllerSpec>,
     ) -> PyResult<Self> {
-        check_action_scale(action_scale)?;
-        let residual = residual.map(|spec| Residual::new(&spec, &config.inner, 1)).transpose()?;
-        Ok(Self {
-            env: Env::new(Arc::clone(&config.inner), seed),
-            config,
-            action_clip,
-            action_scale,
-            residual,
-            buf: Vec::with_capacity(3),
-        })
+        let env = Env::new(Arc::clone(&config.inner), seed);
+        let env =
+            ResidualEnv::new(env, action_scale, residual.as_ref().map(|s| &s.inner)).map_err(config_error)?;
+        Ok(Self { env, config, action_clip, buf: Vec::with_capacity(3) })
     }
 
     /// Starts a new episode; with `seed` the generator is reseeded (same seed, same episode bit
@@ -84,24 +78,14 @@ impl PyEnv {
         let shape =
             read_f64(action, &Spec { name: "action", shape: &[Some(3)], labels: &[] }, &mut self.buf)?;
         check_unit_range("action", &mut self.buf, &shape, self.action_clip)?;
-        let a = Vec3::new(self.buf[0], self.buf[1], self.buf[2]) * self.action_scale;
-        let mut o = match offset {
+        let a = Vec3::new(self.buf[0], self.buf[1], self.buf[2]);
+        let o = match offset {
             Some(o) if !o.is_none() => read_vec3(o, "offset")?,
             _ => Vec3::zeros(),
         };
-        if self.env.is_done() {
-            return Err(episode_over(EpisodeOver));
-        }
-        if let Some(r) = &mut self.residual {
-            r.obs_mut().copy_from_slice(self.env.observation());
-            r.starts_mut()[0] = self.env.step_index() == 0;
-            let mut off = [o.x, o.y, o.z];
-            r.add_offsets(&self.config.inner.observation, 1, &mut off).map_err(batch_error)?;
-            o = Vec3::new(off[0], off[1], off[2]);
-        }
         let outcome = self.env.step(&a, &o).map_err(episode_over)?;
         Ok((
-            PyArray1::from_slice(py, self.env.observation()),
+            PyArray1::from_slice(py, self.env.env().observation()),
             outcome.reward,
             outcome.terminated,
             outcome.truncated,
@@ -112,7 +96,7 @@ impl PyEnv {
 
     /// A copy of the current observation.
     fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
-        PyArray1::from_slice(py, self.env.observation())
+        PyArray1::from_slice(py, self.env.env().observation())
     }
 
     /// The configuration.
@@ -130,88 +114,79 @@ impl PyEnv {
     /// Scale s of the applied action (τ = offset + s·a·τ_max).
     #[getter]
     fn action_scale(&self) -> f64 {
-        self.action_scale
+        self.env.action_scale()
     }
 
     /// The true plant, disturbance and sensor parameters of this episode, as JSON.
     fn true_params_json(&self) -> String {
-        sampled_json(self.env.sampled())
+        sampled_json(self.env.env().sampled())
     }
 
     /// True state `(q, qd)` of the plant, two float64 arrays (3,), rad and rad/s.
     fn state<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
-        let s = self.env.state();
+        let s = self.env.env().state();
         (PyArray1::from_slice(py, s.q.as_slice()), PyArray1::from_slice(py, s.qd.as_slice()))
     }
 
     /// Reference `(q_d, qd_d, qdd_d)` at the current time, three float64 arrays (3,).
     fn reference<'py>(&self, py: Python<'py>) -> [Bound<'py, PyArray1<f64>>; 3] {
-        let r = self.env.reference();
+        let r = self.env.env().reference();
         [r.q, r.qd, r.qdd].map(|v| PyArray1::from_slice(py, v.as_slice()))
     }
 
     /// Torque applied in the last step (after saturation), N·m, float64 (3,).
     fn applied_torque<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.env.applied_torque().as_slice())
+        PyArray1::from_slice(py, self.env.env().applied_torque().as_slice())
     }
 
     /// Control steps taken in this episode.
     #[getter]
     fn step_index(&self) -> u32 {
-        self.env.step_index()
+        self.env.env().step_index()
     }
 
     /// Simulated time of this episode, s.
     #[getter]
     fn time_s(&self) -> f64 {
-        self.env.time_s()
+        self.env.env().time_s()
     }
 
     /// The episode is over (terminated or truncated).
     #[getter]
     fn is_done(&self) -> bool {
-        self.env.is_done()
+        self.env.env().is_done()
     }
 
     /// The seed passed to the last reset, if any.
     #[getter]
     fn episode_seed(&self) -> Option<u64> {
-        self.env.episode_seed()
+        self.env.env().episode_seed()
     }
 
     /// Metrics of the running episode so far (a dict, see `METRIC_NAMES`).
     fn running_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        metrics_dict(py, &self.env.running_metrics())
+        metrics_dict(py, &self.env.env().running_metrics())
     }
 
     /// Metrics of the last finished episode, or None.
     fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        self.env.last_episode_metrics().map(|m| metrics_dict(py, m)).transpose()
+        self.env.env().last_episode_metrics().map(|m| metrics_dict(py, m)).transpose()
     }
 
     /// The residual controller's spec (residual action mode), or None.
     #[getter]
     fn residual(&self) -> Option<PyControllerSpec> {
-        self.residual.as_ref().map(|r| PyControllerSpec { inner: r.spec().clone() })
+        self.env.spec().map(|spec| PyControllerSpec { inner: spec.clone() })
     }
 
-    /// An exact copy (same state, same generator position). Not available in residual mode
-    /// (the controller's internal state cannot be copied).
+    /// An exact copy (same state, same generator position; in residual mode the controller's
+    /// internal state too): it continues exactly where this environment is.
     fn clone(&self) -> PyResult<Self> {
-        if let Some(r) = &self.residual {
-            return Err(pyo3::exceptions::PyTypeError::new_err(format!(
-                "an environment in residual mode ({}) cannot be copied exactly: its controller state \
-                 is not copyable; pickle it instead (a fresh environment with the same options)",
-                r.kind()
-            )));
-        }
         Ok(Self {
             env: self.env.clone(),
             config: self.config.clone(),
             action_clip: self.action_clip,
-            action_scale: self.action_scale,
-            residual: None,
-            buf: Vec::new(),
+            buf: Vec::with_capacity(3),
         })
     }
 
@@ -227,18 +202,9 @@ impl PyEnv {
         format!(
             "Env(scenario={:?}, step_index={}, done={})",
             self.config.inner.scenario.name,
-            self.env.step_index(),
-            self.env.is_done()
+            self.env.env().step_index(),
+            self.env.env().is_done()
         )
-    }
-}
-
-/// Checks an action scale is finite and in (0, 1].
-pub fn check_action_scale(scale: f64) -> PyResult<()> {
-    if scale.is_finite() && scale > 0.0 && scale <= 1.0 {
-        Ok(())
-    } else {
-        Err(crate::errors::invalid_argument("action_scale", scale, "finite, in (0, 1]"))
     }
 }
 

@@ -1,11 +1,13 @@
 //! PyO3 bindings of spherical-gym: the native module `spherical_gym._native`.
 //!
-//! A thin layer, one module per concern: [`config`] (`EnvConfig`), [`env`] (`Env`), [`batch`]
-//! (`BatchEnv`), [`plant`] (dynamics functions and an open-loop simulator), [`baselines`]
-//! (reference controllers, closed-loop evaluation, the residual mode), [`fuzzy`] (the Mamdani
-//! engine), with the boundary
-//! checks in [`arrays`] and the error mapping in [`errors`]. No Rust panic crosses into Python:
-//! every input is validated (shape, dtype, finiteness, range) before it reaches env-core.
+//! A thin layer: argument conversion, error mapping and the GIL release, the logic living in
+//! env-core and baselines. One module per concern: [`config`] (`EnvConfig`), [`env`] (`Env`, over
+//! `baselines::residual::ResidualEnv`), [`batch`] (`BatchEnv`, over
+//! `baselines::residual::ResidualBatch`), [`plant`] (dynamics functions and `env_core::simulate`),
+//! [`baselines`] (reference controllers, closed-loop evaluation), [`fuzzy`] (the Mamdani engine),
+//! [`bench`] (`env_core::bench`), with the boundary checks in [`arrays`], the Rust → Python value
+//! conversions in [`convert`] and the error mapping in [`errors`]. No Rust panic crosses into
+//! Python: every input is validated (shape, dtype, finiteness, range) before it reaches env-core.
 
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;

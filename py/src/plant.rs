@@ -1,4 +1,4 @@
-//! Plant functions: the rotor's dynamics terms and an open-loop simulator.
+//! Plant functions: the rotor's dynamics terms and the open-loop simulator (`env_core::simulate`).
 //!
 //! Every function takes q (and q̇, τ) either as one 3-vector `(3,)` or a batch `(N, 3)` and
 //! returns the matching shape. The inertia is `(Ixx, Iyy, Izz)` in kg·m² (default the design's
@@ -6,7 +6,7 @@
 
 use env_core::dynamics::{self, Inertia};
 use env_core::params::PlantParams;
-use env_core::plant::{advance, PlantState};
+use env_core::simulate::SimulateOptions;
 use env_core::{Mat3, Vec3};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
@@ -187,8 +187,8 @@ pub fn unbalance_potential<'py>(
     }
 }
 
-/// Simulates the plant open loop under a torque sequence with env_core's RK4 integrator
-/// (`env_core::plant::advance`, zero-order hold per control period).
+/// Simulates the plant open loop under a torque sequence (`env_core::simulate`: env_core's RK4
+/// integrator, zero-order hold per control period).
 ///
 /// Parameters: the nominal plant of `config` (default preset `nominal`), or `params_json` (a
 /// `PlantParams` JSON document, e.g. an episode's sampled true plant). `friction`, `saturation`,
@@ -216,13 +216,16 @@ pub fn simulate<'py>(
     actuator: bool,
     disturbance: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Trajectory<'py>> {
-    if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
-        return Err(invalid_argument("dt", dt, "finite, in (0, 1] s"));
-    }
-    if !(1..=1000).contains(&substeps) {
-        return Err(invalid_argument("substeps", substeps, "an integer in [1, 1000]"));
-    }
-    let mut params = match (params_json, &config) {
+    let options = SimulateOptions { dt_s: dt, substeps, friction, saturation, unbalance, actuator };
+    // The Python argument is `dt`.
+    let argument_error = |mut e: env_core::ConfigError| {
+        if e.field == "dt_s" {
+            e.field = "dt".into();
+        }
+        config_error(e)
+    };
+    options.validate().map_err(argument_error)?;
+    let params = match (params_json, &config) {
         (Some(json), _) => {
             let p: PlantParams = serde_json::from_str(json)
                 .map_err(|e| invalid_argument("params_json", e, "a valid PlantParams JSON document"))?;
@@ -232,17 +235,6 @@ pub fn simulate<'py>(
         (None, Some(c)) => c.inner.scenario.nominal,
         (None, None) => PlantParams::NOMINAL,
     };
-    if !friction {
-        params.viscous_nms_per_rad = [0.0; 3];
-        params.coulomb_nm = [0.0; 3];
-    }
-    if !unbalance {
-        params.unbalance_nm = 0.0;
-    }
-    if !actuator {
-        params.torque_gain = [1.0; 3];
-        params.actuator_lag_s = 0.0;
-    }
     let q0 = read_vec3(q0, "q0")?;
     let qd0 = read_vec3(qd0, "qd0")?;
     let mut tau = Vec::new();
@@ -250,31 +242,16 @@ pub fn simulate<'py>(
         read_f64(torques, &Spec { name: "torques", shape: &[None, Some(3)], labels: &["T", "3"] }, &mut tau)?;
     let steps = shape[0];
     let mut dist = Vec::new();
-    if let Some(d) = disturbance.filter(|d| !d.is_none()) {
+    let disturbance = disturbance.filter(|d| !d.is_none());
+    if let Some(d) = disturbance {
         read_f64(d, &Spec { name: "disturbance", shape: &[Some(steps), Some(3)], labels: &[] }, &mut dist)?;
     }
-    let (q, qd) = py.allow_threads(|| {
-        let mut state = PlantState::at(q0, qd0);
-        let mut q = Vec::with_capacity(3 * (steps + 1));
-        let mut qd = Vec::with_capacity(3 * (steps + 1));
-        q.extend_from_slice(q0.as_slice());
-        qd.extend_from_slice(qd0.as_slice());
-        for k in 0..steps {
-            let cmd = Vec3::new(tau[3 * k], tau[3 * k + 1], tau[3 * k + 2]);
-            let applied = if saturation { env_core::plant::saturate(&cmd, &params) } else { cmd };
-            let d = if dist.is_empty() {
-                Vec3::zeros()
-            } else {
-                Vec3::new(dist[3 * k], dist[3 * k + 1], dist[3 * k + 2])
-            };
-            advance(&mut state, &applied, &d, &params, dt, substeps);
-            q.extend_from_slice(state.q.as_slice());
-            qd.extend_from_slice(state.qd.as_slice());
-        }
-        (q, qd)
-    });
+    let dist = disturbance.map(|_| dist.as_slice());
+    let sim = py
+        .allow_threads(|| env_core::simulate::simulate(&params, &q0, &qd0, &tau, dist, &options))
+        .map_err(argument_error)?;
     Ok((
-        PyArray1::from_vec(py, q).reshape([steps + 1, 3])?,
-        PyArray1::from_vec(py, qd).reshape([steps + 1, 3])?,
+        PyArray1::from_vec(py, sim.q).reshape([steps + 1, 3])?,
+        PyArray1::from_vec(py, sim.qd).reshape([steps + 1, 3])?,
     ))
 }

@@ -278,15 +278,13 @@ class SphericalVectorEnv(VectorEnv):
 
     def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
         """``{"true_params": ..., "_true_params": mask}`` of the environments in ``mask``: what
-        Gymnasium's ``_add_info`` gives for ``parse_true_params`` of each, built column-wise."""
+        Gymnasium's ``_add_info`` gives for ``parse_true_params`` of each, built column-wise by
+        ``_stack_infos``."""
         indices = [int(i) for i in np.flatnonzero(mask)]
         if not indices:
             return {}
-        stacked = self._batch.true_params_info(np.asarray(mask, dtype=np.bool_))  # built in Rust
-        if stacked is not None:
-            return stacked
-        # Irregular documents (the native path declines them): one JSON parse for all; lists stay
-        # lists here and become float64 arrays column-wise (parse_true_params's float64 arrays).
+        # One JSON parse for all; lists stay lists here and become float64 arrays column-wise
+        # (parse_true_params's float64 arrays).
         texts = [self._batch.true_params_json(i) for i in indices]
         params = json.loads("[" + ",".join(texts) + "]")
         return self._stack_infos([{"true_params": p} for p in params], indices, lists_as_arrays=True)
