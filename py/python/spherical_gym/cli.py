@@ -108,7 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
             "--quiet", action="store_true", help="no progress bar or table; print only errors and notices"
         )
 
-    p = sub.add_parser("plot", help="redraw the figures from a results directory")
+    p = sub.add_parser(
+        "plot", help="redraw the figures and the leaderboard page (index.html) from a results directory"
+    )
     p.add_argument(
         "--out", type=_out_dir, default=Path("results"), help="results directory (default: results)"
     )
@@ -211,7 +213,7 @@ def _cmd_evaluate(args: argparse.Namespace, leaderboard: bool) -> int:
         cached = len(policies) * len(suites) - len(evaluated)
         figures = ", figures/" if not args.no_figures else ""
         print(
-            f"wrote {args.out}/leaderboard.md, results.json, results.csv{figures} "
+            f"wrote {args.out}/leaderboard.md, results.json, results.csv, index.html{figures} "
             f"({len(evaluated)} runs evaluated, {cached} cached)"
         )
     return 0
@@ -219,11 +221,14 @@ def _cmd_evaluate(args: argparse.Namespace, leaderboard: bool) -> int:
 
 def _cmd_plot(args: argparse.Namespace) -> int:
     from spherical_gym.evaluation.leaderboard import _load_traces, draw_figures, load_results, locked
+    from spherical_gym.evaluation.page import write_page
 
     if not (args.out / "results.json").is_file():
         raise ValueError(f"no results.json in {args.out}")
     with locked(args.out):
-        paths = draw_figures(load_results(args.out), _load_traces(args.out), args.out)
+        doc = load_results(args.out)
+        paths = draw_figures(doc, _load_traces(args.out), args.out)
+        paths += write_page(doc, args.out)
     for p in paths:
         print(p)
     return 0

@@ -6,7 +6,8 @@ Outputs under ``out`` (each written atomically):
   suite definitions with digests, policy descriptions, per-episode metrics of every run;
 - ``results.csv`` — one row per (policy, suite, episode);
 - ``leaderboard.md`` — one row per policy and suite, ranked by the composite score;
-- ``traces.npz`` and ``figures/*.png`` — tracking, torque, metric bars, error distributions.
+- ``traces.npz`` and ``figures/*.png`` — tracking, torque, metric bars, error distributions;
+- ``index.html`` and ``policies/*.html`` — the leaderboard page (:mod:`.page`), static, sortable.
 
 A run (policy, suite) already in ``results.json`` with the same policy identity and suite digest
 is reused, so adding a policy ranks it without re-running the others.
@@ -373,6 +374,10 @@ def run_leaderboard(
                     for pid, _ in new_runs
                 }
             _prune_figures(out, keep)
+        # After the figures: the page shows only those on disk. (page imports this module.)
+        from .page import write_page
+
+        write_page(doc, out)
     return doc, _rows(doc), evaluated
 
 
