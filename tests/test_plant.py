@@ -141,3 +141,33 @@ def test_simulate_reproduces_environment_states():
         torques.append(s["tau"])
     q, _ = plant.simulate(s0["q"], s0["qd"], np.array(torques), env.dt, substeps=2, params=params)
     np.testing.assert_allclose(q, np.array(qs), rtol=0, atol=1e-12)
+
+
+def test_numpy_plant_follows_the_stiffness_bounded_substeps_at_large_beta():
+    """The NumPy reference and env-core agree where physics v2 adds substeps (stress corner,
+    |β| up to 68°, lag), and both bring the unforced rotor to rest."""
+    from spherical_gym import numpy_plant
+
+    params = {
+        **numpy_plant.NOMINAL_PARAMS,
+        "inertia": {"ixx": 2.4e-3, "iyy": 2.4e-3, "izz": 1.5e-3},
+        "viscous_nms_per_rad": [6e-3] * 3,
+        "coulomb_nm": [0.06] * 3,
+        "actuator_lag_s": 1e-3,
+    }
+    betas = np.radians([0.0, 30.0, 45.0, 60.0, 68.0])
+    q0 = np.column_stack([np.full(5, 0.1), betas, np.zeros(5)])
+    qd0 = np.tile([0.4, -0.2, 0.4], (5, 1))
+    arrays = numpy_plant.PlantArrays.from_params(params)
+    counts = numpy_plant.substeps_for(q0, arrays, 1e-3)
+    assert counts.tolist() == sorted(counts.tolist()) and counts[0] >= 2 and counts[-1] >= 10
+    torques = np.zeros((3000, 5, 3))
+    torques[:100] = 0.05  # a short push through the lag, then free decay
+    reference = numpy_plant.NumpyPlant(5, params)
+    reference.reset(q0, qd0)
+    q_np, qd_np = reference.simulate(torques)
+    for i in range(5):
+        q_rs, qd_rs = plant.simulate(q0[i], qd0[i], torques[:, i], 1e-3, params=params)
+        assert np.max(np.abs(q_rs - q_np[:, i])) < 1e-9
+        assert np.max(np.abs(qd_rs - qd_np[:, i])) < 1e-6
+        assert np.max(np.abs(qd_rs[-1])) < 1e-6, f"β₀ = {np.degrees(betas[i]):.0f}°: not at rest"

@@ -1,7 +1,7 @@
 //! Prints the integrator's accuracy against 200-substep references (the figures of
 //! docs/physics.md, "Integration"): `cargo run --release -p env-core --example integrator_accuracy`.
 
-use env_core::dynamics::mass_matrix_min_eigenvalue_bound;
+use env_core::dynamics::{mass_matrix_min_eigenvalue_bound, mass_matrix_min_eigenvalue_quick_bound};
 use env_core::params::PlantParams;
 use env_core::plant::{advance, substeps_for, PlantState};
 use env_core::Vec3;
@@ -31,7 +31,7 @@ fn path(params: &PlantParams, beta0: f64, min_substeps: u32) -> (Vec<PlantState>
 
 fn main() {
     println!("unforced rotor, 3 s at dt = 1 ms, default settings vs 200 substeps");
-    println!("| plant | β₀ [°] | λ_min bound [kg·m²] | substeps | max |Δq| [rad] | final |q̇| [rad/s] |");
+    println!("| plant | β₀ [°] | λ̲_min [kg·m²] | substeps | max |Δq| [rad] | final |q̇| [rad/s] |");
     println!("|---|---|---|---|---|---|");
     for (name, params) in
         [("nominal", corner(1.0, 1.0)), ("stress corner (J×0.6, friction×3)", corner(0.6, 3.0))]
@@ -41,7 +41,9 @@ fn main() {
             let (coarse, n) = path(&params, beta, 1);
             let (fine, _) = path(&params, beta, 200);
             let dq = coarse.iter().zip(&fine).map(|(a, b)| (a.q - b.q).amax()).fold(0.0, f64::max);
-            let lambda = mass_matrix_min_eigenvalue_bound(&Vec3::new(0.1, beta, 0.0), &params.inertia);
+            let q0 = Vec3::new(0.1, beta, 0.0);
+            let lambda = mass_matrix_min_eigenvalue_bound(&q0, &params.inertia)
+                .max(mass_matrix_min_eigenvalue_quick_bound(&q0, &params.inertia));
             let rest = coarse.last().unwrap().qd.norm();
             println!("| {name} | {beta_deg} | {lambda:.3e} | {n} | {dq:.2e} | {rest:.1e} |");
         }

@@ -139,6 +139,16 @@ fn mass_matrix_of(t: &Trig, inertia: &Inertia) -> Mat3 {
     Mat3::new(t.cb * t.cb * i1 + inertia.izz * t.sb * t.sb, h01, h02, h01, i2, 0.0, h02, 0.0, inertia.izz)
 }
 
+/// A cheap lower bound of the smallest eigenvalue of H(q), kg·m²: min(Ixx, Iyy, Izz)·(1 − |sin β|).
+///
+/// H = EᵀJE ⪰ min(J)·EᵀE, and EᵀE = [[1, 0, sβ], [0, 1, 0], [sβ, 0, 1]] has the eigenvalues 1 and
+/// 1 ± sβ. Exact at β = 0 for the default rotor (λ_min = Izz); looser than
+/// [`mass_matrix_min_eigenvalue_bound`] at large |β|, at the cost of one sine.
+#[inline]
+pub fn mass_matrix_min_eigenvalue_quick_bound(q: &Vec3, inertia: &Inertia) -> f64 {
+    inertia.ixx.min(inertia.iyy).min(inertia.izz) * (1.0 - q.y.sin().abs())
+}
+
 /// A lower bound of the smallest eigenvalue of H(q), kg·m² (the inertia the stiffest mode sees).
 ///
 /// With the invariants of H, I₁ = tr H, I₂ = Σ principal 2×2 minors and I₃ = det H =
@@ -372,9 +382,14 @@ mod tests {
             let exact = mass_matrix(&q, &inertia).symmetric_eigen().eigenvalues.min();
             let bound = mass_matrix_min_eigenvalue_bound(&q, &inertia);
             assert!(bound <= exact * (1.0 + 1e-12), "bound {bound:e} above λ_min {exact:e} at {q}");
+            let quick = mass_matrix_min_eigenvalue_quick_bound(&q, &inertia);
+            assert!(quick <= exact * (1.0 + 1e-12), "quick bound {quick:e} above λ_min {exact:e} at {q}");
             worst_ratio = worst_ratio.min(bound / exact);
         }
         assert!(worst_ratio > 0.8, "bound as low as {worst_ratio} of λ_min");
+        let home = Vec3::new(0.3, 0.0, -1.0);
+        let exact = mass_matrix(&home, &Inertia::DEFAULT).symmetric_eigen().eigenvalues.min();
+        assert_eq!(mass_matrix_min_eigenvalue_quick_bound(&home, &Inertia::DEFAULT), exact);
     }
 
     #[test]

@@ -1,7 +1,9 @@
 //! The true plant: rotor dynamics plus friction, actuator, unbalance and disturbance torques,
 //! integrated by classic RK4 with a zero-order hold and stiffness-bounded automatic substeps.
 
-use crate::dynamics::{forward_dynamics_unbalanced, mass_matrix_min_eigenvalue_bound};
+use crate::dynamics::{
+    forward_dynamics_unbalanced, mass_matrix_min_eigenvalue_bound, mass_matrix_min_eigenvalue_quick_bound,
+};
 use crate::params::PlantParams;
 use crate::Vec3;
 
@@ -84,11 +86,13 @@ pub const LAG_STEP_RATIO: f64 = 2.0;
 pub const MAX_AUTO_SUBSTEPS: u32 = 1000;
 
 /// Substeps for one control period `dt_s` from state `q`: at least `min_substeps`, and enough that
-/// each substep h keeps h·k_f/λ_min(H(q)) ≤ [`FRICTION_STEP_RATIO`] and h/T ≤ [`LAG_STEP_RATIO`].
+/// each substep h keeps h·k_f/λ̲ ≤ [`FRICTION_STEP_RATIO`] and h/T ≤ [`LAG_STEP_RATIO`].
 ///
-/// λ_min is bounded from below by [`mass_matrix_min_eigenvalue_bound`] at the period's start (β
-/// moves by at most |β̇|·dt ≤ 0.05 rad within a period at the rate guard). At the default scenario
-/// (nominal plant, |β| ≤ 0.6 rad) this is 1.
+/// λ̲ = max(quick, Newton) of the two lower bounds of λ_min(H(q)) at the period's start
+/// ([`mass_matrix_min_eigenvalue_quick_bound`], [`mass_matrix_min_eigenvalue_bound`]; β moves by at
+/// most |β̇|·dt ≤ 0.05 rad within a period at the rate guard). The tight bound is only evaluated when
+/// the quick one asks for more than one substep, which keeps the common case (the default scenario,
+/// n = 1) at one sine and a few flops; the count is the same as if both were always evaluated.
 #[inline]
 pub fn substeps_for(q: &Vec3, params: &PlantParams, dt_s: f64, min_substeps: u32) -> u32 {
     let friction_slope = (0..3)
@@ -96,13 +100,18 @@ pub fn substeps_for(q: &Vec3, params: &PlantParams, dt_s: f64, min_substeps: u32
         .fold(0.0, f64::max);
     let mut needed = 1.0f64;
     if friction_slope > 0.0 {
-        let lambda_min = mass_matrix_min_eigenvalue_bound(q, &params.inertia);
-        needed = needed.max(dt_s * friction_slope / (FRICTION_STEP_RATIO * lambda_min));
+        let per_inertia = dt_s * friction_slope / FRICTION_STEP_RATIO;
+        let quick = mass_matrix_min_eigenvalue_quick_bound(q, &params.inertia);
+        let mut friction = per_inertia / quick;
+        if friction > 1.0 {
+            friction = per_inertia / quick.max(mass_matrix_min_eigenvalue_bound(q, &params.inertia));
+        }
+        needed = needed.max(friction);
     }
     if params.actuator_lag_s > 0.0 {
         needed = needed.max(dt_s / (LAG_STEP_RATIO * params.actuator_lag_s));
     }
-    // `needed` is +inf (or NaN) at the singularity; `min` maps both to the cap.
+    // `needed` is +inf (or NaN) at the singularity; both map to the cap.
     let auto = if needed.is_finite() { needed.ceil().min(f64::from(MAX_AUTO_SUBSTEPS)) } else { 1e9 };
     min_substeps.max((auto as u32).min(MAX_AUTO_SUBSTEPS))
 }

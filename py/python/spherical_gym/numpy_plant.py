@@ -34,6 +34,7 @@ __all__ = [
     "coriolis_matrix",
     "mass_matrix",
     "min_eigenvalue_bound",
+    "quick_min_eigenvalue_bound",
     "substeps_for",
 ]
 
@@ -179,6 +180,12 @@ def min_eigenvalue_bound(q: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     return np.maximum(lam, 0.0)
 
 
+def quick_min_eigenvalue_bound(q: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """min(Ixx, Iyy, Izz)·(1 − |sin β|) ≤ λ_min(H(q)), (N,) kg·m² (env-core's
+    ``mass_matrix_min_eigenvalue_quick_bound``)."""
+    return np.min(np.broadcast_to(inertia, q.shape), axis=1) * (1.0 - np.abs(np.sin(q[:, 1])))
+
+
 #: h·k_f/λ_min(H) and h/T limits of a substep and the cap on automatic substeps (env-core's
 #: ``FRICTION_STEP_RATIO``, ``LAG_STEP_RATIO``, ``MAX_AUTO_SUBSTEPS``; docs/physics.md).
 FRICTION_STEP_RATIO = 1.5
@@ -190,14 +197,14 @@ def substeps_for(q: np.ndarray, p: PlantArrays, dt: float, min_substeps: int = 1
     """RK4 substeps per plant for one control period from state q (N, 3): (N,) int.
 
     n = max(min_substeps, ⌈dt·k_f / (1.5·λ̲_min(H))⌉, ⌈dt / (2·T)⌉), capped at 1000, with the
-    friction slope k_f = maxᵢ(bᵢ + τcᵢ/v_s) and the actuator lag T (docs/physics.md).
+    friction slope k_f = maxᵢ(bᵢ + τcᵢ/v_s), λ̲_min the larger of the two lower bounds and the
+    actuator lag T (docs/physics.md).
     """
     n = q.shape[0]
     slope = np.broadcast_to(p.viscous + p.coulomb / p.coulomb_velocity, (n, 3)).max(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        need = np.where(
-            slope > 0.0, dt * slope / (FRICTION_STEP_RATIO * min_eigenvalue_bound(q, p.inertia)), 1.0
-        )
+        lam = np.maximum(min_eigenvalue_bound(q, p.inertia), quick_min_eigenvalue_bound(q, p.inertia))
+        need = np.where(slope > 0.0, dt * slope / (FRICTION_STEP_RATIO * lam), 1.0)
         lag = np.broadcast_to(p.actuator_lag, (n, 1))[:, 0]
         need = np.maximum(
             need, np.where(lag > 0.0, dt / (LAG_STEP_RATIO * np.where(lag > 0.0, lag, 1.0)), 1.0)
