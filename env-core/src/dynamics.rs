@@ -31,7 +31,7 @@
 //!      [d·cβ²·sγcγ,        −d·sγcγ,      0]]
 //! ```
 //!
-//! For the symmetric rotor (d = 0) these reduce to the closed forms of DESIGN.md section 3.
+//! For the symmetric rotor (d = 0) these reduce to the closed forms of docs/design.md#plant-model.
 
 use serde::{Deserialize, Serialize};
 

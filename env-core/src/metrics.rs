@@ -1,4 +1,4 @@
-//! Per-episode metrics (DESIGN.md section 7), accumulated step by step without allocation, so
+//! Per-episode metrics (docs/design.md#metrics), accumulated step by step without allocation, so
 //! every policy is scored by the same code.
 //!
 //! Over K control steps of period dt, with e the true tracking error (wrapped) and τ = τ_sat the

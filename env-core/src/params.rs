@@ -28,7 +28,7 @@ pub struct PlantParams {
 }
 
 impl PlantParams {
-    /// The design's nominal actuator (DESIGN.md section 3).
+    /// The design's nominal actuator (docs/design.md#plant-model).
     pub const NOMINAL: PlantParams = PlantParams {
         inertia: Inertia::DEFAULT,
         viscous_nms_per_rad: [2e-3; 3],

@@ -9,7 +9,7 @@ use crate::interval::Interval;
 use crate::params::PlantParams;
 use crate::sensor::{Sensor, SensorSpec, VelocitySource};
 
-/// Names of the built-in scenario presets (DESIGN.md section 4).
+/// Names of the built-in scenario presets (docs/design.md#scenarios).
 pub const SCENARIO_PRESETS: [&str; 5] = ["nominal", "uncertain", "disturbed", "noisy", "stress"];
 
 /// A nominal model and how the true plant, disturbances and sensors deviate from it.

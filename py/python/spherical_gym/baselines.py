@@ -248,7 +248,7 @@ def evaluate(
     """Closed-loop episodes of a reference controller, entirely in Rust, one per seed.
 
     Returns:
-        One dict per seed, in order: ``seed``, ``metrics`` (the DESIGN.md section 7 dict) and
+        One dict per seed, in order: ``seed``, ``metrics`` (the docs/design.md#metrics dict) and
         ``termination`` (reason or None).
     """
     seeds = [int(s) for s in seeds]

@@ -1,9 +1,10 @@
 """Building environment configurations: presets, trajectory choice, timing and overrides.
 
 Every environment of the package is defined by one :class:`spherical_gym._native.EnvConfig`, a
-validated JSON document (DESIGN.md sections 3-5, 9). :func:`make_config` builds one from a scenario
-preset with the usual knobs as arguments; anything else can be changed with ``overrides``, a
-(nested) dict deep-merged into the preset's JSON::
+validated JSON document (docs/design.md: plant model, scenarios, trajectories, observation and
+reward). :func:`make_config` builds one from a scenario preset with the usual knobs as arguments;
+anything else can be changed with ``overrides``, a (nested) dict deep-merged into the preset's
+JSON::
 
     cfg = make_config("disturbed", trajectory="cone", horizon=2000,
                       overrides={"scenario": {"friction_scale": [0.5, 3.0]}})

@@ -29,7 +29,7 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Description
 
-    A ball-joint motor whose rotor turns about three axes (DESIGN.md) must track a reference
+    A ball-joint motor whose rotor turns about three axes (docs/design.md) must track a reference
     trajectory q_d(t) of its generalized coordinates q = (α, β, γ), intrinsic XYZ Euler angles
     (R = Rx(α)·Ry(β)·Rz(γ), home q = 0 with the shaft up), under model uncertainty, disturbances
     and sensor imperfections drawn at every reset from a scenario preset (``nominal``,
@@ -74,10 +74,10 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
     |-------|-----------|------|-------------|---------|
     | 0-2   | tracking error e = wrap(q_m − q_d) | rad | ``angle_error_rad`` = 0.1 | π/0.1 ≈ 31.4 |
     | 3-5   | rate error ė = q̇_m − q̇_d | rad/s | ``rate_error_rad_s`` = 1 | 2·1.5·50/1 = 150 |
-    | 6-7   | measured α, β | rad | ``angle_rad`` = 1 | 1.5·π ≈ 4.71 |
+    | 6-7   | measured α (wrapped), β | rad | ``angle_rad`` = 1 | α: π; β: 1.5·π ≈ 4.71 |
     | 8-9   | sin γ_m, cos γ_m | – | none | 1 |
     | 10-12 | measured rates q̇_m | rad/s | ``rate_rad_s`` = 5 | 1.5·50/5 = 15 |
-    | 13-14 | reference α_d, β_d | rad | ``angle_rad`` = 1 | 1.5·1.0 = 1.5 |
+    | 13-14 | reference α_d (wrapped), β_d | rad | ``angle_rad`` = 1 | α_d: π; β_d: 1.5·1.0 = 1.5 |
     | 15-16 | sin γ_d, cos γ_d | – | none | 1 |
     | 17-19 | reference rates q̇_d | rad/s | ``rate_rad_s`` = 5 | 15 |
     | 20-22 | reference accelerations q̈_d | rad/s² | ``accel_rad_s2`` = 50 | 1.5·60/50 = 1.8 |
@@ -118,7 +118,7 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
     - on termination: ``termination`` (str).
     - at the end of an episode: ``episode_metrics``: ``rmse_deg``, ``max_err_deg``, ``iae``,
       ``chattering``, ``hf_power``, ``energy_j``, ``saturation``, ``failed``, ``steps``
-      (DESIGN.md section 7, computed in Rust on true angles and applied torques).
+      (docs/design.md#metrics, computed in Rust on true angles and applied torques).
 
     ## Seeding
 

@@ -79,7 +79,7 @@ class SphericalVecEnv(VecEnv):
 
     - ``terminal_observation``: the last observation of the ended episode (float32 (26,));
     - ``TimeLimit.truncated``: the episode hit its horizon (and did not terminate);
-    - ``episode_metrics``: the Rust metrics of the ended episode (DESIGN.md section 7);
+    - ``episode_metrics``: the Rust metrics of the ended episode (docs/design.md#metrics);
     - ``termination``: the reason, when it terminated early;
     - ``reward_terms``: every step, unless ``info_reward_terms=False`` (saves Python work).
 
