@@ -106,7 +106,8 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Termination (``info["termination"]``): ``workspace`` (|β| beyond ``workspace_beta_rad``),
     ``rate_limit`` (a |q̇ᵢ| beyond ``max_rate_rad_s``: divergence), ``non_finite`` (NaN/inf
-    state; the last finite observation is returned). Truncation: the episode reaches its horizon
+    state, or a rate above 1e8 rad/s, where the integration has failed; the last finite observation
+    is returned). Truncation: the episode reaches its horizon
     (``horizon_steps``, default 5000 steps = 5 s). The environment truncates itself; it is
     registered without Gymnasium's ``TimeLimit``.
 
