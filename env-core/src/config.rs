@@ -58,7 +58,8 @@ pub struct EnvConfig {
     pub trajectory_limits: TrajectoryLimits,
     /// Control period, s.
     pub dt_s: f64,
-    /// RK4 steps per control period.
+    /// Minimum RK4 substeps per control period (`plant::substeps_for` adds more where the friction
+    /// mode is stiff).
     pub substeps: u32,
     /// Episode length in control steps (truncation).
     pub horizon_steps: u32,

@@ -205,7 +205,8 @@ def make_config(
             ``aggressive`` raises the trajectory limits to at least the stress limits it is
             designed for.
         dt: control period ``dt_s`` in s, in (0, 0.1].
-        substeps: RK4 steps per control period, in [1, 1000].
+        substeps: the minimum number of RK4 substeps per control period, in [1, 1000] (more are
+            added where the friction mode is stiff; docs/physics.md).
         horizon: episode length ``horizon_steps`` in control steps (truncation).
         reward_weights: any of ``tracking``, ``rate``, ``effort``, ``smoothness``,
             ``termination_penalty`` (merged into the preset's weights).

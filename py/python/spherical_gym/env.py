@@ -44,8 +44,9 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
     with H = EᵀJE, ω = E(q)·q̇ the body angular velocity; τ_f = b·q̇ + τc·tanh(q̇/v_s) friction,
     τ_g an optional unbalance torque, τ_d external disturbances. The actuator delivers
     τ_a = g·lag(sat(τ_cmd)) (torque-gain error g, optional first-order current loop, saturation
-    at ±τ_max = 1.5 N·m per axis). Integration: classic RK4 with a zero-order hold on τ_cmd,
-    ``substeps`` steps per control period dt (default 1 ms).
+    at ±τ_max = 1.5 N·m per axis). Integration (physics v2): classic RK4 with a zero-order hold on
+    τ_cmd over the control period dt (default 1 ms), in at least ``substeps`` substeps and as many
+    more as keep the stiff friction mode stable (docs/physics.md), the lag exact at every stage.
 
     ## Action Space
 

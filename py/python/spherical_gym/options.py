@@ -61,7 +61,8 @@ class EnvOptions:
         trajectory: a trajectory preset name (:data:`~spherical_gym.TRAJECTORY_PRESETS`) or a
             trajectory dict (see :func:`~spherical_gym.make_config`).
         dt: control period in s, in (0, 0.1].
-        substeps: RK4 steps per control period, in [1, 1000].
+        substeps: the minimum number of RK4 substeps per control period, in [1, 1000] (more are
+            added where the friction mode is stiff; docs/physics.md).
         horizon: episode length in control steps (truncation).
         reward_weights: any of ``tracking``, ``rate``, ``effort``, ``smoothness``,
             ``termination_penalty`` (merged into the base's weights; a read-only copy).
