@@ -1,6 +1,6 @@
 //! External disturbance torques τ_d(t): sinusoids, a step, an impulse and band-limited noise.
 
-use rand::Rng;
+use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
@@ -67,7 +67,7 @@ impl DisturbanceSpec {
         let mut per_axis = |range: &Interval, signed: bool| {
             Vec3::from_fn(|_, _| {
                 let magnitude = range.sample(rng);
-                let sign = if rng.gen::<bool>() || !signed { 1.0 } else { -1.0 };
+                let sign = if rng.random::<bool>() || !signed { 1.0 } else { -1.0 };
                 magnitude * sign
             })
         };
@@ -76,7 +76,7 @@ impl DisturbanceSpec {
         let impulse = per_axis(&self.impulse_amplitude_nm, true);
         let sine_omega =
             Vec3::from_fn(|_, _| 2.0 * std::f64::consts::PI * self.sine_frequency_hz.sample(rng));
-        let sine_phase = Vec3::from_fn(|_, _| rng.gen_range(0.0..2.0 * std::f64::consts::PI));
+        let sine_phase = Vec3::from_fn(|_, _| rng.random_range(0.0..2.0 * std::f64::consts::PI));
         let noise_std = self.noise_std_nm.sample(rng);
         let noise = Vec3::from_fn(|_, _| noise_std * rng.sample::<f64, _>(StandardNormal));
         Disturbance {

@@ -357,17 +357,21 @@ pub fn unbalance_potential(q: &Vec3, unbalance_nm: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
+    use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     fn random_case(rng: &mut ChaCha8Rng) -> (Vec3, Vec3, Inertia) {
-        let q = Vec3::new(rng.gen_range(-3.0..3.0), rng.gen_range(-1.3..1.3), rng.gen_range(-6.0..6.0));
-        let qd =
-            Vec3::new(rng.gen_range(-10.0..10.0), rng.gen_range(-10.0..10.0), rng.gen_range(-30.0..30.0));
+        let q =
+            Vec3::new(rng.random_range(-3.0..3.0), rng.random_range(-1.3..1.3), rng.random_range(-6.0..6.0));
+        let qd = Vec3::new(
+            rng.random_range(-10.0..10.0),
+            rng.random_range(-10.0..10.0),
+            rng.random_range(-30.0..30.0),
+        );
         let inertia = Inertia {
-            ixx: rng.gen_range(1e-3..1e-2),
-            iyy: rng.gen_range(1e-3..1e-2),
-            izz: rng.gen_range(1e-3..1e-2),
+            ixx: rng.random_range(1e-3..1e-2),
+            iyy: rng.random_range(1e-3..1e-2),
+            izz: rng.random_range(1e-3..1e-2),
         };
         (q, qd, inertia)
     }
@@ -483,7 +487,7 @@ mod tests {
             let (q, qd, inertia) = random_case(&mut rng);
             let h = if k % 4 == 3 {
                 // Arbitrary symmetric matrices too: indefinite, singular, zero pivots.
-                let m = Mat3::from_fn(|_, _| rng.gen_range(-1.0..1.0));
+                let m = Mat3::from_fn(|_, _| rng.random_range(-1.0..1.0));
                 let mut s = m + m.transpose();
                 if k % 8 == 7 {
                     s[(0, 0)] = 0.0;
@@ -505,8 +509,12 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         for k in 0..20_000 {
             let (q, qd, inertia) = random_case(&mut rng);
-            let tau = Vec3::new(rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0));
-            let ub = if k % 3 == 0 { 0.0 } else { rng.gen_range(0.0..0.1) };
+            let tau = Vec3::new(
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-2.0..2.0),
+            );
+            let ub = if k % 3 == 0 { 0.0 } else { rng.random_range(0.0..0.1) };
             let composed = forward_dynamics(&q, &qd, &(tau + unbalance_torque(&q, ub)), &inertia);
             let fused = forward_dynamics_unbalanced(&q, &qd, &tau, &inertia, ub);
             assert!(composed.iter().zip(fused.iter()).all(|(a, b)| a.to_bits() == b.to_bits()));
@@ -518,8 +526,11 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(8);
         for _ in 0..20_000 {
             let (q, qd, inertia) = random_case(&mut rng);
-            let qdd =
-                Vec3::new(rng.gen_range(-50.0..50.0), rng.gen_range(-50.0..50.0), rng.gen_range(-50.0..50.0));
+            let qdd = Vec3::new(
+                rng.random_range(-50.0..50.0),
+                rng.random_range(-50.0..50.0),
+                rng.random_range(-50.0..50.0),
+            );
             let composed = mass_matrix(&q, &inertia) * qdd + velocity_term(&q, &qd, &inertia);
             let fused = inverse_dynamics(&q, &qd, &qdd, &inertia);
             assert!(composed.iter().zip(fused.iter()).all(|(a, b)| a.to_bits() == b.to_bits()));
@@ -531,7 +542,11 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         for _ in 0..1000 {
             let (q, qd, inertia) = random_case(&mut rng);
-            let tau = Vec3::new(rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0));
+            let tau = Vec3::new(
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-2.0..2.0),
+            );
             let qdd = forward_dynamics(&q, &qd, &tau, &inertia);
             let back = mass_matrix(&q, &inertia) * qdd + velocity_term(&q, &qd, &inertia);
             assert!(

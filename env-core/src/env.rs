@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
@@ -162,7 +162,7 @@ impl Env {
         self.trajectory = config.trajectory.instantiate(&mut self.rng, &config.trajectory_limits);
         self.reference = self.trajectory.sample(0.0);
         let (da, dr) = (config.scenario.initial_angle_offset_rad, config.scenario.initial_rate_offset_rad_s);
-        let mut offset = |half: f64| Vec3::from_fn(|_, _| half * (2.0 * self.rng.gen::<f64>() - 1.0));
+        let mut offset = |half: f64| Vec3::from_fn(|_, _| half * (2.0 * self.rng.random::<f64>() - 1.0));
         let q0 = self.reference.q + offset(da);
         let qd0 = self.reference.qd + offset(dr);
         self.state = PlantState::at(q0, qd0);

@@ -1,6 +1,6 @@
 //! Closed intervals of randomized parameters, serialized as `[min, max]`.
 
-use rand::Rng;
+use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
@@ -30,7 +30,7 @@ impl Interval {
     /// Draws uniformly from the interval. Always consumes exactly one draw from `rng`, so that a
     /// scenario's random stream does not shift when one range is degenerate.
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
-        let u: f64 = rng.gen();
+        let u: f64 = rng.random();
         self.0 + (self.1 - self.0) * u
     }
 

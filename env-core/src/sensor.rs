@@ -1,6 +1,6 @@
 //! Sensors: angle noise, encoder quantization, velocity measurement and an optional delay.
 
-use rand::Rng;
+use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 

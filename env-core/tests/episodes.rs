@@ -197,7 +197,7 @@ fn invalid_configs_name_the_field() {
 
 #[test]
 fn observations_stay_inside_their_bounds_under_random_actions() {
-    use rand::{Rng, SeedableRng};
+    use rand::{RngExt, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     for name in SCENARIO_PRESETS {
         let cfg = config(name);
@@ -207,7 +207,7 @@ fn observations_stay_inside_their_bounds_under_random_actions() {
             if env.is_done() {
                 env.reset(None);
             }
-            let a = Vec3::from_fn(|_, _| rng.gen_range(-1.0..1.0));
+            let a = Vec3::from_fn(|_, _| rng.random_range(-1.0..1.0));
             env.step(&a, &Vec3::zeros()).unwrap();
             for (k, v) in env.observation().iter().enumerate() {
                 assert!(

@@ -2,7 +2,7 @@
 
 use std::f64::consts::TAU;
 
-use rand::Rng;
+use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 use super::limits::{check_phase, check_scale, check_spin_rate, field, MAX_FREQUENCY_HZ};
@@ -99,7 +99,7 @@ impl ConeSpec {
     pub fn instantiate<R: Rng + ?Sized>(&self, rng: &mut R) -> Trajectory {
         let scale = uniform(rng, self.amplitude_scale[0], self.amplitude_scale[1]);
         let phase = self.phase_rad + if self.random_phase { uniform(rng, 0.0, TAU) } else { 0.0 };
-        let direction = if self.random_direction && rng.gen::<bool>() { -1.0 } else { 1.0 };
+        let direction = if self.random_direction && rng.random::<bool>() { -1.0 } else { 1.0 };
         Trajectory::Cone(ConeTrajectory {
             half_angle: scale * self.half_angle_rad,
             omega: TAU * self.frequency_hz,

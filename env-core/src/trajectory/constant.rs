@@ -58,7 +58,7 @@ mod tests {
     use super::super::tests::expect_field;
     use super::super::{Reference, TrajectorySpec};
     use super::*;
-    use rand::SeedableRng;
+    use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     fn constant(q: [f64; 3], spread: [f64; 3]) -> TrajectorySpec {
@@ -91,6 +91,6 @@ mod tests {
         let mut reference = ChaCha8Rng::seed_from_u64(5);
         let beta = uniform(&mut reference, -0.2, 0.2);
         assert_eq!(q, Vec3::new(0.1, beta, 0.0));
-        assert_eq!(rng.gen::<u64>(), reference.gen::<u64>());
+        assert_eq!(rng.random::<u64>(), reference.random::<u64>());
     }
 }

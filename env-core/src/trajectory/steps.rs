@@ -1,7 +1,7 @@
 //! Smooth-steps generator: random set points joined by minimum-jerk transitions, the set points
 //! derived from one seed by a counter-based hash so that nothing is stored per period.
 
-use rand::Rng;
+use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 use super::limits::{angle_bound, field, field_i};
@@ -62,14 +62,14 @@ impl SmoothStepsSpec {
     }
 
     /// Returns the concrete trajectory. The only draw is the 64-bit set-point seed (one
-    /// `rng.gen::<u64>()`). The spec must have passed [`validate`](Self::validate).
+    /// `rng.random::<u64>()`). The spec must have passed [`validate`](Self::validate).
     pub fn instantiate<R: Rng + ?Sized>(&self, rng: &mut R) -> Trajectory {
         Trajectory::SmoothSteps(SmoothStepsTrajectory {
             offset: Vec3::from(self.offset_rad),
             amplitude: Vec3::from(self.amplitude_rad),
             period: self.period_s,
             transition: self.transition_s.min(self.period_s),
-            seed: rng.gen(),
+            seed: rng.random(),
             start_at_offset: self.start_at_offset,
         })
     }
