@@ -102,9 +102,9 @@ fn copy_typed<T: numpy::Element + Copy + Into<f64>>(
 /// Reads `obj` as a real-valued array of the expected shape into `out` (as f64, C order) and
 /// checks every value is finite. Returns the actual shape.
 pub fn read_f64(obj: &Bound<'_, PyAny>, spec: &Spec<'_>, out: &mut Vec<f64>) -> PyResult<Vec<usize>> {
-    let shape = if let Ok(a) = obj.downcast::<PyArrayDyn<f64>>() {
+    let shape = if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
         copy_typed(a, spec, out)?
-    } else if let Ok(a) = obj.downcast::<PyArrayDyn<f32>>() {
+    } else if let Ok(a) = obj.cast::<PyArrayDyn<f32>>() {
         copy_typed(a, spec, out)?
     } else {
         let py = obj.py();
@@ -120,7 +120,7 @@ pub fn read_f64(obj: &Bound<'_, PyAny>, spec: &Spec<'_>, out: &mut Vec<f64>) -> 
                 ))
             })?
         };
-        let untyped = array.downcast::<PyUntypedArray>().map_err(|_| {
+        let untyped = array.cast::<PyUntypedArray>().map_err(|_| {
             PyTypeError::new_err(format!("`{}` must be a numeric array, got {}", spec.name, type_name(obj)))
         })?;
         let dtype = untyped.dtype();
@@ -136,7 +136,7 @@ pub fn read_f64(obj: &Bound<'_, PyAny>, spec: &Spec<'_>, out: &mut Vec<f64>) -> 
             }
         }
         let converted = array.call_method1("astype", ("float64",))?;
-        let typed = converted.downcast::<PyArrayDyn<f64>>()?;
+        let typed = converted.cast::<PyArrayDyn<f64>>()?;
         copy_typed(typed, spec, out)?
     };
     if let Some(k) = out.iter().position(|v| !v.is_finite()) {
@@ -182,9 +182,9 @@ pub fn read_vec3(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<env_core::Vec3>
 /// Reads either one 3-vector `(3,)` or a batch `(N, 3)`; returns the rows and whether it was batched.
 pub fn read_vec3_rows(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<env_core::Vec3>, bool)> {
     let mut buf = Vec::new();
-    let batched = match obj.downcast::<PyUntypedArray>() {
+    let batched = match obj.cast::<PyUntypedArray>() {
         Ok(a) => a.ndim() == 2,
-        Err(_) => obj.downcast::<PyList>().is_ok_and(|l| l.get_item(0).is_ok_and(|x| x.len().is_ok())),
+        Err(_) => obj.cast::<PyList>().is_ok_and(|l| l.get_item(0).is_ok_and(|x| x.len().is_ok())),
     };
     if batched {
         read_f64(obj, &Spec { name, shape: &[None, Some(3)], labels: &["N", "3"] }, &mut buf)?;

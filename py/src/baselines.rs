@@ -23,7 +23,7 @@ use crate::errors::{batch_error, config_error, invalid_argument};
 /// Build it from a preset (`ControllerSpec.preset("aflsmc")`, see `CONTROLLER_PRESETS`) or JSON,
 /// and change gains with `with_overrides('{"k": 0.5}')`; every error is a `ValueError` naming
 /// the field and its allowed range. Pickles as its JSON.
-#[pyclass(name = "ControllerSpec", module = "spherical_gym._native", frozen)]
+#[pyclass(name = "ControllerSpec", module = "spherical_gym._native", frozen, from_py_object)]
 #[derive(Clone)]
 pub struct PyControllerSpec {
     /// The description.
@@ -72,7 +72,7 @@ impl PyControllerSpec {
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
-        other.downcast::<PyControllerSpec>().is_ok_and(|o| o.get().inner == self.inner)
+        other.cast::<PyControllerSpec>().is_ok_and(|o| o.get().inner == self.inner)
     }
 
     fn __repr__(&self) -> String {
@@ -204,10 +204,8 @@ impl PyControllerBatch {
         let mut out = vec![0f32; 3 * n];
         let (batch, o, s, threads) = (&mut self.batch, &self.obs, &self.starts, self.threads);
         let scales = self.config.inner.observation;
-        py.allow_threads(|| {
-            batch.act_normalized(o, &scales, has_starts.then_some(s.as_slice()), &mut out, threads)
-        })
-        .map_err(batch_error)?;
+        py.detach(|| batch.act_normalized(o, &scales, has_starts.then_some(s.as_slice()), &mut out, threads))
+            .map_err(batch_error)?;
         PyArray1::from_vec(py, out).reshape([n, 3])
     }
 
@@ -225,7 +223,7 @@ impl PyControllerBatch {
         let mut out = vec![0f64; 3 * n];
         let (batch, o, s, threads) = (&mut self.batch, &self.obs, &self.starts, self.threads);
         let scales = self.config.inner.observation;
-        py.allow_threads(|| batch.act(o, &scales, has_starts.then_some(s.as_slice()), &mut out, threads))
+        py.detach(|| batch.act(o, &scales, has_starts.then_some(s.as_slice()), &mut out, threads))
             .map_err(batch_error)?;
         PyArray1::from_vec(py, out).reshape([n, 3])
     }
@@ -257,8 +255,7 @@ pub fn evaluate<'py>(
 ) -> PyResult<Bound<'py, PyList>> {
     check_threads(threads)?;
     let cfg: Arc<EnvConfig> = Arc::clone(&config.inner);
-    let results =
-        py.allow_threads(|| rust_evaluate(&cfg, &spec.inner, &seeds, threads)).map_err(config_error)?;
+    let results = py.detach(|| rust_evaluate(&cfg, &spec.inner, &seeds, threads)).map_err(config_error)?;
     let items = results.iter().map(|r| result_dict(py, r)).collect::<PyResult<Vec<_>>>()?;
     PyList::new(py, items)
 }
@@ -273,8 +270,7 @@ pub fn evaluate_trace<'py>(
     seed: u64,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
     let cfg: Arc<EnvConfig> = Arc::clone(&config.inner);
-    let (result, trace) =
-        py.allow_threads(|| run_episode_trace(&cfg, &spec.inner, seed)).map_err(config_error)?;
+    let (result, trace) = py.detach(|| run_episode_trace(&cfg, &spec.inner, seed)).map_err(config_error)?;
     let d = PyDict::new(py);
     let rows = |v: &[[f64; 3]]| -> PyResult<Bound<'py, PyArray2<f64>>> {
         let flat: Vec<f64> = v.iter().flatten().copied().collect();

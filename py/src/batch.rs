@@ -129,8 +129,7 @@ impl PyBatchEnv {
         env_core::batch::check_threads(threads).map_err(batch_error)?;
         let mode = AutoresetMode::parse(autoreset_mode).map_err(config_error)?;
         let shared = Arc::clone(&config.inner);
-        let batch =
-            py.allow_threads(|| BatchEnv::new(shared, n, seed, mode, threads)).map_err(batch_error)?;
+        let batch = py.detach(|| BatchEnv::new(shared, n, seed, mode, threads)).map_err(batch_error)?;
         let batch = ResidualBatch::new(batch, action_scale, residual.as_ref().map(|s| &s.inner))
             .map_err(config_error)?;
         Ok(Self { batch, config, action_clip, seed, actions: vec![0.0; 3 * n], offsets: vec![0.0; 3 * n] })
@@ -193,7 +192,7 @@ impl PyBatchEnv {
     #[pyo3(signature = (seed = None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let batch = self.batch.batch_mut();
-        py.allow_threads(|| batch.reset(seed));
+        py.detach(|| batch.reset(seed));
         self.obs_array(py)
     }
 
@@ -240,7 +239,7 @@ impl PyBatchEnv {
             _ => false,
         };
         let (batch, a, o) = (&mut self.batch, &self.actions, &self.offsets);
-        py.allow_threads(|| batch.step(a, with_offsets.then_some(o.as_slice()))).map_err(batch_error)?;
+        py.detach(|| batch.step(a, with_offsets.then_some(o.as_slice()))).map_err(batch_error)?;
 
         let terms = RewardTerms::NAMES.len();
         let obs = PyArray2::<f32>::zeros(py, [n, OBS_DIM], false);

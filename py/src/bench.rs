@@ -45,7 +45,7 @@ pub fn kernel_throughput(
 ) -> PyResult<f64> {
     let mode = AutoresetMode::parse(autoreset_mode).map_err(config_error)?;
     let shared = Arc::clone(&config.inner);
-    py.allow_threads(|| bench::kernel_throughput(shared, n, steps, threads, seed, mode, warmup, action_scale))
+    py.detach(|| bench::kernel_throughput(shared, n, steps, threads, seed, mode, warmup, action_scale))
         .map_err(bench_error)
 }
 
@@ -74,16 +74,15 @@ impl PyKernelBench {
     ) -> PyResult<Self> {
         let mode = AutoresetMode::parse(autoreset_mode).map_err(config_error)?;
         let shared = Arc::clone(&config.inner);
-        let bench = py
-            .allow_threads(|| bench::KernelBench::new(shared, n, threads, seed, mode))
-            .map_err(bench_error)?;
+        let bench =
+            py.detach(|| bench::KernelBench::new(shared, n, threads, seed, mode)).map_err(bench_error)?;
         Ok(Self { bench })
     }
 
     /// Steps the batch `steps` times in Rust (GIL released); returns the elapsed seconds.
     fn run(&mut self, py: Python<'_>, steps: usize) -> PyResult<f64> {
         let bench = &mut self.bench;
-        py.allow_threads(|| bench.run(steps)).map_err(batch_error)
+        py.detach(|| bench.run(steps)).map_err(batch_error)
     }
 
     /// Number of environments.
@@ -107,7 +106,7 @@ pub fn hot_path_profile<'py>(
     repeats: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let shared = Arc::clone(&config.inner);
-    let p = py.allow_threads(|| bench::hot_path_profile(shared, iters, repeats)).map_err(config_error)?;
+    let p = py.detach(|| bench::hot_path_profile(shared, iters, repeats)).map_err(config_error)?;
     let d = PyDict::new(py);
     d.set_item("env_step", p.env_step_ns)?;
     d.set_item("rk4_advance", p.rk4_advance_ns)?;

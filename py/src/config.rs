@@ -18,7 +18,7 @@ use crate::errors::{config_error, invalid_argument};
 /// Immutable; build it with `EnvConfig.preset(name)`, `EnvConfig.from_json(text)` or
 /// `EnvConfig(name)`. Every invalid value raises `ValueError` naming the field by its dotted
 /// path and the allowed range. Pickles as its JSON.
-#[pyclass(name = "EnvConfig", module = "spherical_gym._native", frozen)]
+#[pyclass(name = "EnvConfig", module = "spherical_gym._native", frozen, from_py_object)]
 #[derive(Clone)]
 pub struct PyEnvConfig {
     /// The configuration, shared with the environments built from it.
@@ -144,7 +144,7 @@ impl PyEnvConfig {
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
-        other.downcast::<PyEnvConfig>().is_ok_and(|o| *o.get().inner == *self.inner)
+        other.cast::<PyEnvConfig>().is_ok_and(|o| *o.get().inner == *self.inner)
     }
 
     fn __hash__(&self) -> u64 {
@@ -175,7 +175,7 @@ fn decode_rows<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let mut buf = Vec::new();
     let batched =
-        obs.downcast::<numpy::PyUntypedArray>().is_ok_and(|a| numpy::PyUntypedArrayMethods::ndim(a) == 2);
+        obs.cast::<numpy::PyUntypedArray>().is_ok_and(|a| numpy::PyUntypedArrayMethods::ndim(a) == 2);
     let shape = if batched {
         read_f64(obs, &Spec { name: "obs", shape: &[None, Some(OBS_DIM)], labels: &["N", "26"] }, &mut buf)?
     } else {

@@ -24,7 +24,7 @@ pub fn metrics_dict<'py>(py: Python<'py>, m: &EpisodeMetrics) -> PyResult<Bound<
 
 /// The reward-term names as interned Python strings, made once (the per-step dict then neither
 /// allocates nor hashes its keys).
-static TERM_KEYS: pyo3::sync::GILOnceCell<Vec<Py<pyo3::types::PyString>>> = pyo3::sync::GILOnceCell::new();
+static TERM_KEYS: pyo3::sync::PyOnceLock<Vec<Py<pyo3::types::PyString>>> = pyo3::sync::PyOnceLock::new();
 
 /// Reward terms as a dict in the order of `REWARD_TERM_NAMES`.
 pub fn terms_dict<'py>(py: Python<'py>, t: &RewardTerms) -> PyResult<Bound<'py, PyDict>> {

@@ -139,8 +139,7 @@ impl PyMamdaniEngine {
             ));
         }
         let engine = &self.inner;
-        let out: Vec<f64> =
-            py.allow_threads(|| x.iter().zip(&y).map(|(&a, &b)| engine.infer(a, b)).collect());
+        let out: Vec<f64> = py.detach(|| x.iter().zip(&y).map(|(&a, &b)| engine.infer(a, b)).collect());
         Ok(PyArray1::from_vec(py, out))
     }
 
@@ -155,7 +154,7 @@ impl PyMamdaniEngine {
         Self::read_inputs(xs, "xs", &mut x)?;
         Self::read_inputs(ys, "ys", &mut y)?;
         let engine = &self.inner;
-        let out = py.allow_threads(|| control_surface(engine, &x, &y));
+        let out = py.detach(|| control_surface(engine, &x, &y));
         PyArray1::from_vec(py, out).reshape([x.len(), y.len()])
     }
 
@@ -235,7 +234,7 @@ impl PyMamdaniEngine {
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
-        other.downcast::<PyMamdaniEngine>().is_ok_and(|o| o.get().inner == self.inner)
+        other.cast::<PyMamdaniEngine>().is_ok_and(|o| o.get().inner == self.inner)
     }
 
     fn __repr__(&self) -> String {

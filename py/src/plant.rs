@@ -248,7 +248,7 @@ pub fn simulate<'py>(
     }
     let dist = disturbance.map(|_| dist.as_slice());
     let sim = py
-        .allow_threads(|| env_core::simulate::simulate(&params, &q0, &qd0, &tau, dist, &options))
+        .detach(|| env_core::simulate::simulate(&params, &q0, &qd0, &tau, dist, &options))
         .map_err(argument_error)?;
     Ok((
         PyArray1::from_vec(py, sim.q).reshape([steps + 1, 3])?,
