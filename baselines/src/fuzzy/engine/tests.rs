@@ -292,51 +292,21 @@ fn display_shows_variables_and_the_rule_grid() {
     assert!(s.contains("NB: left_shoulder"), "{s}");
 }
 
-/// Counts heap allocations made by the current thread (installed for this crate's unit-test
-/// binary only).
-mod alloc_counter {
-    use std::alloc::{GlobalAlloc, Layout, System};
-    use std::cell::Cell;
-
-    thread_local! {
-        static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-    }
-
-    pub struct Counting;
-
-    // SAFETY: defers to the system allocator; only counts.
-    unsafe impl GlobalAlloc for Counting {
-        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-            let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-            System.alloc(layout)
-        }
-
-        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-            System.dealloc(ptr, layout)
-        }
-    }
-
-    #[global_allocator]
-    static GLOBAL: Counting = Counting;
-
-    pub fn count() -> usize {
-        ALLOCATIONS.with(|c| c.get())
-    }
-}
-
 #[test]
 fn infer_does_not_allocate() {
     let engines = engines();
     let grid = linspace(-1.2, 1.2, 37);
-    let before = alloc_counter::count();
     let mut acc = 0.0;
-    for (_, e) in &engines {
-        for &x in &grid {
-            for &y in &grid {
-                acc += e.infer(x, y);
+    // allocation-counter counts the allocations of this thread only.
+    let counted = allocation_counter::measure(|| {
+        for (_, e) in &engines {
+            for &x in &grid {
+                for &y in &grid {
+                    acc += e.infer(x, y);
+                }
             }
         }
-    }
-    assert_eq!(alloc_counter::count(), before, "infer allocated");
+    });
+    assert_eq!(counted.count_total, 0, "infer allocated");
     assert!(acc.is_finite());
 }
