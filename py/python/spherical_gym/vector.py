@@ -158,6 +158,9 @@ class SphericalVectorEnv(VectorEnv):
         render_envs: int = 1,
         options: EnvOptions | None = None,
     ) -> None:
+        # First, so that close() works on an instance whose construction failed below: gymnasium
+        # 1.2's VectorEnv.__del__ closes such a half-built instance.
+        self._renderer: Any = None
         if max_episode_steps is not None and options is None:
             if horizon is not None and horizon != max_episode_steps:
                 raise ValueError("pass either `horizon` or `max_episode_steps`, not both")
@@ -198,7 +201,6 @@ class SphericalVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = render_mode
         self._render_envs = int(render_envs)
-        self._renderer: Any = None
         self._needs_reset = True
         self._native_seeded = False
 
