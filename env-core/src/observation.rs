@@ -26,6 +26,11 @@ use crate::Vec3;
 /// Length of the observation vector.
 pub const OBS_DIM: usize = 26;
 
+/// Version of the observation layout above: bumped whenever a component is added, removed,
+/// reordered or changes its meaning or scaling rule, so that a stored learned policy trained on
+/// another layout is refused instead of silently fed the wrong inputs (the `policy` crate checks it).
+pub const OBS_VERSION: u32 = 1;
+
 /// Names of the observation components, in order (for docs, info dicts and plots).
 pub const OBS_NAMES: [&str; OBS_DIM] = [
     "e_alpha",
