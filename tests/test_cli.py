@@ -36,13 +36,17 @@ def _one_line(text: str) -> str:
 
 
 def _evaluate(policy: str, out: Path, *extra: str) -> list[str]:
-    return ["evaluate", "--suite", "smoke-v2", "--policy", policy, "--out", str(out), "--quiet", *extra]
+    """``evaluate`` on smoke-v2, trusting pickles (the models these tests make are their own)."""
+    argv = ["evaluate", "--suite", "smoke-v2", "--policy", policy, "--out", str(out), "--quiet"]
+    return [*argv, "--trust-pickle", *extra]
 
 
 def _fails(capsys, argv: list[str], *needles: str) -> str:
     """Runs the CLI in-process; asserts exit status 2 and one stderr line containing every needle."""
     assert main(argv) == 2
-    line = _one_line(capsys.readouterr().err)
+    # The per-file warnings of --trust-pickle come before the error (tests of them: test_policy_format.py).
+    err = capsys.readouterr().err
+    line = _one_line("\n".join(x for x in err.splitlines() if ": warning: unpickling " not in x))
     for needle in needles:
         assert needle in line, f"{needle!r} not in {line!r}"
     return line
@@ -209,8 +213,8 @@ def test_no_normalization_flag_evaluates_on_raw_observations(trained_model: Path
     assert "unnormalized" in desc["label"] and pid.endswith(":unnormalized")
     # With the statistics present, the flag still skips them, under a different identity.
     normalized = _model_copy(trained_model, tmp_path / "b")
-    raw = resolve_policy(str(normalized), normalization=False)
-    applied = resolve_policy(str(normalized))
+    raw = resolve_policy(str(normalized), normalization=False, trust_pickle=True)
+    applied = resolve_policy(str(normalized), trust_pickle=True)
     assert raw.vecnormalize is None and applied.vecnormalize is not None and raw.id != applied.id
     obs = np.full((2, 26), 3.0, dtype=np.float32)
     start = np.ones(2, dtype=bool)
@@ -228,6 +232,7 @@ def test_no_normalization_flag_evaluates_on_raw_observations(trained_model: Path
                 "--quiet",
                 "--no-figures",
                 "--no-normalization",
+                "--trust-pickle",
             ]
         )
         == 0
@@ -236,7 +241,7 @@ def test_no_normalization_flag_evaluates_on_raw_observations(trained_model: Path
 
 def test_sidecar_saying_unnormalized_needs_no_statistics(trained_model: Path, tmp_path: Path):
     model = _model_copy(trained_model, tmp_path, sidecar={"vecnormalize": False}, stats=False)
-    policy = resolve_policy(str(model))
+    policy = resolve_policy(str(model), trust_pickle=True)
     assert policy.vecnormalize is None and policy.describe()["vecnormalize"] is False
 
 
@@ -259,7 +264,7 @@ def test_shipped_models_load_with_their_statistics():
     for path in sorted((REPO / "training" / "models").glob("*.zip")):
         meta = json.loads(path.with_suffix(".json").read_text())
         assert meta["vecnormalize"] is True, path
-        policy = resolve_policy(str(path))
+        policy = resolve_policy(str(path), trust_pickle=True)
         assert policy.vecnormalize is not None, path
         assert policy.env_options == meta["env_options"]
 

@@ -220,7 +220,8 @@ def test_cli_errors_are_clear(tmp_path: Path, capsys, policy: str, message: str)
 def test_corrupt_model_and_unknown_suite(tmp_path: Path, capsys):
     bad = tmp_path / "model.zip"
     bad.write_bytes(b"this is not a zip archive")
-    assert _run_cli("evaluate", "--suite", "smoke-v2", "--policy", str(bad), "--out", str(tmp_path)) == 2
+    argv = ("evaluate", "--suite", "smoke-v2", "--policy", str(bad), "--out", str(tmp_path), "--trust-pickle")
+    assert _run_cli(*argv) == 2
     assert "not a readable stable-baselines3 model" in capsys.readouterr().err
     assert _run_cli("leaderboard", "--suite", "bogus-v1", "--out", str(tmp_path)) == 2
     assert "unknown suite" in capsys.readouterr().err
@@ -261,7 +262,7 @@ def test_sb3_model_file_is_evaluated_with_vecnormalize(tmp_path: Path):
     model.learn(32)
     model.save(tmp_path / "ppo_tiny.zip")
     venv.save(str(tmp_path / "ppo_tiny_vecnormalize.pkl"))
-    policy = resolve_policy(str(tmp_path / "ppo_tiny.zip"))
+    policy = resolve_policy(str(tmp_path / "ppo_tiny.zip"), trust_pickle=True)
     assert policy.describe()["algorithm"] == "ppo" and policy.describe()["vecnormalize"]
     out = tmp_path / "board"
     assert (
@@ -276,6 +277,7 @@ def test_sb3_model_file_is_evaluated_with_vecnormalize(tmp_path: Path):
                 str(out),
                 "--quiet",
                 "--no-figures",
+                "--trust-pickle",
             ]
         )
         == 0

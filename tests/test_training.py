@@ -66,7 +66,19 @@ def test_train_save_reload_and_evaluate(tmp_path: Path, algo: str, env: dict):
     assert meta["env_options"] == cfg.env_options
     out = tmp_path / "board"
     assert (
-        cli_main(["evaluate", "--suite", "smoke-v2", "--policy", str(best), "--out", str(out), "--quiet"])
+        cli_main(
+            [
+                "evaluate",
+                "--suite",
+                "smoke-v2",
+                "--policy",
+                str(best),
+                "--out",
+                str(out),
+                "--quiet",
+                "--trust-pickle",
+            ]
+        )
         == 0
     )
     doc = json.loads((out / "results.json").read_text())
@@ -89,7 +101,7 @@ def test_reloaded_model_acts_identically(tmp_path: Path):
     model = SAC.load(tmp_path / "run" / "final_model.zip", device="cpu")
     obs = SphericalVecEnv(num_envs=4, scenario="disturbed", seed=9).reset()
     expected, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
-    reloaded = resolve_policy(str(tmp_path / "run" / "final_model.zip"))
+    reloaded = resolve_policy(str(tmp_path / "run" / "final_model.zip"), trust_pickle=True)
     np.testing.assert_array_equal(reloaded.act(obs, np.ones(4, dtype=bool)), expected.astype(np.float32))
 
 

@@ -10,6 +10,14 @@
 //! A residual policy ([`run_residual_episode`], [`evaluate_residual`]) maps the raw observation to
 //! a normalized action that a [`ResidualEnv`] adds, scaled, to the controller's torque; with the
 //! zero policy the episode is the controller's own closed loop, bit for bit.
+//!
+//! A learned policy ([`evaluate_policy`], [`run_policy_trace`]: a [`LearnedPolicy`] read from a
+//! safetensors policy file) runs the same way with no Python per step: every `action_repeat`
+//! control steps its MLP maps the current observation to a, clipped to [−1, 1] in f32 (what the
+//! Python evaluation does to a stable-baselines3 action), held in between, and stepped through a
+//! [`ResidualEnv`] (its residual controller and scale, or the plain torque mode). Each episode
+//! runs on its own with a batch of one row, on the dot-product kernel ([`Kernel::Dot`]), so an
+//! episode's result depends neither on the thread count nor on the other episodes.
 
 use std::sync::Arc;
 
@@ -22,8 +30,11 @@ use env_core::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use policy::{Kernel, Scratch};
+
 use crate::action::{action_to_vec, torque_to_action};
 use crate::controller::Controller;
+use crate::learned::LearnedPolicy;
 use crate::residual::ResidualEnv;
 use crate::spec::ControllerSpec;
 
@@ -227,6 +238,86 @@ where
     // Check the scale and build once up front so that a bad argument is reported before any work.
     ResidualEnv::new(Env::new(Arc::clone(config), 0), action_scale, Some(spec))?;
     per_seed(seeds, threads, |seed| run_residual_episode(config, spec, action_scale, seed, policy))
+}
+
+/// Runs one episode of the learned policy `policy` on `Env::new(config, seed)` (`config` as
+/// [`LearnedPolicy::config_for`] made it), calling `observe(env, τ_policy)` after every step with
+/// the policy's own torque s·a·τ_max (N·m, the nominal τ_max; without the residual controller's).
+/// `scratch` holds the MLP's activations (reused across episodes).
+pub fn run_policy_with(
+    config: &Arc<EnvConfig>,
+    policy: &LearnedPolicy,
+    seed: u64,
+    scratch: &mut Scratch,
+    mut observe: impl FnMut(&Env, &Vec3),
+) -> Result<EpisodeResult, ConfigError> {
+    let mlp = &policy.file().mlp;
+    let repeat = policy.action_repeat();
+    let scale = policy.action_scale();
+    let tau_max = config.scenario.nominal.torque_limit_nm;
+    let mut env = ResidualEnv::new(Env::new(Arc::clone(config), seed), scale, policy.residual())?;
+    let mut held = [0.0f32; 3];
+    let termination = loop {
+        if env.env().step_index() % repeat == 0 {
+            mlp.act_with(Kernel::Dot, env.env().observation(), &mut held, scratch)
+                .expect("one observation row and three actions always fit the network");
+            // np.clip(a, -1, 1) in float32; NaN stays NaN (the step then ends as non_finite).
+            held = held.map(|a| a.clamp(-1.0, 1.0));
+        }
+        let action = action_to_vec(&held);
+        let outcome = env.step(&action, &Vec3::zeros()).expect("the loop stops when the episode ends");
+        observe(env.env(), &Vec3::from_fn(|i, _| action[i] * scale * tau_max[i]));
+        if outcome.terminated || outcome.truncated {
+            break outcome.termination;
+        }
+    };
+    let metrics = *env.env().last_episode_metrics().expect("a finished episode has metrics");
+    Ok(EpisodeResult { seed, metrics, termination })
+}
+
+/// Episodes of the learned policy `policy` on the suite configuration `config` (its observation
+/// scales replaced by the policy's), one per seed, in parallel over episodes as [`evaluate`] runs
+/// them (same `threads`; results in seed order and identical for any thread count).
+pub fn evaluate_policy(
+    config: &Arc<EnvConfig>,
+    policy: &LearnedPolicy,
+    seeds: &[u64],
+    threads: usize,
+) -> Result<Vec<EpisodeResult>, ConfigError> {
+    let config = policy.config_for(config)?;
+    // Build the environment wrapper once up front so that a bad argument is reported before any work.
+    ResidualEnv::new(Env::new(Arc::clone(&config), 0), policy.action_scale(), policy.residual())?;
+    per_seed(seeds, threads, |seed| {
+        let mut scratch = policy.file().mlp.scratch(1);
+        run_policy_with(&config, policy, seed, &mut scratch, |_, _| {})
+    })
+}
+
+/// One episode of a learned policy with its [`Trace`] (`tau_cmd`: the policy's own torque, see
+/// [`run_policy_with`]; allocates, not the hot path).
+pub fn run_policy_trace(
+    config: &Arc<EnvConfig>,
+    policy: &LearnedPolicy,
+    seed: u64,
+) -> Result<(EpisodeResult, Trace), ConfigError> {
+    let config = policy.config_for(config)?;
+    let n = config.horizon_steps as usize;
+    let mut trace = Trace {
+        t: Vec::with_capacity(n),
+        q: Vec::with_capacity(n),
+        q_d: Vec::with_capacity(n),
+        tau_cmd: Vec::with_capacity(n),
+        tau: Vec::with_capacity(n),
+    };
+    let mut scratch = policy.file().mlp.scratch(1);
+    let result = run_policy_with(&config, policy, seed, &mut scratch, |env, tau_cmd| {
+        trace.t.push(env.time_s());
+        trace.q.push(env.state().q.into());
+        trace.q_d.push(env.reference().q.into());
+        trace.tau_cmd.push((*tau_cmd).into());
+        trace.tau.push((*env.applied_torque()).into());
+    })?;
+    Ok((result, trace))
 }
 
 /// `episode(seed)` for every seed, in seed order, on `threads` (1: the calling thread, 0: every

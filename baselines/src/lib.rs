@@ -13,8 +13,10 @@
 //! * [`batch`]: one controller per environment of a batch;
 //! * [`residual`]: the residual action mode as environment wrappers ([`ResidualEnv`],
 //!   [`ResidualBatch`]);
-//! * [`closed_loop`]: closed-loop episodes and parallel evaluation of the controllers and of
-//!   residual policies, entirely in Rust;
+//! * [`learned`]: [`LearnedPolicy`], a safetensors policy file (the `policy` crate) made ready for
+//!   the closed loop;
+//! * [`closed_loop`]: closed-loop episodes and parallel evaluation of the controllers, of
+//!   residual policies and of learned policies, entirely in Rust;
 //! * [`fuzzy`]: the Mamdani engine.
 
 pub mod action;
@@ -28,6 +30,7 @@ pub mod ctc;
 pub mod filter;
 pub mod fuzzy;
 pub mod gains;
+pub mod learned;
 pub mod model;
 pub mod pid;
 pub mod residual;
@@ -39,8 +42,10 @@ pub use action::torque_to_action;
 pub use any_controller::AnyController;
 pub use batch::ControllerBatch;
 pub use closed_loop::{
-    evaluate, evaluate_residual, run_episode, run_episode_trace, run_residual_episode, EpisodeResult, Trace,
+    evaluate, evaluate_policy, evaluate_residual, run_episode, run_episode_trace, run_policy_trace,
+    run_residual_episode, EpisodeResult, Trace,
 };
 pub use controller::Controller;
+pub use learned::LearnedPolicy;
 pub use residual::{ResidualBatch, ResidualEnv};
 pub use spec::ControllerSpec;

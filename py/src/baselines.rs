@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use baselines::closed_loop::{evaluate as rust_evaluate, run_episode_trace, EpisodeResult};
+use baselines::closed_loop::{evaluate as rust_evaluate, run_episode_trace, EpisodeResult, Trace};
 use baselines::spec::{ControllerSpec, PRESET_NAMES};
 use baselines::ControllerBatch;
 use env_core::config::EnvConfig;
@@ -233,7 +233,8 @@ impl PyControllerBatch {
     }
 }
 
-fn result_dict<'py>(py: Python<'py>, r: &EpisodeResult) -> PyResult<Bound<'py, PyDict>> {
+/// One closed-loop result as `{"seed", "metrics", "termination"}`.
+pub(crate) fn result_dict<'py>(py: Python<'py>, r: &EpisodeResult) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("seed", r.seed)?;
     d.set_item("metrics", metrics_dict(py, &r.metrics)?)?;
@@ -271,6 +272,11 @@ pub fn evaluate_trace<'py>(
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
     let cfg: Arc<EnvConfig> = Arc::clone(&config.inner);
     let (result, trace) = py.detach(|| run_episode_trace(&cfg, &spec.inner, seed)).map_err(config_error)?;
+    Ok((result_dict(py, &result)?, trace_dict(py, &trace)?))
+}
+
+/// A trace as a dict of float64 arrays `t` (T,), `q`, `q_d`, `tau_cmd`, `tau` (T, 3).
+pub(crate) fn trace_dict<'py>(py: Python<'py>, trace: &Trace) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let rows = |v: &[[f64; 3]]| -> PyResult<Bound<'py, PyArray2<f64>>> {
         let flat: Vec<f64> = v.iter().flatten().copied().collect();
@@ -281,5 +287,5 @@ pub fn evaluate_trace<'py>(
     d.set_item("q_d", rows(&trace.q_d)?)?;
     d.set_item("tau_cmd", rows(&trace.tau_cmd)?)?;
     d.set_item("tau", rows(&trace.tau)?)?;
-    Ok((result_dict(py, &result)?, d))
+    Ok(d)
 }

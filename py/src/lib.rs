@@ -4,7 +4,8 @@
 //! env-core and baselines. One module per concern: [`config`] (`EnvConfig`), [`env`] (`Env`, over
 //! `baselines::residual::ResidualEnv`), [`batch`] (`BatchEnv`, over
 //! `baselines::residual::ResidualBatch`), [`plant`] (dynamics functions and `env_core::simulate`),
-//! [`baselines`] (reference controllers, closed-loop evaluation), [`fuzzy`] (the Mamdani engine),
+//! [`baselines`] (reference controllers, closed-loop evaluation), [`policy`] (learned policies from
+//! safetensors policy files, evaluated in the Rust closed loop), [`fuzzy`] (the Mamdani engine),
 //! [`bench`] (`env_core::bench`), with the boundary checks in [`arrays`], the Rust → Python value
 //! conversions in [`convert`] and the error mapping in [`errors`]. No Rust panic crosses into
 //! Python: every input is validated (shape, dtype, finiteness, range) before it reaches env-core.
@@ -22,6 +23,7 @@ mod env;
 mod errors;
 mod fuzzy;
 mod plant;
+mod policy;
 
 /// The native module.
 #[pymodule]
@@ -30,6 +32,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("PHYSICS_VERSION", env_core::PHYSICS_VERSION)?;
     m.add("OBS_DIM", env_core::observation::OBS_DIM)?;
+    m.add("OBS_VERSION", env_core::observation::OBS_VERSION)?;
     m.add("OBS_NAMES", PyTuple::new(py, env_core::observation::OBS_NAMES)?)?;
     m.add("REWARD_TERM_NAMES", PyTuple::new(py, env_core::reward::RewardTerms::NAMES)?)?;
     m.add("METRIC_NAMES", PyTuple::new(py, env_core::metrics::EpisodeMetrics::NAMES)?)?;
@@ -51,6 +54,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(baselines::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(baselines::evaluate_trace, m)?)?;
     m.add_class::<fuzzy::PyMamdaniEngine>()?;
+    m.add_class::<policy::PyPolicyFile>()?;
+    m.add("POLICY_FORMAT", ::policy::FORMAT)?;
+    m.add("POLICY_FORMAT_VERSION", ::policy::FORMAT_VERSION)?;
 
     m.add_function(wrap_pyfunction!(plant::mass_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(plant::coriolis_matrix, m)?)?;

@@ -1,4 +1,4 @@
-"""The ``spherical-gym`` command line: suites, leaderboard, evaluate, plot, bench, train.
+"""The ``spherical-gym`` command line: suites, leaderboard, evaluate, export, plot, bench, train.
 
 Every failure is one line on stderr and a non-zero exit status: 2 for a usage or input error
 (argument, suite, policy, model, sidecar, statistics, output directory), 130 when interrupted
@@ -26,8 +26,8 @@ MAX_SEED = 2**32 - 1
 DEFAULT_POLICIES = ("smc", "smc_sat", "smc_tanh", "smc_integral", "aflsmc", "pid", "ctc")
 
 _POLICY_HELP = (
-    "a built-in controller (NAME or NAME@{json gains}), a stable-baselines3 model (PATH.zip or ALGO:PATH; "
-    "loading a model file can execute code from it: only load files you trust), or module:callable"
+    "a built-in controller (NAME or NAME@{json gains}), a policy file (PATH.safetensors, see `export`), "
+    "a stable-baselines3 model (PATH.zip or ALGO:PATH; refused without --trust-pickle), or module:callable"
 )
 
 
@@ -105,8 +105,33 @@ def build_parser() -> argparse.ArgumentParser:
             "statistics (by default missing statistics are an error)",
         )
         p.add_argument(
+            "--trust-pickle",
+            action="store_true",
+            help="allow stable-baselines3 .zip models and their .pkl statistics: loading them unpickles "
+            "objects, which can execute code from the file (a warning names each file loaded); "
+            "without it they are refused: export them to .safetensors on a trusted machine instead",
+        )
+        p.add_argument(
             "--quiet", action="store_true", help="no progress bar or table; print only errors and notices"
         )
+
+    p = sub.add_parser(
+        "export",
+        help="write a stable-baselines3 model as a safetensors policy file (run where the model is trusted)",
+        description="Loads MODEL (PATH.zip or ALGO:PATH, with its *_vecnormalize.pkl and .json sidecar "
+        "beside it) with stable-baselines3, which unpickles it: run it only on models you trust. Writes "
+        "the deterministic actor's weights, the VecNormalize statistics and how to act with them as a "
+        "safetensors file, checked to act as the model's predict(deterministic=True) does.",
+    )
+    p.add_argument("model", help="the stable-baselines3 model (PATH.zip or ALGO:PATH)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="the policy file to write (default: MODEL with .safetensors)"
+    )
+    p.add_argument(
+        "--no-normalization",
+        action="store_true",
+        help="export without the VecNormalize statistics (a model trained without them)",
+    )
 
     p = sub.add_parser(
         "plot", help="redraw the figures and the leaderboard page (index.html) from a results directory"
@@ -197,8 +222,19 @@ def _cmd_evaluate(args: argparse.Namespace, leaderboard: bool) -> int:
     suites = list({s.name: s for s in suites}.values())
     # Duplicates are told by identity: `smc` and `smc@{}` are one policy.
     by_id: dict[str, tuple[Policy, list[str]]] = {}
+
+    def warn(path: Path) -> None:
+        print(
+            f"spherical-gym {args.command}: warning: unpickling {str(path)!r} (--trust-pickle): "
+            "it can execute code from the file",
+            file=sys.stderr,
+            flush=True,
+        )
+
     for spec in specs:
-        policy = resolve_policy(spec, normalization=not args.no_normalization)
+        policy = resolve_policy(
+            spec, normalization=not args.no_normalization, trust_pickle=args.trust_pickle, on_unpickle=warn
+        )
         by_id.setdefault(policy.id, (policy, []))[1].append(spec)
     for given in (given for _, given in by_id.values() if len(given) > 1):
         spellings = list(dict.fromkeys(given))
@@ -216,6 +252,14 @@ def _cmd_evaluate(args: argparse.Namespace, leaderboard: bool) -> int:
             f"wrote {args.out}/leaderboard.md, results.json, results.csv, index.html{figures} "
             f"({len(evaluated)} runs evaluated, {cached} cached)"
         )
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from spherical_gym.evaluation.export import export_policy
+
+    path = export_policy(args.model, args.out, normalization=not args.no_normalization)
+    print(path)
     return 0
 
 
@@ -252,6 +296,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_suites(args)
     if args.command in ("leaderboard", "evaluate"):
         return _cmd_evaluate(args, leaderboard=args.command == "leaderboard")
+    if args.command == "export":
+        return _cmd_export(args)
     if args.command == "plot":
         return _cmd_plot(args)
     if args.command == "bench":

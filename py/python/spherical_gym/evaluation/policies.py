@@ -4,6 +4,10 @@ Policy strings accepted by the CLI:
 
 - a built-in controller name (``smc``, ``aflsmc``, ``pid``, ``ctc``, their variants), optionally
   with gain overrides as JSON after ``@``: ``smc_sat@{"phi": [0.05, 0.05, 0.05]}``;
+- the path of a safetensors policy file (``PATH.safetensors``, written by ``spherical-gym export``):
+  the network's weights, the observation statistics and how to act with them
+  (:class:`SafetensorsPolicy`). Loading it runs no code from the file, and the evaluation runs it
+  in the Rust closed loop;
 - the path of a stable-baselines3 ``.zip`` model file. The algorithm is read from the file (or
   given as ``ALGO:PATH``, e.g. ``sac:models/sac.zip``); VecNormalize statistics saved beside it
   (``<stem>_vecnormalize.pkl`` or ``vecnormalize.pkl``) are applied to the observations. A
@@ -12,7 +16,8 @@ Policy strings accepted by the CLI:
   VecNormalize (``vecnormalize``: true/false; without the key, or without a sidecar, it is taken
   to be true, so missing statistics are an error unless ``normalization=False``) and
   ``env_options`` limited to :data:`POLICY_ENV_OPTIONS`. **Loading a model file unpickles objects
-  from it and can execute code: load only files you trust.**
+  from it and can execute code**: :func:`resolve_policy` refuses ``.zip`` and ``.pkl`` files unless
+  ``trust_pickle=True`` (``--trust-pickle``), and says how to export them instead;
 - ``module:callable``: a function ``f(obs (N, 26) float32) -> actions (N, 3)``, or an object (or a
   zero-argument factory returning one) with a stable-baselines3 style ``predict``; an
   ``env_options`` attribute is limited to :data:`POLICY_ENV_OPTIONS` as well.
@@ -42,8 +47,10 @@ __all__ = [
     "SIDECAR_KEYS",
     "BuiltinPolicy",
     "CallablePolicy",
+    "PickleRefused",
     "Policy",
     "SB3Policy",
+    "SafetensorsPolicy",
     "builtin_names",
     "check_env_options",
     "resolve_policy",
@@ -289,7 +296,13 @@ class SB3Policy(Policy):
             the file and the field).
     """
 
-    def __init__(self, path: str | Path, algo: str | None = None, normalization: bool = True) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        algo: str | None = None,
+        normalization: bool = True,
+        on_unpickle: Callable[[Path], None] | None = None,
+    ) -> None:
         self.path = Path(path)
         if self.path.is_dir():
             raise ValueError(f"model file {str(self.path)!r} is a directory, not a model file (PATH.zip)")
@@ -310,6 +323,8 @@ class SB3Policy(Policy):
             self.path.with_name("vecnormalize.pkl"),
         )
         stats_path = next((c for c in candidates if c.is_file()), None)
+        self.sidecar_path = sidecar if sidecar.is_file() else None
+        self.stats_path: Path | None = None
         self.vecnormalize_skipped = not normalization and trained_normalized
         if normalization and trained_normalized and stats_path is None:
             why = (
@@ -324,6 +339,8 @@ class SB3Policy(Policy):
                 "(normalization=False) to evaluate on raw observations"
             )
         digest = _file_digest(self.path)
+        if on_unpickle is not None:
+            on_unpickle(self.path)
         try:
             self.model = _algorithm_class(self.algo).load(self.path, device="cpu")
         except Exception as err:
@@ -333,7 +350,10 @@ class SB3Policy(Policy):
             ) from None
         self.vecnormalize = None
         if normalization and trained_normalized and stats_path is not None:
+            if on_unpickle is not None:
+                on_unpickle(stats_path)
             self.vecnormalize = _load_vecnormalize(stats_path)
+            self.stats_path = stats_path
             digest += "+" + _file_digest(stats_path)
         if sidecar.is_file():
             digest += "+" + _file_digest(sidecar)
@@ -374,6 +394,102 @@ class SB3Policy(Policy):
             obs, state=self._state, episode_start=episode_start, deterministic=True
         )
         return np.asarray(actions, dtype=np.float32)
+
+
+class SafetensorsPolicy(Policy):
+    """A safetensors policy file (``spherical-gym export`` writes them), evaluated in Rust.
+
+    The file holds the deterministic actor's weights, the VecNormalize statistics and the metadata
+    to act as stable-baselines3's ``predict(deterministic=True)`` does (``policy/src/format.rs``);
+    every key and tensor is validated when it is loaded, and loading runs no code from it. The
+    evaluation runs it in the Rust closed loop (:meth:`evaluate`), threads included, with no
+    Python per step; :meth:`act` is the same network on a batch, for other uses.
+
+    Raises:
+        ValueError: missing file, a directory, or an invalid policy file (the message names the
+            metadata key or the tensor and what is expected).
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        from spherical_gym._native import PolicyFile
+
+        self.path = Path(path)
+        if self.path.is_dir():
+            raise ValueError(f"policy file {str(self.path)!r} is a directory, not a PATH.safetensors file")
+        if not self.path.is_file():
+            raise ValueError(f"policy file {str(self.path)!r} does not exist")
+        self.native = PolicyFile.load(str(self.path))
+        self.metadata: dict[str, str] = dict(self.native.metadata)
+        self.env_options = check_env_options(json.loads(self.native.env_options_json), repr(str(self.path)))
+        self.action_repeat = int(self.native.action_repeat)
+        self.digest = _file_digest(self.path)
+        self.id = f"safetensors:{self.path.name}:{self.digest}"
+        self.label = self.path.stem
+        self._hold = None
+        if self.action_repeat > 1:
+            from spherical_gym.wrappers import ActionHold
+
+            self._hold = ActionHold(self._predict, self.action_repeat)
+
+    def describe(self) -> dict[str, Any]:
+        """Plain-data description stored in results.json."""
+
+        def _json(key: str) -> Any:
+            return json.loads(self.metadata[key]) if key in self.metadata else None
+
+        return {
+            "kind": "safetensors",
+            "path": str(self.path),
+            "sha256_16": self.digest,
+            "algorithm": self.metadata.get("algorithm", ""),
+            "architecture": list(self.native.architecture),
+            "obs_normalization": _json("obs_normalization") is not None,
+            "env_options": self.env_options,
+            "action_repeat": self.action_repeat,
+            "source": _json("source") or {},
+        }
+
+    def evaluate(self, config: Any, seeds: list[int], threads: int = 0) -> list[dict[str, Any]]:
+        """Closed-loop episodes on ``config``, in Rust (``{"seed", "metrics", "termination"}``)."""
+        return self.native.evaluate(config, [int(s) for s in seeds], threads=threads)
+
+    def evaluate_trace(self, config: Any, seed: int) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """One closed-loop episode in Rust with its per-step trace (as ``baselines.evaluate_trace``)."""
+        return self.native.evaluate_trace(config, int(seed))
+
+    def act(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        """Actions (N, 3) for observations (N, 26), held for ``action_repeat`` steps."""
+        if self._hold is not None:
+            return self._hold(obs, episode_start)
+        return self._predict(obs, episode_start)
+
+    def _predict(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        return self.native.predict(np.asarray(obs, dtype=np.float32))
+
+
+class PickleRefused(ValueError):
+    """A policy that needs unpickling was given without ``trust_pickle`` (``--trust-pickle``)."""
+
+
+def _refuse_pickle(spec: str, path: Path) -> PickleRefused:
+    if path.suffix == ".pkl":
+        what = "a pickle file"
+        how = (
+            "a policy is a PATH.safetensors file (export a stable-baselines3 model with "
+            "`spherical-gym export MODEL.zip --out POLICY.safetensors`; its statistics are read from "
+            "MODEL_vecnormalize.pkl beside it)"
+        )
+    else:
+        what = (
+            "a stable-baselines3 model: loading it unpickles objects from it "
+            "(and from its *_vecnormalize.pkl)"
+        )
+        out = path.with_suffix(".safetensors")
+        how = (
+            f"export it where it is trusted with `spherical-gym export {spec} --out {out}` and evaluate "
+            f"{out}, or pass --trust-pickle (trust_pickle=True) if you trust this file"
+        )
+    return PickleRefused(f"policy {spec!r} is {what}, which can execute arbitrary code: refused; {how}")
 
 
 class CallablePolicy(Policy):
@@ -425,17 +541,26 @@ def _takes_no_args(fn: Callable[..., Any]) -> bool:
     )
 
 
-def resolve_policy(spec: str, normalization: bool = True) -> Policy:
+def resolve_policy(
+    spec: str,
+    normalization: bool = True,
+    trust_pickle: bool = False,
+    on_unpickle: Callable[[Path], None] | None = None,
+) -> Policy:
     """Turns a CLI policy string into a :class:`Policy` (see the module docstring).
 
     ``normalization=False`` evaluates stable-baselines3 models without their VecNormalize
-    statistics (``--no-normalization``); other policies ignore it.
+    statistics (``--no-normalization``); other policies ignore it. A stable-baselines3 ``.zip``
+    (or ``ALGO:PATH``) and any ``.pkl`` are refused (:class:`PickleRefused`, a ``ValueError``
+    saying how to export) unless ``trust_pickle``; then ``on_unpickle(path)`` is called before
+    each file is unpickled.
 
     Raises:
         ValueError: unknown name, a directory or non-model file, missing or corrupt model file or
-            statistics, bad sidecar, bad gain JSON, import failure.
+            statistics, bad sidecar, bad gain JSON, import failure, an invalid policy file, a
+            pickle without ``trust_pickle``.
     """
-    if "@" in spec and not spec.endswith(".zip"):
+    if "@" in spec and not spec.endswith((".zip", ".safetensors", ".pkl")):
         name, _, gains_json = spec.partition("@")
         try:
             gains = json.loads(gains_json)
@@ -446,20 +571,35 @@ def resolve_policy(spec: str, normalization: bool = True) -> Policy:
         return BuiltinPolicy(name, gains)
     head, sep, tail = spec.partition(":")
     if sep and head.lower() in SB3_ALGORITHMS:
-        return SB3Policy(tail, head, normalization=normalization)
+        if not trust_pickle and Path(tail).is_file():
+            raise _refuse_pickle(spec, Path(tail))
+        if not trust_pickle:
+            raise ValueError(f"model file {tail!r} does not exist")
+        return SB3Policy(tail, head, normalization=normalization, on_unpickle=on_unpickle)
     if spec in builtin_names():
         return BuiltinPolicy(spec)
     path = Path(spec)
     if spec and path.is_dir():
-        models = sorted(p.name for p in path.glob("*.zip"))[:3]
+        models = sorted(p.name for p in path.glob("*.safetensors"))[:3]
         hint = f", e.g. {', '.join(str(path / m) for m in models)}" if models else ""
-        raise ValueError(f"policy {spec!r} is a directory: give a model file (PATH.zip){hint}")
+        raise ValueError(
+            f"policy {spec!r} is a directory: give a policy file (PATH.safetensors, or a stable-baselines3 "
+            f"PATH.zip with --trust-pickle){hint}"
+        )
+    if path.suffix == ".safetensors":
+        return SafetensorsPolicy(spec)
+    if path.suffix in (".zip", ".pkl") and not path.is_file():
+        kind = "is a directory, not a model file" if path.is_dir() else "does not exist"
+        raise ValueError(f"model file {spec!r} {kind}")
+    if path.suffix in (".zip", ".pkl") and not trust_pickle:
+        raise _refuse_pickle(spec, path)
     if path.suffix == ".zip":
-        return SB3Policy(spec, normalization=normalization)
+        return SB3Policy(spec, normalization=normalization, on_unpickle=on_unpickle)
     if spec and path.is_file():
         raise ValueError(
-            f"policy {spec!r} is a file but not a stable-baselines3 model: give a PATH.zip model file "
-            "(or ALGO:PATH for a model saved under another name)"
+            f"policy {spec!r} is a file but not a policy file: give a PATH.safetensors policy (or a "
+            "stable-baselines3 PATH.zip model, ALGO:PATH for one saved under another name, "
+            "with --trust-pickle)"
         )
     if sep and head and tail and "/" not in head:
         return CallablePolicy(spec)

@@ -1,5 +1,6 @@
-"""Runs policies over suites: reference controllers in the Rust closed loop, every other policy
-through the native batch with batched inference. Both paths score with the same Rust metrics."""
+"""Runs policies over suites: reference controllers and safetensors policies in the Rust closed
+loop, every other policy through the native batch with batched inference in Python. Every path
+scores with the same Rust metrics."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .policies import BuiltinPolicy, Policy, check_env_options
+from .policies import BuiltinPolicy, Policy, SafetensorsPolicy, check_env_options
 from .suites import Episode, Suite, check_runnable
 
 __all__ = ["evaluate_policy", "record_trace", "suite_config"]
@@ -38,6 +39,13 @@ def _closed_loop_rust(
         policy.name, config, [e.seed for e in episodes], threads=threads, **policy.gains
     )
     return [_row(ep, r["metrics"], r.get("termination")) for ep, r in zip(episodes, results, strict=False)]
+
+
+def _closed_loop_safetensors(
+    policy: SafetensorsPolicy, config: Any, episodes: list[Episode], threads: int
+) -> list[dict]:
+    results = policy.evaluate(config, [e.seed for e in episodes], threads=threads)
+    return [_row(ep, r["metrics"], r.get("termination")) for ep, r in zip(episodes, results, strict=True)]
 
 
 def _closed_loop_batched(policy: Policy, config: Any, episodes: list[Episode], threads: int) -> list[dict]:
@@ -84,6 +92,8 @@ def evaluate_policy(
         config = suite_config(suite, scenario, trajectory)
         if isinstance(policy, BuiltinPolicy):
             group_rows = _closed_loop_rust(policy, config, episodes, threads)
+        elif isinstance(policy, SafetensorsPolicy):
+            group_rows = _closed_loop_safetensors(policy, config, episodes, threads)
         else:
             group_rows = _closed_loop_batched(policy, config, episodes, threads)
         for ep, row in zip(episodes, group_rows, strict=False):
@@ -96,14 +106,17 @@ def evaluate_policy(
 def record_trace(policy: Policy, suite: Suite, episode: Episode) -> dict[str, np.ndarray]:
     """One episode's true angles ``q``, reference ``q_ref`` and applied torque ``tau`` over ``t``.
 
-    Reference controllers are traced in the Rust closed loop; other policies run through the
-    single Python environment.
+    Reference controllers and safetensors policies are traced in the Rust closed loop; other
+    policies run through the single Python environment.
     """
     config = suite_config(suite, episode.scenario, episode.trajectory)
-    if isinstance(policy, BuiltinPolicy):
-        from spherical_gym import baselines
+    if isinstance(policy, BuiltinPolicy | SafetensorsPolicy):
+        if isinstance(policy, SafetensorsPolicy):
+            _, tr = policy.evaluate_trace(config, episode.seed)
+        else:
+            from spherical_gym import baselines
 
-        _, tr = baselines.evaluate_trace(policy.name, config, episode.seed, **policy.gains)
+            _, tr = baselines.evaluate_trace(policy.name, config, episode.seed, **policy.gains)
         fields = {"t": tr["t"], "q": tr["q"], "q_ref": tr["q_d"], "tau": tr["tau"]}
         return {k: np.asarray(v, dtype=np.float32) for k, v in fields.items()}
 
