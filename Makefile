@@ -47,6 +47,7 @@ lint: $(DEPS_STAMP)
 bench: build
 	cargo bench -p env-core --bench env_step
 	cargo bench -p baselines
+	cargo bench -p policy
 	$(VENV)/bin/spherical-gym bench --out $(OUT)/bench.json
 
 clean:

@@ -291,12 +291,15 @@ fn f32_tensor(st: &SafeTensors, name: &str, shape: &[usize], who: &str) -> Resul
         expected: format!("{expected} (named by {who})"),
     })?;
     if view.dtype() != Dtype::F32 || view.shape() != shape {
+        let why = if view.dtype() == Dtype::F32 {
+            ""
+        } else {
+            "; the MLP computes in float32, as SB3's policies do"
+        };
         return Err(PolicyError::BadTensor {
             name: name.to_string(),
             got: format!("{} of shape {:?}", dtype_name(view.dtype()), view.shape()),
-            expected: format!(
-                "{expected} (named by {who}; the MLP computes in float32, as SB3's policies do)"
-            ),
+            expected: format!("{expected} (named by {who}{why})"),
         });
     }
     let values: Vec<f32> =
