@@ -69,3 +69,46 @@ fn residual_stepping_does_not_allocate() {
         assert_eq!(n_alloc, 0, "{name}: {n_alloc} allocations in the residual loop");
     }
 }
+
+/// A learned policy's closed loop allocates per episode (the environment, the residual
+/// controller), never per step; the MLP's dot-product kernel allocates nothing once its scratch
+/// is sized. The sgemm kernel's packing buffers are matrixmultiply's (allocated per call).
+#[test]
+fn learned_policy_steps_do_not_allocate() {
+    use baselines::closed_loop::run_policy_with;
+    use baselines::LearnedPolicy;
+    use policy::Kernel;
+
+    COUNTED.with(|c| c.set(true));
+    let fixtures = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../policy/tests/fixtures");
+    for name in ["ppo_like.safetensors", "sac_residual_like.safetensors"] {
+        // On top of AFLSMC with a small share, so that the episodes run to their horizon.
+        let mut file = policy::PolicyFile::load(fixtures.join(name)).unwrap();
+        file.env_options.action_mode = policy::ActionMode::Residual;
+        file.env_options.residual_controller = Some(serde_json::json!("aflsmc"));
+        file.env_options.residual_scale = 0.05;
+        let policy = LearnedPolicy::new(file).unwrap();
+        let mlp = &policy.file().mlp;
+        let rows = 64;
+        let obs = vec![0.1f32; rows * OBS_DIM];
+        let mut actions = vec![0.0f32; rows * 3];
+        let mut scratch = mlp.scratch(rows);
+        let before = allocations();
+        for k in 1..=rows {
+            mlp.act_with(Kernel::Dot, &obs[..k * OBS_DIM], &mut actions[..k * 3], &mut scratch).unwrap();
+        }
+        assert_eq!(allocations(), before, "{name}: the dot kernel allocated");
+
+        let per_episode = |horizon_steps: u32| {
+            let mut c = EnvConfig::preset("disturbed").unwrap();
+            c.horizon_steps = horizon_steps;
+            let config = Arc::new(c);
+            let mut scratch = mlp.scratch(1);
+            let before = allocations();
+            let r = run_policy_with(&config, &policy, 5, &mut scratch, |_, _| {}).unwrap();
+            assert_eq!(r.metrics.steps, horizon_steps, "{name}: the episode runs to its horizon");
+            allocations() - before
+        };
+        assert_eq!(per_episode(200), per_episode(2000), "{name}: allocations grow with the steps");
+    }
+}
