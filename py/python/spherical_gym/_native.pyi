@@ -8,6 +8,7 @@ import numpy.typing as npt
 __version__: str
 PHYSICS_VERSION: int
 OBS_DIM: int
+OBS_VERSION: int
 OBS_NAMES: tuple[str, ...]
 REWARD_TERM_NAMES: tuple[str, ...]
 METRIC_NAMES: tuple[str, ...]
@@ -16,6 +17,8 @@ TRAJECTORY_PRESETS: tuple[str, ...]
 TERMINATION_NAMES: tuple[str, ...]
 AUTORESET_MODES: tuple[str, ...]
 CONTROLLER_PRESETS: tuple[str, ...]
+POLICY_FORMAT: str
+POLICY_FORMAT_VERSION: int
 
 _F32 = npt.NDArray[np.float32]
 _F64 = npt.NDArray[np.float64]
@@ -236,6 +239,25 @@ def evaluate(
 def evaluate_trace(
     config: EnvConfig, spec: ControllerSpec, seed: int
 ) -> tuple[dict[str, Any], dict[str, _F64]]: ...
+
+class PolicyFile:
+    """A safetensors policy file, validated; acts and runs the closed loop in Rust."""
+
+    @staticmethod
+    def load(path: str) -> PolicyFile: ...
+    @staticmethod
+    def from_bytes(data: bytes) -> PolicyFile: ...
+    @property
+    def action_repeat(self) -> int: ...
+    @property
+    def env_options_json(self) -> str: ...
+    @property
+    def metadata(self) -> dict[str, str]: ...
+    @property
+    def architecture(self) -> list[str]: ...
+    def predict(self, obs: _ArrayLike, kernel: str = "auto") -> _F32: ...
+    def evaluate(self, config: EnvConfig, seeds: list[int], threads: int = 0) -> list[dict[str, Any]]: ...
+    def evaluate_trace(self, config: EnvConfig, seed: int) -> tuple[dict[str, Any], dict[str, _F64]]: ...
 
 class MamdaniEngine:
     """A two-input Mamdani fuzzy system."""

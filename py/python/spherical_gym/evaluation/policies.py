@@ -425,11 +425,7 @@ class SafetensorsPolicy(Policy):
         self.digest = _file_digest(self.path)
         self.id = f"safetensors:{self.path.name}:{self.digest}"
         self.label = self.path.stem
-        self._hold = None
-        if self.action_repeat > 1:
-            from spherical_gym.wrappers import ActionHold
-
-            self._hold = ActionHold(self._predict, self.action_repeat)
+        self._hold: Any = None  # made by the first act(): the closed loop in Rust needs none
 
     def describe(self) -> dict[str, Any]:
         """Plain-data description stored in results.json."""
@@ -459,9 +455,13 @@ class SafetensorsPolicy(Policy):
 
     def act(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
         """Actions (N, 3) for observations (N, 26), held for ``action_repeat`` steps."""
-        if self._hold is not None:
-            return self._hold(obs, episode_start)
-        return self._predict(obs, episode_start)
+        if self.action_repeat == 1:
+            return self._predict(obs, episode_start)
+        if self._hold is None:
+            from spherical_gym.wrappers import ActionHold
+
+            self._hold = ActionHold(self._predict, self.action_repeat)
+        return self._hold(obs, episode_start)
 
     def _predict(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
         return self.native.predict(np.asarray(obs, dtype=np.float32))
