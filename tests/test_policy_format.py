@@ -332,3 +332,17 @@ def test_bad_policy_files_are_one_line_errors(tmp_path: Path, capsys):
         assert main(_eval(str(path), tmp_path / "o")) == 2
         line = capsys.readouterr().err.strip()
         assert "\n" not in line and needle in line, line
+
+
+def test_python_act_holds_decisions_like_the_closed_loop():
+    policy = SafetensorsPolicy(MODELS / "ppo.safetensors")
+    assert policy.action_repeat == 10
+    rng = np.random.default_rng(2)
+    obs = [rng.normal(size=(3, 26)).astype(np.float32) for _ in range(21)]
+    start = np.ones(3, dtype=bool)
+    acted = []
+    for k, o in enumerate(obs):
+        acted.append(policy.act(o, start if k == 0 else ~start))
+    for k, a in enumerate(acted):
+        decided_at = k - k % 10
+        np.testing.assert_array_equal(a, policy.native.predict(obs[decided_at]), err_msg=f"step {k}")

@@ -102,7 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
             "--no-normalization",
             action="store_true",
             help="evaluate stable-baselines3 models on raw observations, without their VecNormalize "
-            "statistics (by default missing statistics are an error)",
+            "statistics (by default missing statistics are an error; a policy file's normalization is "
+            "part of the file)",
         )
         p.add_argument(
             "--trust-pickle",
