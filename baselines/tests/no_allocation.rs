@@ -79,7 +79,6 @@ fn learned_policy_steps_do_not_allocate() {
     use baselines::LearnedPolicy;
     use policy::Kernel;
 
-    COUNTED.with(|c| c.set(true));
     let fixtures = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../policy/tests/fixtures");
     for name in ["ppo_like.safetensors", "sac_residual_like.safetensors"] {
         // On top of AFLSMC with a small share, so that the episodes run to their horizon.
@@ -93,21 +92,25 @@ fn learned_policy_steps_do_not_allocate() {
         let obs = vec![0.1f32; rows * OBS_DIM];
         let mut actions = vec![0.0f32; rows * 3];
         let mut scratch = mlp.scratch(rows);
-        let before = allocations();
-        for k in 1..=rows {
-            mlp.act_with(Kernel::Dot, &obs[..k * OBS_DIM], &mut actions[..k * 3], &mut scratch).unwrap();
-        }
-        assert_eq!(allocations(), before, "{name}: the dot kernel allocated");
+        let counted = allocation_counter::measure(|| {
+            for k in 1..=rows {
+                mlp.act_with(Kernel::Dot, &obs[..k * OBS_DIM], &mut actions[..k * 3], &mut scratch).unwrap();
+            }
+        });
+        assert_eq!(counted.count_total, 0, "{name}: the dot kernel allocated");
 
         let per_episode = |horizon_steps: u32| {
             let mut c = EnvConfig::preset("disturbed").unwrap();
             c.horizon_steps = horizon_steps;
             let config = Arc::new(c);
             let mut scratch = mlp.scratch(1);
-            let before = allocations();
-            let r = run_policy_with(&config, &policy, 5, &mut scratch, |_, _| {}).unwrap();
-            assert_eq!(r.metrics.steps, horizon_steps, "{name}: the episode runs to its horizon");
-            allocations() - before
+            let mut steps = 0;
+            let counted = allocation_counter::measure(|| {
+                let r = run_policy_with(&config, &policy, 5, &mut scratch, |_, _| {}).unwrap();
+                steps = r.metrics.steps;
+            });
+            assert_eq!(steps, horizon_steps, "{name}: the episode runs to its horizon");
+            counted.count_total
         };
         assert_eq!(per_episode(200), per_episode(2000), "{name}: allocations grow with the steps");
     }
