@@ -17,7 +17,7 @@
 //!    offsets.
 //!
 //! ```text
-//! cargo run -p baselines --release --example fingerprint
+//! cargo run -p baselines --release --example closed_loop_fingerprint
 //! ```
 //!
 //! Every line names a section or combination with its own hash; the last line is the total.
