@@ -8,10 +8,14 @@
 //! s_j  = ė_j + λ'_j·e_j
 //! τ    = Ĥ(q)(q̈_d − Λ'ė) + v̂(q, q̇) − f̂ + u_sw
 //! f̂_j  = θ_jᵀ ζ(e_j/E_j, ė_j/Ė_j)                                   (eqs. 37, 42)
-//! θ̇_j  = γ_j·s_j·ζ_j − σ·θ_j,  |θ_jk| ≤ θ_max                       (eq. 54)
+//! θ̇_j  = γ_j·D_δ(s_j)·ζ_j − σ·θ_j,  |θ_jk| ≤ θ_max                  (eq. 54)
 //! u_sw,j = K'_j·FLS(λ'_j e_j/Φ_j, ė_j/Φ_j)   (fuzzy switching, eqs. 41–49)
 //!        = −K'_j·sat(s_j/Φ_j)               (without fuzzy switching)
 //! ```
+//!
+//! D_δ(s) = s − δ·sgn(s) outside the dead zone |s| ≤ δ and 0 inside (δ = 0: the paper's law);
+//! with σ > 0 (leakage) θ decays towards 0 when s carries no information. Both keep θ from
+//! drifting on measurement noise (the paper's law integrates any s, noise included).
 //!
 //! FLS is the paper's 7 × 7 Mamdani system ([`MamdaniEngine::paper_default`]: anti-diagonal
 //! table, AND = min, max-min, centroid over 13 levels), whose output is ≈ −sat(x + y): with
@@ -31,6 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::approximator::FuzzyApproximator;
 use crate::controller::Controller;
+use crate::estimator::EstimatorSpec;
 use crate::fuzzy::{LookupSurface, MamdaniEngine, MAX_TERMS};
 use crate::gains::{axes, check_axes, check_model, check_sliding_gains, check_value};
 use crate::model::NominalModel;
@@ -59,6 +64,10 @@ pub struct AflsmcGains {
     pub theta_max: f64,
     /// σ-leakage of the adaptation, 1/s, in [0, 1000] (0: projection only).
     pub leakage: f64,
+    /// Dead zone δ of the adaptation on |s|, rad/s, in [0, 1000]: θ learns from
+    /// s − δ·sgn(s) where |s| > δ and not at all inside (0: off).
+    #[serde(deserialize_with = "axes")]
+    pub dead_zone: [f64; 3],
     /// Error scale E of the approximator input e/E, rad, in (0, 10].
     #[serde(deserialize_with = "axes")]
     pub error_scale: [f64; 3],
@@ -87,6 +96,8 @@ pub struct AflsmcGains {
     /// Cut-off of the low-pass filter on the measured rates ė, q̇, Hz, in [0, 1000] (0: off; see
     /// [`crate::filter`]).
     pub rate_filter_hz: f64,
+    /// The state estimator in front of the law ([`crate::estimator`]; default `none`).
+    pub estimator: EstimatorSpec,
 }
 
 impl Default for AflsmcGains {
@@ -100,6 +111,7 @@ impl Default for AflsmcGains {
             gamma: [100.0; 3],
             theta_max: 0.5,
             leakage: 0.0,
+            dead_zone: [0.0; 3],
             error_scale: [0.05; 3],
             rate_scale: [5.0; 3],
             basis_terms: 7,
@@ -111,6 +123,7 @@ impl Default for AflsmcGains {
             alpha_max: 1.5,
             alpha_filter_s: 0.01,
             rate_filter_hz: 0.0,
+            estimator: EstimatorSpec::None,
         }
     }
 }
@@ -140,7 +153,21 @@ impl AflsmcGains {
                 format!("finite, in (alpha_min = {}, 10]", self.alpha_min),
             ));
         }
-        check_value("alpha_filter_s", self.alpha_filter_s, 0.0, 10.0, false, "s")
+        check_value("alpha_filter_s", self.alpha_filter_s, 0.0, 10.0, false, "s")?;
+        check_axes("dead_zone", &self.dead_zone, 0.0, 1000.0, false, "rad/s")?;
+        self.estimator.validate().map_err(|e| e.within("estimator"))
+    }
+}
+
+/// The continuous dead zone: s − δ·sgn(s) for |s| > δ, else 0.
+#[inline]
+fn dead_zone(s: f64, delta: f64) -> f64 {
+    if s > delta {
+        s - delta
+    } else if s < -delta {
+        s + delta
+    } else {
+        0.0
     }
 }
 
@@ -284,7 +311,8 @@ impl Controller for Aflsmc {
                 let mut zeta = [(0usize, 0.0f64); 4];
                 let n = approx.basis(e[j] / g.error_scale[j], ed[j] / g.rate_scale[j], &mut zeta);
                 let f = approx.estimate(&zeta[..n]);
-                approx.adapt(&zeta[..n], s[j], g.gamma[j], g.leakage, g.theta_max, self.dt_s);
+                let s_learn = dead_zone(s[j], g.dead_zone[j]);
+                approx.adapt(&zeta[..n], s_learn, g.gamma[j], g.leakage, g.theta_max, self.dt_s);
                 f
             } else {
                 0.0

@@ -12,6 +12,7 @@ use env_core::Vec3;
 use crate::aflsmc::Aflsmc;
 use crate::controller::Controller;
 use crate::ctc::Ctc;
+use crate::estimator::{Estimated, Estimator};
 use crate::filter::RateFiltered;
 use crate::pid::Pid;
 use crate::smc::Smc;
@@ -29,6 +30,8 @@ pub enum AnyController {
     Ctc(Ctc),
     /// A controller whose rate inputs are low-pass filtered (`rate_filter_hz` > 0).
     RateFiltered(Box<RateFiltered<AnyController>>),
+    /// A controller behind a state estimator (`estimator` other than `none`).
+    Estimated(Box<Estimated<AnyController>>),
 }
 
 impl AnyController {
@@ -40,6 +43,15 @@ impl AnyController {
             Self::Pid(_) => "pid",
             Self::Ctc(_) => "ctc",
             Self::RateFiltered(f) => f.inner().kind(),
+            Self::Estimated(e) => e.inner().kind(),
+        }
+    }
+
+    /// `self` behind `estimator` when there is one, else `self` unchanged.
+    pub fn with_estimator(self, estimator: Option<Estimator>) -> Self {
+        match estimator {
+            Some(e) => Self::Estimated(Box::new(Estimated::new(self, e))),
+            None => self,
         }
     }
 
@@ -63,6 +75,7 @@ impl Controller for AnyController {
             Self::Pid(c) => c.reset(),
             Self::Ctc(c) => c.reset(),
             Self::RateFiltered(c) => c.reset(),
+            Self::Estimated(c) => c.reset(),
         }
     }
 
@@ -74,6 +87,7 @@ impl Controller for AnyController {
             Self::Pid(c) => c.act(obs),
             Self::Ctc(c) => c.act(obs),
             Self::RateFiltered(c) => c.act(obs),
+            Self::Estimated(c) => c.act(obs),
         }
     }
 }

@@ -5,9 +5,11 @@
 //! * [`controller`]: the [`Controller`] trait alone;
 //! * [`smc`], [`aflsmc`] (with [`approximator`] and [`supervisor`]), [`pid`], [`ctc`]: the laws
 //!   (equations in `docs/controllers.md`), with [`model`] (the nominal model they use),
-//!   [`gains`] (their validation helpers) and [`filter`] (the optional rate filter in front of
-//!   any of them);
+//!   [`gains`] (their validation helpers), [`filter`] (the optional rate filter in front of
+//!   any of them) and [`estimator`] (the state estimation stage in front of any of them: a Kalman
+//!   filter on the nominal model, Levant's differentiator);
 //! * [`any_controller`]: [`AnyController`], the `Clone` enum of every law;
+//! * [`tuned`]: the per-scenario presets tuned on the validation splits (data only);
 //! * [`spec`]: [`ControllerSpec`], the serde-tagged description with its presets, JSON overrides
 //!   and factory; [`action`]: the torque → normalized action map;
 //! * [`batch`]: one controller per environment of a batch;
@@ -27,6 +29,7 @@ pub mod batch;
 pub mod closed_loop;
 pub mod controller;
 pub mod ctc;
+pub mod estimator;
 pub mod filter;
 pub mod fuzzy;
 pub mod gains;
@@ -37,6 +40,7 @@ pub mod residual;
 pub mod smc;
 pub mod spec;
 pub mod supervisor;
+pub mod tuned;
 
 pub use action::torque_to_action;
 pub use any_controller::AnyController;

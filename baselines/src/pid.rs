@@ -20,6 +20,7 @@ use env_core::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
+use crate::estimator::EstimatorSpec;
 use crate::gains::{axes, check_axes, check_model, check_rate_filter_hz};
 
 /// Anti-windup scheme.
@@ -56,6 +57,8 @@ pub struct PidGains {
     /// Cut-off of the low-pass filter on the measured rates ė, q̇, Hz, in [0, 1000] (0: off; see
     /// [`crate::filter`]).
     pub rate_filter_hz: f64,
+    /// The state estimator in front of the law ([`crate::estimator`]; default `none`).
+    pub estimator: EstimatorSpec,
 }
 
 impl Default for PidGains {
@@ -68,6 +71,7 @@ impl Default for PidGains {
             anti_windup: AntiWindup::Conditional,
             back_calculation_gain: [100.0; 3],
             rate_filter_hz: 0.0,
+            estimator: EstimatorSpec::None,
         }
     }
 }
@@ -79,7 +83,8 @@ impl PidGains {
         check_rate_filter_hz(self.rate_filter_hz)?;
         check_axes("ki", &self.ki, 0.0, 1e6, false, "N·m/(rad·s)")?;
         check_axes("kd", &self.kd, 0.0, 1e3, false, "N·m·s/rad")?;
-        check_axes("back_calculation_gain", &self.back_calculation_gain, 0.0, 1e5, false, "1/s")
+        check_axes("back_calculation_gain", &self.back_calculation_gain, 0.0, 1e5, false, "1/s")?;
+        self.estimator.validate().map_err(|e| e.within("estimator"))
     }
 }
 

@@ -25,6 +25,7 @@ use env_core::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
+use crate::estimator::EstimatorSpec;
 use crate::gains::{axes, check_model, check_sliding_gains};
 use crate::model::NominalModel;
 
@@ -81,6 +82,8 @@ pub struct SmcGains {
     /// Cut-off of the low-pass filter on the measured rates ė, q̇, Hz, in [0, 1000] (0: off; see
     /// [`crate::filter`]).
     pub rate_filter_hz: f64,
+    /// The state estimator in front of the law ([`crate::estimator`]; default `none`).
+    pub estimator: EstimatorSpec,
 }
 
 impl Default for SmcGains {
@@ -93,6 +96,7 @@ impl Default for SmcGains {
             phi: [0.14; 3],
             integral: false,
             rate_filter_hz: 0.0,
+            estimator: EstimatorSpec::None,
         }
     }
 }
@@ -100,7 +104,8 @@ impl Default for SmcGains {
 impl SmcGains {
     /// Checks every gain, naming the offending field (`lambda[1]`, …).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        check_sliding_gains(&self.lambda, self.rate_filter_hz, &self.k, &self.phi)
+        check_sliding_gains(&self.lambda, self.rate_filter_hz, &self.k, &self.phi)?;
+        self.estimator.validate().map_err(|e| e.within("estimator"))
     }
 }
 

@@ -10,6 +10,7 @@ use serde_json::{Map, Value};
 use crate::aflsmc::{Aflsmc, AflsmcGains};
 use crate::any_controller::AnyController;
 use crate::ctc::{Ctc, CtcGains};
+use crate::model::NominalModel;
 use crate::pid::{Pid, PidGains};
 use crate::smc::{Smc, SmcGains, Switching};
 
@@ -52,8 +53,20 @@ pub enum ControllerSpec {
 }
 
 impl ControllerSpec {
-    /// The built-in preset `name` (one of [`PRESET_NAMES`]).
+    /// The preset `name`: one of [`PRESET_NAMES`] or a tuned preset `<base>@<scenario>`
+    /// ([`crate::tuned`]: the built-in `base` with the shipped gain overrides).
     pub fn preset(name: &str) -> Result<Self, ConfigError> {
+        match crate::tuned::tuned_entry(name) {
+            Some(Ok((base, overrides))) => {
+                Self::builtin_preset(base)?.with_override_map(overrides).map_err(|e| e.within(name))
+            }
+            Some(Err(e)) => Err(e.clone()),
+            None => Self::builtin_preset(name),
+        }
+    }
+
+    /// The built-in preset `name` of [`PRESET_NAMES`] (no tuned preset).
+    pub fn builtin_preset(name: &str) -> Result<Self, ConfigError> {
         let smc = SmcGains::default();
         let bl = SmcGains { switching: Switching::Saturation, phi: [SMC_SAT_PHI; 3], ..smc.clone() };
         let afl = AflsmcGains::default();
@@ -69,11 +82,13 @@ impl ControllerSpec {
             "pid" => Self::Pid(PidGains::default()),
             "ctc" => Self::Ctc(CtcGains::default()),
             other => {
+                let tuned = crate::tuned::tuned_preset_names();
+                let tuned = if tuned.is_empty() { String::new() } else { format!(", {}", tuned.join(", ")) };
                 return Err(ConfigError::new(
                     "controller",
                     format!("{other:?}"),
-                    format!("one of: {}", PRESET_NAMES.join(", ")),
-                ))
+                    format!("one of: {}{tuned}", PRESET_NAMES.join(", ")),
+                ));
             }
         })
     }
@@ -81,6 +96,11 @@ impl ControllerSpec {
     /// Names of the built-in presets.
     pub fn preset_names() -> &'static [&'static str] {
         &PRESET_NAMES
+    }
+
+    /// Names of the built-in presets followed by the tuned ones (`<base>@<scenario>`).
+    pub fn all_preset_names() -> Vec<&'static str> {
+        PRESET_NAMES.iter().copied().chain(crate::tuned::tuned_preset_names()).collect()
     }
 
     /// The kind tag: `smc`, `aflsmc`, `pid` or `ctc`.
@@ -103,16 +123,27 @@ impl ControllerSpec {
         }
     }
 
-    /// Builds a controller for control period `dt_s`, with the NOMINAL model only (behind the
-    /// rate filter when the gains' `rate_filter_hz` > 0).
+    /// Builds a controller for control period `dt_s`, with the NOMINAL model only: the law,
+    /// behind the rate filter when the gains' `rate_filter_hz` > 0, behind the estimator when one
+    /// is set (errors of its parameters are named `estimator.<field>`).
     pub fn build(&self, nominal: &PlantParams, dt_s: f64) -> Result<AnyController, ConfigError> {
-        let (law, rate_filter_hz) = match self {
-            Self::Smc(g) => (AnyController::from(Smc::new(g, nominal, dt_s)?), g.rate_filter_hz),
-            Self::Aflsmc(g) => (AnyController::from(Aflsmc::new(g, nominal, dt_s)?), g.rate_filter_hz),
-            Self::Pid(g) => (AnyController::from(Pid::new(g, nominal, dt_s)?), g.rate_filter_hz),
-            Self::Ctc(g) => (AnyController::from(Ctc::new(g, nominal, dt_s)?), g.rate_filter_hz),
+        let (law, rate_filter_hz, estimator) = match self {
+            Self::Smc(g) => {
+                (AnyController::from(Smc::new(g, nominal, dt_s)?), g.rate_filter_hz, &g.estimator)
+            }
+            Self::Aflsmc(g) => {
+                (AnyController::from(Aflsmc::new(g, nominal, dt_s)?), g.rate_filter_hz, &g.estimator)
+            }
+            Self::Pid(g) => {
+                (AnyController::from(Pid::new(g, nominal, dt_s)?), g.rate_filter_hz, &g.estimator)
+            }
+            Self::Ctc(g) => {
+                (AnyController::from(Ctc::new(g, nominal, dt_s)?), g.rate_filter_hz, &g.estimator)
+            }
         };
-        Ok(law.with_rate_filter(rate_filter_hz, dt_s))
+        let estimator =
+            estimator.build(NominalModel::new(nominal), dt_s).map_err(|e| e.within("estimator"))?;
+        Ok(law.with_rate_filter(rate_filter_hz, dt_s).with_estimator(estimator))
     }
 
     /// Parses and validates a full description (missing fields take the kind's defaults).

@@ -21,8 +21,17 @@ fn batched_act_does_not_allocate() {
     let mut torques = vec![0.0f64; 3 * n];
     let mut a64 = vec![0.0f64; 3 * n];
     let starts = vec![false; n];
-    for name in ControllerSpec::preset_names() {
-        let spec = ControllerSpec::preset(name).unwrap();
+    let estimated = ControllerSpec::preset("aflsmc")
+        .unwrap()
+        .with_overrides(r#"{"estimator": {"kind": "kalman", "delay_steps": 1}, "rate_filter_hz": 100}"#)
+        .unwrap();
+    let levant =
+        ControllerSpec::preset("smc_sat").unwrap().with_overrides(r#"{"estimator": "levant"}"#).unwrap();
+    let mut specs: Vec<ControllerSpec> =
+        ControllerSpec::all_preset_names().iter().map(|n| ControllerSpec::preset(n).unwrap()).collect();
+    specs.extend([estimated, levant]);
+    for spec in specs {
+        let name = spec.to_json();
         let mut batch = ControllerBatch::new(&spec, &config.scenario.nominal, config.dt_s, n).unwrap();
         envs.reset(Some(1));
         let counted = allocation_counter::measure(|| {

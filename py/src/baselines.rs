@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use baselines::closed_loop::{evaluate as rust_evaluate, run_episode_trace, EpisodeResult, Trace};
-use baselines::spec::{ControllerSpec, PRESET_NAMES};
+use baselines::spec::ControllerSpec;
 use baselines::ControllerBatch;
 use env_core::config::EnvConfig;
 use env_core::env::Termination;
@@ -44,10 +44,10 @@ impl PyControllerSpec {
         ControllerSpec::from_json(json).map(|inner| Self { inner }).map_err(config_error)
     }
 
-    /// Names of the built-in presets.
+    /// Names of the built-in presets and of the tuned ones (`<base>@<scenario>`).
     #[staticmethod]
     fn names() -> Vec<&'static str> {
-        PRESET_NAMES.to_vec()
+        ControllerSpec::all_preset_names()
     }
 
     /// This spec with the keys of the JSON object `json` replaced (unknown keys are errors).

@@ -48,7 +48,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(config::trajectory_preset_json, m)?)?;
     m.add_function(wrap_pyfunction!(config::trajectory_limits_json, m)?)?;
 
-    m.add("CONTROLLER_PRESETS", PyTuple::new(py, ::baselines::spec::PRESET_NAMES)?)?;
+    m.add("CONTROLLER_PRESETS", PyTuple::new(py, ::baselines::ControllerSpec::all_preset_names())?)?;
     m.add_class::<baselines::PyControllerSpec>()?;
     m.add_class::<baselines::PyControllerBatch>()?;
     m.add_function(wrap_pyfunction!(baselines::evaluate, m)?)?;
