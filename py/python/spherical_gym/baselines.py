@@ -48,15 +48,19 @@ def names() -> tuple[str, ...]:
     return tuple(CONTROLLER_PRESETS)
 
 
-def _plain(value: Any) -> Any:
+def _plain(value: Any, path: str = "") -> Any:
+    """``value`` as JSON-ready data; a non-finite number is a ``ValueError`` naming its field
+    (JSON has no NaN or infinity, and no gain may be one)."""
     if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): _plain(v, f"{path}.{k}" if path else str(k)) for k, v in value.items()}
     if isinstance(value, np.ndarray):
-        return value.tolist()
+        return _plain(value.tolist(), path)
     if isinstance(value, np.generic):
-        return value.item()
+        return _plain(value.item(), path)
     if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
+        return [_plain(v, f"{path}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, float) and not np.isfinite(value):
+        raise ValueError(f"invalid `{path}` = {value}: allowed a finite number")
     return value
 
 

@@ -1,4 +1,4 @@
-"""The ``spherical-gym`` command line: suites, leaderboard, evaluate, export, plot, bench, train.
+"""The ``spherical-gym`` command line: suites, leaderboard, evaluate, export, plot, bench, train, tune.
 
 Every failure is one line on stderr and a non-zero exit status: 2 for a usage or input error
 (argument, suite, policy, model, sidecar, statistics, output directory), 130 when interrupted
@@ -167,6 +167,36 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     p.add_argument("--quiet", action="store_true")
+
+    from spherical_gym.tuning import ESTIMATOR_CHOICES, MAX_TRIALS
+
+    p = sub.add_parser("tune", help="tune a reference controller's gains with Optuna on a validation suite")
+    p.add_argument("controller", help="a built-in controller preset (its gains are the first trial)")
+    p.add_argument("--suite", required=True, help="a validation suite, e.g. validation-noisy-v2")
+    p.add_argument(
+        "--trials",
+        type=_int_in(1, MAX_TRIALS),
+        default=100,
+        help=f"finished trials the study should hold, 1 to {MAX_TRIALS} (default 100; a rerun continues)",
+    )
+    p.add_argument(
+        "--out", required=True, help="the result JSON (the best gains, rewritten on each improvement)"
+    )
+    p.add_argument("--storage", default=None, help="the Optuna SQLite database (default: <out>.optuna.db)")
+    p.add_argument("--seed", type=_int_in(0, MAX_SEED), default=0, help="sampler seed (default 0)")
+    p.add_argument(
+        "--estimator",
+        choices=ESTIMATOR_CHOICES,
+        default="auto",
+        help="estimator searched with the gains (auto: kalman, rate_filter for pid)",
+    )
+    p.add_argument(
+        "--threads",
+        type=_int_in(0, MAX_THREADS, " (0 = all cores)"),
+        default=0,
+        help=f"worker threads, 0 to {MAX_THREADS} (0 = all cores)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     return parser
 
 
@@ -305,6 +335,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_bench(args)
     if args.command == "train":
         return _cmd_train(args)
+    if args.command == "tune":
+        from spherical_gym.tuning import tune_from_cli
+
+        return tune_from_cli(args)
     raise AssertionError(f"unhandled command {args.command!r}")
 
 

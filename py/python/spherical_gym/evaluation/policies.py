@@ -2,8 +2,10 @@
 
 Policy strings accepted by the CLI:
 
-- a built-in controller name (``smc``, ``aflsmc``, ``pid``, ``ctc``, their variants), optionally
-  with gain overrides as JSON after ``@``: ``smc_sat@{"phi": [0.05, 0.05, 0.05]}``;
+- a built-in controller name (``smc``, ``aflsmc``, ``pid``, ``ctc``, their variants, and the
+  presets tuned per scenario on the validation splits, ``aflsmc@noisy``), optionally with gain
+  overrides as JSON after ``@``: ``smc_sat@{"phi": [0.05, 0.05, 0.05]}``,
+  ``aflsmc@noisy@{"adaptation": false}``;
 - the path of a safetensors policy file (``PATH.safetensors``, written by ``spherical-gym export``):
   the network's weights, the observation statistics and how to act with them
   (:class:`SafetensorsPolicy`). Loading it runs no code from the file, and the evaluation runs it
@@ -560,8 +562,17 @@ def resolve_policy(
             statistics, bad sidecar, bad gain JSON, import failure, an invalid policy file, a
             pickle without ``trust_pickle``.
     """
+    if spec in builtin_names():  # a preset, tuned presets (NAME@SCENARIO) included
+        return BuiltinPolicy(spec)
     if "@" in spec and not spec.endswith((".zip", ".safetensors", ".pkl")):
-        name, _, gains_json = spec.partition("@")
+        # NAME@{gains} or NAME@SCENARIO@{gains}: the gains are the JSON after the last preset '@'.
+        at = spec.find("@{")
+        if at < 0:
+            raise ValueError(
+                f"unknown policy {spec!r}: not a built-in controller or tuned preset "
+                f"({', '.join(builtin_names())}); gain overrides go after '@' as a JSON object"
+            )
+        name, gains_json = spec[:at], spec[at + 1 :]
         try:
             gains = json.loads(gains_json)
         except json.JSONDecodeError as err:
