@@ -40,7 +40,8 @@ fn act(c: &mut Criterion) {
     let mut group = c.benchmark_group("act");
     group.sample_size(20).warm_up_time(Duration::from_millis(300)).measurement_time(Duration::from_secs(1));
     group.throughput(Throughput::Elements(observations.len() as u64));
-    for name in ControllerSpec::preset_names() {
+    // The built-in presets, then the tuned ones (`aflsmc@noisy`, …: the law behind its estimator).
+    for name in &ControllerSpec::all_preset_names() {
         let mut controller =
             ControllerSpec::preset(name).unwrap().build(&config.scenario.nominal, config.dt_s).unwrap();
         group.bench_function(*name, |b| {
@@ -55,6 +56,16 @@ fn act(c: &mut Criterion) {
         ControllerSpec::preset("aflsmc").unwrap().with_overrides(r#"{"fuzzy_lookup": true}"#).unwrap();
     let mut controller = lookup.build(&config.scenario.nominal, config.dt_s).unwrap();
     group.bench_function("aflsmc_lookup", |b| {
+        b.iter(|| {
+            for obs in &observations {
+                black_box(controller.act(black_box(obs)));
+            }
+        })
+    });
+    let levant =
+        ControllerSpec::preset("smc_sat").unwrap().with_overrides(r#"{"estimator": "levant"}"#).unwrap();
+    let mut controller = levant.build(&config.scenario.nominal, config.dt_s).unwrap();
+    group.bench_function("smc_sat+levant", |b| {
         b.iter(|| {
             for obs in &observations {
                 black_box(controller.act(black_box(obs)));
