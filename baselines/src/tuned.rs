@@ -28,6 +28,9 @@ struct Entry {
 /// A parsed entry: name, base preset, overrides.
 type Parsed = (String, String, Map<String, Value>);
 
+/// What [`tuned_entry`] finds: the base preset and the overrides, or the file's error.
+pub type TunedEntry = Result<(&'static str, &'static Map<String, Value>), &'static ConfigError>;
+
 /// The parsed presets, in file order (the file is a JSON object keyed by preset name).
 fn tuned() -> &'static Result<Vec<Parsed>, ConfigError> {
     static TUNED: OnceLock<Result<Vec<Parsed>, ConfigError>> = OnceLock::new();
@@ -63,9 +66,7 @@ pub fn tuned_preset_names() -> Vec<&'static str> {
 
 /// The base preset and overrides of the tuned preset `name`; None if there is no such preset
 /// (an invalid shipped file is an error for every name with an '@').
-pub fn tuned_entry(
-    name: &str,
-) -> Option<Result<(&'static str, &'static Map<String, Value>), &'static ConfigError>> {
+pub fn tuned_entry(name: &str) -> Option<TunedEntry> {
     match tuned() {
         Ok(v) => v.iter().find(|(n, _, _)| n == name).map(|(_, b, o)| Ok((b.as_str(), o))),
         Err(e) => name.contains('@').then_some(Err(e)),
