@@ -214,3 +214,20 @@ fn a_clone_of_an_estimated_controller_continues_bit_for_bit() {
         assert_ne!(copy.act(&observations[0]), c.act(&observations[0]), "{name}: the copy is independent");
     }
 }
+
+/// On `stress` the paper's law has θ at (≥ 90 % of) its projection bound at the end of an episode
+/// even with *perfect* sensors: there θ follows the large model error of the scenario (±60 %
+/// inertia on the aggressive trajectory), not noise (the noise-only drift is the test above).
+#[test]
+fn theta_reaches_its_bound_on_stress_without_noise_too() {
+    let mut c = (*config("stress")).clone();
+    c.scenario.sensor = env_core::sensor::SensorSpec::PERFECT;
+    let config = Arc::new(c);
+    let paper = AflsmcGains::default();
+    for seed in seeds(1, 3) {
+        let mut raw = Aflsmc::new(&paper, &config.scenario.nominal, config.dt_s).unwrap();
+        run_with(&config, &mut raw, seed, |_, _| {});
+        let end = raw.theta_max_abs();
+        assert!(end >= 0.9 * paper.theta_max, "seed {seed}: |θ| = {end} at the end with perfect sensors");
+    }
+}
