@@ -90,6 +90,8 @@ pub struct Ctc {
     kp: Vec3,
     kd: Vec3,
     ki: Vec3,
+    /// Some Ki > 0 (the integral is updated).
+    integral_on: bool,
     /// ∫e dt, rad·s.
     integral: Vec3,
 }
@@ -108,6 +110,7 @@ impl Ctc {
             kp,
             kd,
             ki: Vec3::from(gains.ki),
+            integral_on: gains.ki.iter().any(|&k| k > 0.0),
             integral: Vec3::zeros(),
         })
     }
@@ -137,7 +140,7 @@ impl Controller for Ctc {
         if self.gains.friction {
             tau += self.model.friction(&obs.qd);
         }
-        if self.gains.ki.iter().any(|&k| k > 0.0) {
+        if self.integral_on {
             for i in 0..3 {
                 let limit = self.model.torque_limit_nm[i];
                 // τ falls as z grows (Ĥ is positive definite, its diagonal dominates the axis):

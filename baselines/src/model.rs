@@ -43,12 +43,13 @@ impl NominalModel {
     }
 
     /// Nominal friction torque f̂(q̇) = b̂·q̇ + τ̂c·tanh(q̇/v_s) per axis, N·m (the plant's law with
-    /// the nominal coefficients; it opposes motion).
+    /// the nominal coefficients; it opposes motion), with [`fast_tanh`] (within 2 ulp of the
+    /// plant's `tanh`, at half its cost: CTC evaluates it every step).
     #[inline]
     pub fn friction(&self, qd: &Vec3) -> Vec3 {
+        let inv_vs = 1.0 / self.coulomb_velocity_rad_s;
         Vec3::from_fn(|i, _| {
-            self.viscous_nms_per_rad[i] * qd[i]
-                + self.coulomb_nm[i] * (qd[i] / self.coulomb_velocity_rad_s).tanh()
+            self.viscous_nms_per_rad[i] * qd[i] + self.coulomb_nm[i] * fast_tanh(qd[i] * inv_vs)
         })
     }
 
@@ -67,6 +68,23 @@ impl NominalModel {
     }
 }
 
+/// tanh(x) as 1 − 2/(exp(2|x|) + 1) with the sign of x (expm1(2|x|)/(expm1(2|x|) + 2) below
+/// |x| = 1, where that form would cancel), and ±1 for |x| ≥ 20 (where tanh rounds to ±1):
+/// within 2 ulp of `f64::tanh` (tested), exact at 0, cheaper.
+#[inline]
+pub fn fast_tanh(x: f64) -> f64 {
+    let y = x.abs();
+    if y >= 20.0 {
+        return 1f64.copysign(x);
+    }
+    if y < 1.0 {
+        // Small |x|: expm1 keeps the relative accuracy where 1 − 2/(e + 1) would cancel.
+        let e = (2.0 * y).exp_m1();
+        return (e / (e + 2.0)).copysign(x);
+    }
+    (1.0 - 2.0 / ((2.0 * y).exp() + 1.0)).copysign(x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -80,12 +98,28 @@ mod tests {
         let m = NominalModel::new(&p);
         let (q, qd, tau) =
             (Vec3::new(0.3, -0.4, 2.0), Vec3::new(0.5, -0.01, 3.0), Vec3::new(0.2, -0.1, 0.05));
-        assert_eq!(m.friction(&qd), friction_torque(&qd, &p));
+        assert!((m.friction(&qd) - friction_torque(&qd, &p)).amax() < 1e-16);
         let a = m.acceleration(&q, &qd, &tau, true);
         assert!((a - acceleration(&q, &qd, &tau, &Vec3::zeros(), &p)).amax() < 1e-9);
         // Inverse of the frictionless forward dynamics.
         let a0 = m.acceleration(&q, &qd, &tau, false);
         assert!((m.inverse_dynamics(&q, &qd, &a0) - tau).amax() < 1e-12);
         assert_eq!(m.saturate(&Vec3::new(3.0, -2.0, 0.5)), Vec3::new(1.5, -1.5, 0.5));
+    }
+
+    #[test]
+    fn fast_tanh_is_within_two_ulp_of_tanh() {
+        assert_eq!(fast_tanh(0.0), 0.0);
+        assert_eq!(fast_tanh(25.0), 1.0);
+        assert_eq!(fast_tanh(-1e300), -1.0);
+        assert!(fast_tanh(f64::NAN).is_nan());
+        for k in -20_000..=20_000 {
+            let x = f64::from(k) * 1e-3 * (1.0 + 1e-7 * f64::from(k % 7));
+            let (fast, exact) = (fast_tanh(x), x.tanh());
+            assert!((fast - exact).abs() <= 2.0 * f64::EPSILON * exact.abs(), "x = {x}: {fast} vs {exact}");
+        }
+        for x in [1e-300, 1e-12, 3e-8, 19.5, 20.5] {
+            assert!((fast_tanh(x) - x.tanh()).abs() <= 2.0 * f64::EPSILON * x.tanh(), "{x}");
+        }
     }
 }
