@@ -25,74 +25,33 @@ use std::sync::Arc;
 
 use env_core::config::EnvConfig;
 use env_core::env::Env;
+use env_core::fingerprint::{Fnv, XorShift};
 use env_core::scenario::SCENARIO_PRESETS;
 use env_core::trajectory::{Reference, TrajectoryLimits, TrajectorySpec, PRESET_NAMES};
 use env_core::Vec3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-/// FNV-1a, 64 bit.
-#[derive(Clone, Copy)]
-struct Fnv(u64);
+/// What this example hashes beyond the shared [`Fnv`] methods.
+trait HashReference {
+    fn reference(&mut self, r: &Reference);
+}
 
-impl Fnv {
-    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-    const PRIME: u64 = 0x0000_0100_0000_01b3;
-
-    fn new() -> Self {
-        Self(Self::OFFSET)
-    }
-
-    fn bytes(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 ^= u64::from(b);
-            self.0 = self.0.wrapping_mul(Self::PRIME);
-        }
-    }
-
-    fn u64(&mut self, v: u64) {
-        self.bytes(&v.to_le_bytes());
-    }
-
-    fn f64(&mut self, v: f64) {
-        self.u64(v.to_bits());
-    }
-
-    fn f32(&mut self, v: f32) {
-        self.bytes(&v.to_bits().to_le_bytes());
-    }
-
-    fn vec3(&mut self, v: &Vec3) {
-        for x in v.iter() {
-            self.f64(*x);
-        }
-    }
-
+impl HashReference for Fnv {
     fn reference(&mut self, r: &Reference) {
         self.vec3(&r.q);
         self.vec3(&r.qd);
         self.vec3(&r.qdd);
     }
-
-    fn str(&mut self, s: &str) {
-        self.u64(s.len() as u64);
-        self.bytes(s.as_bytes());
-    }
 }
 
-/// xorshift64* (Vigna 2016): the fixed pseudo-random action source, independent of `rand`.
-struct XorShift(u64);
-
-impl XorShift {
-    fn next_f64(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let x = self.0.wrapping_mul(0x2545_f491_4f6c_dd1d);
-        (x >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
+/// The fixed pseudo-random actions.
+trait Actions {
     /// An action in [−0.6, 0.6]³.
+    fn action(&mut self) -> Vec3;
+}
+
+impl Actions for XorShift {
     fn action(&mut self) -> Vec3 {
         Vec3::from_fn(|_, _| 1.2 * self.next_f64() - 0.6)
     }

@@ -11,7 +11,8 @@
 //!   [`config`]: the validated configuration document; [`error`]: the validation error every
 //!   constructor reports;
 //! * [`simulate`](mod@simulate): the plant open loop under a torque sequence, with ablation
-//!   switches; [`bench`](mod@bench): the profiling harness behind `spherical-gym bench`.
+//!   switches; [`bench`](mod@bench): the profiling harness behind `spherical-gym bench`;
+//!   [`fingerprint`]: the bit-exact hash the refactor checks (`--example fingerprint`) use.
 pub mod batch;
 pub mod bench;
 pub mod config;
@@ -19,6 +20,7 @@ pub mod disturbance;
 pub mod dynamics;
 pub mod env;
 pub mod error;
+pub mod fingerprint;
 pub mod interval;
 pub mod metrics;
 pub mod observation;
