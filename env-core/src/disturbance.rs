@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check_range, ConfigError};
 use crate::interval::Interval;
+use crate::lanes::math;
 use crate::Vec3;
 
 /// Randomization ranges of the disturbance, drawn per axis at every reset.
@@ -130,7 +131,7 @@ impl Disturbance {
         let mut tau = self.noise;
         if self.sine_amplitude != Vec3::zeros() {
             tau += Vec3::from_fn(|i, _| {
-                self.sine_amplitude[i] * (self.sine_omega[i] * t_s + self.sine_phase[i]).sin()
+                self.sine_amplitude[i] * math::sin(self.sine_omega[i] * t_s + self.sine_phase[i])
             });
         }
         if t_s >= self.step_time_s {
@@ -149,7 +150,7 @@ impl Disturbance {
         if self.noise_std == 0.0 {
             return;
         }
-        let a = (-dt_s / self.noise_correlation_s).exp();
+        let a = math::exp(-dt_s / self.noise_correlation_s);
         let b = self.noise_std * (1.0 - a * a).sqrt();
         for i in 0..3 {
             self.noise[i] = a * self.noise[i] + b * rng.sample::<f64, _>(StandardNormal);

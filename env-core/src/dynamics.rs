@@ -36,6 +36,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_positive, ConfigError};
+use crate::lanes::{math, Real, V3};
 use crate::{Mat3, Vec3};
 
 /// Principal moments of inertia of the rotor, in kg·m².
@@ -78,21 +79,50 @@ impl Default for Inertia {
     }
 }
 
-/// Trigonometric values of β and γ that every term below shares.
+/// Trigonometric values of β and γ that every term below shares, per lane.
 #[derive(Clone, Copy, Debug)]
-struct Trig {
-    sb: f64,
-    cb: f64,
-    sg: f64,
-    cg: f64,
+pub struct Trig<L: Real = f64> {
+    /// sin β.
+    pub sb: L,
+    /// cos β.
+    pub cb: L,
+    /// sin γ.
+    pub sg: L,
+    /// cos γ.
+    pub cg: L,
+}
+
+impl<L: Real> Trig<L> {
+    /// The sines and cosines of β = q[1] and γ = q[2] ([`lanes::math::sin_cos`]).
+    #[inline(always)]
+    pub fn of_lanes(q: &V3<L>) -> Self {
+        let (sb, cb) = math::sin_cos(q[1]);
+        let (sg, cg) = math::sin_cos(q[2]);
+        Self { sb, cb, sg, cg }
+    }
 }
 
 impl Trig {
     #[inline]
     fn of(q: &Vec3) -> Self {
-        let (sb, cb) = q.y.sin_cos();
-        let (sg, cg) = q.z.sin_cos();
-        Self { sb, cb, sg, cg }
+        Trig::of_lanes(&[q.x, q.y, q.z])
+    }
+}
+
+/// The principal inertia per lane, kg·m².
+#[derive(Clone, Copy, Debug)]
+pub struct RotorLanes<L: Real> {
+    /// Ixx, kg·m².
+    pub ixx: L,
+    /// Iyy, kg·m².
+    pub iyy: L,
+    /// Izz, kg·m².
+    pub izz: L,
+}
+
+impl From<&Inertia> for RotorLanes<f64> {
+    fn from(inertia: &Inertia) -> Self {
+        RotorLanes { ixx: inertia.ixx, iyy: inertia.iyy, izz: inertia.izz }
     }
 }
 
@@ -146,7 +176,7 @@ fn mass_matrix_of(t: &Trig, inertia: &Inertia) -> Mat3 {
 /// [`mass_matrix_min_eigenvalue_bound`] at large |β|, at the cost of one sine.
 #[inline]
 pub fn mass_matrix_min_eigenvalue_quick_bound(q: &Vec3, inertia: &Inertia) -> f64 {
-    inertia.ixx.min(inertia.iyy).min(inertia.izz) * (1.0 - q.y.sin().abs())
+    inertia.ixx.min(inertia.iyy).min(inertia.izz) * (1.0 - math::sin(q.y).abs())
 }
 
 /// A lower bound of the smallest eigenvalue of H(q), kg·m² (the inertia the stiffest mode sees).
@@ -161,12 +191,13 @@ pub fn mass_matrix_min_eigenvalue_quick_bound(q: &Vec3, inertia: &Inertia) -> f6
 /// Returns 0 at the singularity |β| = π/2.
 #[inline]
 pub fn mass_matrix_min_eigenvalue_bound(q: &Vec3, inertia: &Inertia) -> f64 {
-    let h = mass_matrix(q, inertia);
+    let t = Trig::of(q);
+    let h = mass_matrix_of(&t, inertia);
     let i1 = h[(0, 0)] + h[(1, 1)] + h[(2, 2)];
     let i2 = h[(0, 0)] * h[(1, 1)] - h[(0, 1)] * h[(0, 1)] + h[(0, 0)] * h[(2, 2)] - h[(0, 2)] * h[(0, 2)]
         + h[(1, 1)] * h[(2, 2)]
         - h[(1, 2)] * h[(1, 2)];
-    let cb = q.y.cos();
+    let cb = t.cb;
     let i3 = cb * cb * inertia.ixx * inertia.iyy * inertia.izz;
     let mut lambda = 0.0;
     for _ in 0..4 {
@@ -238,8 +269,80 @@ pub fn velocity_term(q: &Vec3, qd: &Vec3, inertia: &Inertia) -> Vec3 {
 
 #[inline]
 fn velocity_term_of(t: &Trig, qd: &Vec3, inertia: &Inertia) -> Vec3 {
-    let (vb, vc) = rate_products(qd);
-    coriolis_matrix_of(t, inertia) * vb + centrifugal_matrix_of(t, inertia) * vc
+    Vec3::from(velocity_term_lanes(t, &[qd.x, qd.y, qd.z], &RotorLanes::from(inertia)))
+}
+
+/// B(q)·v_b + C(q)·v_c per lane, N·m: the products of the closed forms in the module
+/// documentation written out term by term (the structural zeros of B and C skipped).
+#[inline(always)]
+pub fn velocity_term_lanes<L: Real>(t: &Trig<L>, qd: &V3<L>, rotor: &RotorLanes<L>) -> V3<L> {
+    let two = L::splat(2.0);
+    let d = rotor.ixx - rotor.iyy;
+    let izz = rotor.izz;
+    let (sg2, cg2) = (t.sg * t.sg, t.cg * t.cg);
+    let i1 = rotor.ixx * cg2 + rotor.iyy * sg2;
+    let sgcg = t.sg * t.cg;
+    let s2g = two * sgcg;
+    let c2g = cg2 - sg2;
+    let (ad, bd, gd) = (qd[0], qd[1], qd[2]);
+    let (ab, ag, bg) = (ad * bd, ad * gd, bd * gd);
+    let (aa, bb) = (ad * ad, bd * bd);
+    let sbcb = t.sb * t.cb;
+    let b_rows = [
+        two * (izz - i1) * sbcb * ab - d * s2g * t.cb * t.cb * ag + (izz + d * c2g) * t.cb * bg,
+        (d * c2g - izz) * t.cb * ag + d * s2g * bg,
+        (izz - d * c2g) * t.cb * ab,
+    ];
+    let c_rows = [-d * t.sb * sgcg * bb, (i1 - izz) * sbcb * aa, d * t.cb * t.cb * sgcg * aa - d * sgcg * bb];
+    [b_rows[0] + c_rows[0], b_rows[1] + c_rows[1], b_rows[2] + c_rows[2]]
+}
+
+/// x = H(q)⁻¹·r per lane, by the explicit inverse of the mass matrix's structure.
+///
+/// H = [[a, b, c], [b, e, 0], [c, 0, f]] with a = cβ²I₁ + Izz·sβ², b = d·cβ·sγcγ, c = Izz·sβ,
+/// e = I₂, f = Izz. Eliminating x₁ and x₂ with the last two rows leaves the Schur complement
+/// a − b²/e − c²/f = cβ²·(I₁I₂ − d²sγ²cγ²)/I₂ = cβ²·Ixx·Iyy/I₂ (the identity
+/// I₁I₂ − d²sγ²cγ² = Ixx·Iyy holds for every γ), so
+///
+/// ```text
+/// x₀ = (r₀ − (b/e)·r₁ − sβ·r₂) · I₂ / (cβ²·Ixx·Iyy),   x₁ = (r₁ − b·x₀)/I₂,   x₂ = r₂/Izz − sβ·x₀
+/// ```
+///
+/// Two divisions and no square roots (the Cholesky factorization takes three of each, in a
+/// serial chain), and no cancellation: the complement is formed in closed form. At the Euler
+/// singularity cβ = 0 the result is non-finite, which the environment's guard catches. Checked
+/// against nalgebra's Cholesky solve in the tests.
+#[inline(always)]
+pub fn solve_mass_matrix_lanes<L: Real>(t: &Trig<L>, rotor: &RotorLanes<L>, r: &V3<L>) -> V3<L> {
+    let i2 = rotor.ixx * t.sg * t.sg + rotor.iyy * t.cg * t.cg;
+    let b = (rotor.ixx - rotor.iyy) * t.cb * t.sg * t.cg;
+    let inv_i2 = L::splat(1.0) / i2;
+    let x0 = (r[0] - b * inv_i2 * r[1] - t.sb * r[2]) * i2 / (t.cb * t.cb * rotor.ixx * rotor.iyy);
+    let x1 = (r[1] - b * x0) * inv_i2;
+    let x2 = r[2] / rotor.izz - t.sb * x0;
+    [x0, x1, x2]
+}
+
+/// Forward dynamics with the unbalance torque per lane: q̈ = H⁻¹(τ + τ_g(q) − B·v_b − C·v_c),
+/// τ_g = m·g·d·(sα·cβ, cα·sβ, 0). Lanes whose unbalance is 0 add nothing (not even +0.0).
+#[inline(always)]
+pub fn forward_dynamics_lanes<L: Real>(
+    q: &V3<L>,
+    qd: &V3<L>,
+    tau: &V3<L>,
+    rotor: &RotorLanes<L>,
+    unbalance_nm: L,
+) -> V3<L> {
+    let t = Trig::of_lanes(q);
+    let mut tau = *tau;
+    let unbalanced = unbalance_nm.ne(L::splat(0.0));
+    if L::any(unbalanced) {
+        let (sa, ca) = math::sin_cos(q[0]);
+        tau[0] = L::select(unbalanced, tau[0] + unbalance_nm * sa * t.cb, tau[0]);
+        tau[1] = L::select(unbalanced, tau[1] + unbalance_nm * ca * t.sb, tau[1]);
+    }
+    let v = velocity_term_lanes(&t, qd, rotor);
+    solve_mass_matrix_lanes(&t, rotor, &[tau[0] - v[0], tau[1] - v[1], tau[2] - v[2]])
 }
 
 /// The same velocity term by Newton–Euler, Eᵀ(J·Ė·q̇ + ω × Jω): the independent reference that
@@ -268,10 +371,8 @@ pub fn forward_dynamics(q: &Vec3, qd: &Vec3, tau: &Vec3, inertia: &Inertia) -> V
     forward_dynamics_unbalanced(q, qd, tau, inertia, 0.0)
 }
 
-/// Forward dynamics with the unbalance torque added: q̈ = H⁻¹(τ + τ_g(q) − B·v_b − C·v_c), the
-/// same as `forward_dynamics(q, qd, &(tau + unbalance_torque(q, unbalance_nm)), inertia)` (bit
-/// for bit) with sin β and cos β computed once for H, B, C and τ_g. `unbalance_nm` = 0 adds
-/// nothing.
+/// Forward dynamics with the unbalance torque added: q̈ = H⁻¹(τ + τ_g(q) − B·v_b − C·v_c)
+/// ([`forward_dynamics_lanes`] with one lane). `unbalance_nm` = 0 adds nothing.
 #[inline]
 pub fn forward_dynamics_unbalanced(
     q: &Vec3,
@@ -280,14 +381,13 @@ pub fn forward_dynamics_unbalanced(
     inertia: &Inertia,
     unbalance_nm: f64,
 ) -> Vec3 {
-    let t = Trig::of(q);
-    let mut tau = *tau;
-    if unbalance_nm != 0.0 {
-        let (sa, ca) = q.x.sin_cos();
-        tau += Vec3::new(unbalance_nm * sa * t.cb, unbalance_nm * ca * t.sb, 0.0);
-    }
-    let rhs = tau - velocity_term_of(&t, qd, inertia);
-    solve_spd(&mass_matrix_of(&t, inertia), &rhs)
+    Vec3::from(forward_dynamics_lanes(
+        &[q.x, q.y, q.z],
+        &[qd.x, qd.y, qd.z],
+        &[tau.x, tau.y, tau.z],
+        &RotorLanes::from(inertia),
+        unbalance_nm,
+    ))
 }
 
 /// Inverse dynamics of the ideal rotor (paper eq. 1): τ = H(q)·q̈ + B(q)·v_b + C(q)·v_c, N·m, the
@@ -302,56 +402,19 @@ pub fn inverse_dynamics(q: &Vec3, qd: &Vec3, qdd: &Vec3, inertia: &Inertia) -> V
     mass_matrix_of(&t, inertia) * qdd + velocity_term_of(&t, qd, inertia)
 }
 
-/// Solves H·x = b for a symmetric positive-definite 3×3 H by its Cholesky factor, on the stack.
-///
-/// Only the lower triangle of `h` is read. Returns NaN components where the factorization fails
-/// (a pivot zero, negative or NaN). This is nalgebra's `h.cholesky()?.solve(b)` written out for
-/// 3×3 with exactly its floating-point operations in its order (the result is bit-identical,
-/// which a test checks), without the generic dynamic-size loops.
-#[inline]
-pub fn solve_spd(h: &Mat3, b: &Vec3) -> Vec3 {
-    // A pivot is usable when it is non-zero and its square root exists (nalgebra's `try_sqrt`):
-    // v > 0 (false for ±0, negatives and NaN).
-    #[inline(always)]
-    fn pivot(v: f64) -> Option<f64> {
-        (v > 0.0).then(|| v.sqrt())
-    }
-    let factor = || -> Option<[f64; 6]> {
-        let l00 = pivot(h[(0, 0)])?;
-        let (l10, l20) = (h[(1, 0)] / l00, h[(2, 0)] / l00);
-        let l11 = pivot(-l10 * l10 + h[(1, 1)])?;
-        let l21 = (-l10 * l20 + h[(2, 1)]) / l11;
-        let m22 = -l20 * l20 + h[(2, 2)];
-        let l22 = pivot(-l21 * l21 + m22)?;
-        Some([l00, l10, l20, l11, l21, l22])
-    };
-    let Some([l00, l10, l20, l11, l21, l22]) = factor() else {
-        return Vec3::repeat(f64::NAN);
-    };
-    // L·y = b (forward substitution, nalgebra's axpy form)...
-    let y0 = b.x / l00;
-    let y1 = (-y0 * l10 + b.y) / l11;
-    let y2 = (-y1 * l21 + (-y0 * l20 + b.z)) / l22;
-    // ...then Lᵀ·x = y (nalgebra's dot products start from +0.0: kept for the sign of zero).
-    let x2 = (y2 - 0.0) / l22;
-    let x1 = (y1 - (0.0 + l21 * x2)) / l11;
-    let x0 = (y0 - ((0.0 + l10 * x1) + l20 * x2)) / l00;
-    Vec3::new(x0, x1, x2)
-}
-
 /// Generalized gravity torque of a centre-of-mass offset along the shaft, N·m.
 ///
 /// With the shaft up at q = 0 and the centre of mass at distance d on the shaft, the potential is
 /// U = m·g·d·cα·cβ; `unbalance_nm` is m·g·d. The returned torque is −∂U/∂q.
 pub fn unbalance_torque(q: &Vec3, unbalance_nm: f64) -> Vec3 {
-    let (sa, ca) = q.x.sin_cos();
-    let (sb, cb) = q.y.sin_cos();
+    let (sa, ca) = math::sin_cos(q.x);
+    let (sb, cb) = math::sin_cos(q.y);
     Vec3::new(unbalance_nm * sa * cb, unbalance_nm * ca * sb, 0.0)
 }
 
 /// Potential energy U = m·g·d·cα·cβ of the unbalance, J.
 pub fn unbalance_potential(q: &Vec3, unbalance_nm: f64) -> f64 {
-    unbalance_nm * q.x.cos() * q.y.cos()
+    unbalance_nm * math::cos(q.x) * math::cos(q.y)
 }
 
 #[cfg(test)]
@@ -476,32 +539,41 @@ mod tests {
     }
 
     #[test]
-    fn solve_spd_is_bit_identical_to_nalgebra_cholesky() {
+    fn explicit_inverse_agrees_with_nalgebra_cholesky() {
+        use crate::lanes::F64x4;
         let mut rng = ChaCha8Rng::seed_from_u64(6);
-        let reference = |h: &Mat3, b: &Vec3| match h.cholesky() {
-            Some(chol) => chol.solve(b),
-            None => Vec3::repeat(f64::NAN),
-        };
-        let same = |a: &Vec3, b: &Vec3| a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits());
-        for k in 0..200_000 {
+        let mut worst = 0.0f64;
+        for _ in 0..100_000 {
             let (q, qd, inertia) = random_case(&mut rng);
-            let h = if k % 4 == 3 {
-                // Arbitrary symmetric matrices too: indefinite, singular, zero pivots.
-                let m = Mat3::from_fn(|_, _| rng.random_range(-1.0..1.0));
-                let mut s = m + m.transpose();
-                if k % 8 == 7 {
-                    s[(0, 0)] = 0.0;
-                }
-                s
-            } else {
-                mass_matrix(&q, &inertia)
-            };
-            let b = if k % 16 == 5 { Vec3::zeros() } else { velocity_term(&q, &qd, &inertia) };
-            let (ours, theirs) = (solve_spd(&h, &b), reference(&h, &b));
-            assert!(same(&ours, &theirs), "{h} {b}: {ours} vs {theirs}");
+            let h = mass_matrix(&q, &inertia);
+            let r = velocity_term(&q, &qd, &inertia) + Vec3::new(0.3, -0.2, 0.1);
+            let reference = h.cholesky().expect("H is positive definite for |β| < 1.3").solve(&r);
+            let t = Trig::of(&q);
+            let ours = Vec3::from(solve_mass_matrix_lanes(&t, &RotorLanes::from(&inertia), &[r.x, r.y, r.z]));
+            // Relative to the solution's size: H's condition number grows like 1/cos²β.
+            let scale = reference.amax() * (1.0 / q.y.cos().powi(2));
+            worst = worst.max((ours - reference).amax() / scale);
         }
-        let nan = Mat3::from_element(f64::NAN);
-        assert!(solve_spd(&nan, &Vec3::x()).iter().all(|v| v.is_nan()));
+        assert!(worst < 1e-14, "explicit inverse off by {worst:e} (relative)");
+        // Four lanes give the one-lane results bit for bit.
+        let mut rng = ChaCha8Rng::seed_from_u64(16);
+        for _ in 0..10_000 {
+            let cases: Vec<_> = (0..4).map(|_| random_case(&mut rng)).collect();
+            let lanes = |f: &dyn Fn(&(Vec3, Vec3, Inertia)) -> f64| F64x4::from_fn(|k| f(&cases[k]));
+            let q = [lanes(&|c| c.0.x), lanes(&|c| c.0.y), lanes(&|c| c.0.z)];
+            let qd = [lanes(&|c| c.1.x), lanes(&|c| c.1.y), lanes(&|c| c.1.z)];
+            let rotor =
+                RotorLanes { ixx: lanes(&|c| c.2.ixx), iyy: lanes(&|c| c.2.iyy), izz: lanes(&|c| c.2.izz) };
+            let ub = F64x4([0.0, 0.05, 0.0, 0.02]);
+            let tau = [F64x4::splat(0.1), F64x4::splat(-0.4), F64x4::splat(0.7)];
+            let out = forward_dynamics_lanes(&q, &qd, &tau, &rotor, ub);
+            for (k, (q1, qd1, inertia)) in cases.iter().enumerate() {
+                let one = forward_dynamics_unbalanced(q1, qd1, &Vec3::new(0.1, -0.4, 0.7), inertia, ub.0[k]);
+                for i in 0..3 {
+                    assert_eq!(out[i].0[k].to_bits(), one[i].to_bits(), "lane {k}, axis {i}");
+                }
+            }
+        }
     }
 
     #[test]

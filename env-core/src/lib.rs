@@ -22,6 +22,7 @@ pub mod env;
 pub mod error;
 pub mod fingerprint;
 pub mod interval;
+pub mod lanes;
 pub mod metrics;
 pub mod observation;
 pub mod params;

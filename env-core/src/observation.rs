@@ -20,6 +20,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_range, ConfigError};
+use crate::lanes::math;
 use crate::trajectory::Reference;
 use crate::Vec3;
 
@@ -166,13 +167,13 @@ pub fn encode(
     put(out, 3, &ed, scales.rate_error_rad_s);
     out[6] = (wrap_angle(q_meas.x) / scales.angle_rad) as f32;
     out[7] = (q_meas.y / scales.angle_rad) as f32;
-    let (s, c) = q_meas.z.sin_cos();
+    let (s, c) = math::sin_cos(q_meas.z);
     out[8] = s as f32;
     out[9] = c as f32;
     put(out, 10, qd_meas, scales.rate_rad_s);
     out[13] = (wrap_angle(reference.q.x) / scales.angle_rad) as f32;
     out[14] = (reference.q.y / scales.angle_rad) as f32;
-    let (s, c) = reference.q.z.sin_cos();
+    let (s, c) = math::sin_cos(reference.q.z);
     out[15] = s as f32;
     out[16] = c as f32;
     put(out, 17, &reference.qd, scales.rate_rad_s);

@@ -2,8 +2,10 @@
 //! integrated by classic RK4 with a zero-order hold and stiffness-bounded automatic substeps.
 
 use crate::dynamics::{
-    forward_dynamics_unbalanced, mass_matrix_min_eigenvalue_bound, mass_matrix_min_eigenvalue_quick_bound,
+    forward_dynamics_lanes, mass_matrix_min_eigenvalue_bound, mass_matrix_min_eigenvalue_quick_bound,
+    RotorLanes,
 };
+use crate::lanes::{math, Real, V3};
 use crate::params::PlantParams;
 use crate::Vec3;
 
@@ -30,13 +32,81 @@ impl PlantState {
     }
 }
 
+/// The plant state per lane: q (rad), q̇ (rad/s) and the delivered actuator torque (N·m).
+#[derive(Clone, Copy, Debug)]
+pub struct PlantLanes<L: Real> {
+    /// Euler angles q = (α, β, γ), rad.
+    pub q: V3<L>,
+    /// Euler-angle rates q̇, rad/s.
+    pub qd: V3<L>,
+    /// Torque delivered by the actuator, N·m.
+    pub actuator_torque: V3<L>,
+}
+
+impl From<&PlantState> for PlantLanes<f64> {
+    fn from(s: &PlantState) -> Self {
+        PlantLanes { q: s.q.into(), qd: s.qd.into(), actuator_torque: s.actuator_torque.into() }
+    }
+}
+
+/// The plant parameters per lane (the fields of [`PlantParams`] the integration reads).
+#[derive(Clone, Copy, Debug)]
+pub struct ParamLanes<L: Real> {
+    /// Principal inertia, kg·m².
+    pub rotor: RotorLanes<L>,
+    /// Viscous friction b, N·m·s/rad.
+    pub viscous: V3<L>,
+    /// Coulomb friction τc, N·m.
+    pub coulomb: V3<L>,
+    /// Smoothing velocity v_s of the Coulomb term, rad/s.
+    pub coulomb_velocity: L,
+    /// Torque gain g of the actuator.
+    pub torque_gain: V3<L>,
+    /// Actuator lag T, s (0 = none).
+    pub lag: L,
+    /// Unbalance m·g·d, N·m.
+    pub unbalance: L,
+}
+
+impl From<&PlantParams> for ParamLanes<f64> {
+    fn from(p: &PlantParams) -> Self {
+        ParamLanes {
+            rotor: RotorLanes::from(&p.inertia),
+            viscous: p.viscous_nms_per_rad,
+            coulomb: p.coulomb_nm,
+            coulomb_velocity: p.coulomb_velocity_rad_s,
+            torque_gain: p.torque_gain,
+            lag: p.actuator_lag_s,
+            unbalance: p.unbalance_nm,
+        }
+    }
+}
+
+/// Friction torque b·q̇ + τc·tanh(q̇/v_s) per axis and lane, N·m (opposes motion;
+/// [`math::tanh`]).
+#[inline(always)]
+pub fn friction_lanes<L: Real>(qd: &V3<L>, p: &ParamLanes<L>) -> V3<L> {
+    std::array::from_fn(|i| p.viscous[i] * qd[i] + p.coulomb[i] * math::tanh(qd[i] / p.coulomb_velocity))
+}
+
+/// q̈ of the true plant per lane: H⁻¹(τ_a + τ_d + τ_g(q) − τ_f(q̇) − B·v_b − C·v_c).
+#[inline(always)]
+pub fn acceleration_lanes<L: Real>(
+    q: &V3<L>,
+    qd: &V3<L>,
+    actuator_torque: &V3<L>,
+    disturbance: &V3<L>,
+    p: &ParamLanes<L>,
+) -> V3<L> {
+    let f = friction_lanes(qd, p);
+    let tau = std::array::from_fn(|i| actuator_torque[i] + disturbance[i] - f[i]);
+    forward_dynamics_lanes(q, qd, &tau, &p.rotor, p.unbalance)
+}
+
 /// Friction torque b·q̇ + τc·tanh(q̇/v_s), per axis, N·m (opposes motion).
 #[inline]
 pub fn friction_torque(qd: &Vec3, params: &PlantParams) -> Vec3 {
-    Vec3::from_fn(|i, _| {
-        params.viscous_nms_per_rad[i] * qd[i]
-            + params.coulomb_nm[i] * (qd[i] / params.coulomb_velocity_rad_s).tanh()
-    })
+    Vec3::from(friction_lanes(&(*qd).into(), &ParamLanes::from(params)))
 }
 
 /// Saturates a commanded torque at ±τ_max per axis.
@@ -54,8 +124,13 @@ pub fn acceleration(
     disturbance: &Vec3,
     params: &PlantParams,
 ) -> Vec3 {
-    let tau = actuator_torque + disturbance - friction_torque(qd, params);
-    forward_dynamics_unbalanced(q, qd, &tau, &params.inertia, params.unbalance_nm)
+    Vec3::from(acceleration_lanes(
+        &(*q).into(),
+        &(*qd).into(),
+        &(*actuator_torque).into(),
+        &(*disturbance).into(),
+        &ParamLanes::from(params),
+    ))
 }
 
 /// Largest h·k_f/λ_min(H) a substep may take (dimensionless): the friction mode's RK4 step size.
@@ -120,14 +195,7 @@ pub fn substeps_for(q: &Vec3, params: &PlantParams, dt_s: f64, min_substeps: u32
 ///
 /// The saturated command `tau_sat` and the disturbance are held constant over the period (zero-order
 /// hold). The period is split into n = [`substeps_for`] equal substeps of length h (at least
-/// `min_substeps`). The actuator output follows the target g·τ_sat through the first-order lag
-/// T·τ̇_a = g·τ_sat − τ_a, whose exact solution over a substep,
-///
-/// ```text
-/// τ_a(t₀ + θ) = g·τ_sat + (τ_a(t₀) − g·τ_sat)·e^{−θ/T},   θ ∈ [0, h],
-/// ```
-///
-/// is evaluated at the RK4 stage times θ = 0, h/2, h (no lag: τ_a = g·τ_sat over the whole period).
+/// `min_substeps`), integrated by [`advance_lanes`] (the batch's kernel, with one lane).
 pub fn advance(
     state: &mut PlantState,
     tau_sat: &Vec3,
@@ -137,38 +205,98 @@ pub fn advance(
     min_substeps: u32,
 ) -> u32 {
     let n = substeps_for(&state.q, params, dt_s, min_substeps);
-    let h = dt_s / f64::from(n);
-    let target = Vec3::from_fn(|i, _| params.torque_gain[i] * tau_sat[i]);
-    let lagged = params.actuator_lag_s > 0.0;
-    let (keep_half, keep_full) = if lagged {
-        ((-0.5 * h / params.actuator_lag_s).exp(), (-h / params.actuator_lag_s).exp())
-    } else {
-        (0.0, 0.0)
-    };
-    for _ in 0..n {
-        let start = if lagged { state.actuator_torque } else { target };
-        let stages = [start, target + (start - target) * keep_half, target + (start - target) * keep_full];
-        rk4_step(state, &stages, disturbance, params, h);
-        state.actuator_torque = stages[2];
-    }
+    let mut lanes = PlantLanes::from(&*state);
+    advance_lanes(
+        &mut lanes,
+        &(*tau_sat).into(),
+        &(*disturbance).into(),
+        &ParamLanes::from(params),
+        dt_s,
+        f64::from(n),
+    );
+    state.q = lanes.q.into();
+    state.qd = lanes.qd.into();
+    state.actuator_torque = lanes.actuator_torque.into();
     n
 }
 
-/// One classic fourth-order Runge–Kutta step of (q, q̇) over h with the actuator torque given at the
-/// stage times: `tau = [τ_a(0), τ_a(h/2), τ_a(h)]`.
-#[inline]
-pub fn rk4_step(state: &mut PlantState, tau: &[Vec3; 3], disturbance: &Vec3, params: &PlantParams, h: f64) {
-    let accel = |q: &Vec3, qd: &Vec3, tau: &Vec3| acceleration(q, qd, tau, disturbance, params);
-    let (q0, v0) = (state.q, state.qd);
-    let a1 = accel(&q0, &v0, &tau[0]);
-    let (q2, v2) = (q0 + v0 * (0.5 * h), v0 + a1 * (0.5 * h));
-    let a2 = accel(&q2, &v2, &tau[1]);
-    let (q3, v3) = (q0 + v2 * (0.5 * h), v0 + a2 * (0.5 * h));
-    let a3 = accel(&q3, &v3, &tau[1]);
-    let (q4, v4) = (q0 + v3 * h, v0 + a3 * h);
-    let a4 = accel(&q4, &v4, &tau[2]);
-    state.q = q0 + (v0 + (v2 + v3) * 2.0 + v4) * (h / 6.0);
-    state.qd = v0 + (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0);
+/// Advances each lane's plant by one control period `dt_s` in `substeps` (per lane, a whole
+/// number ≥ 0; 0 leaves the lane unchanged) RK4 substeps of h = `dt_s`/n.
+///
+/// The actuator output follows the target g·τ_sat through the first-order lag
+/// T·τ̇_a = g·τ_sat − τ_a, whose exact solution over a substep,
+///
+/// ```text
+/// τ_a(t₀ + θ) = g·τ_sat + (τ_a(t₀) − g·τ_sat)·e^{−θ/T},   θ ∈ [0, h],
+/// ```
+///
+/// is evaluated at the RK4 stage times θ = 0, h/2, h (no lag: τ_a = g·τ_sat over the whole period).
+/// Lanes with fewer substeps than the largest count of the group are masked out of the later
+/// substeps, so each lane computes exactly what it computes alone.
+#[inline(always)]
+pub fn advance_lanes<L: Real>(
+    state: &mut PlantLanes<L>,
+    tau_sat: &V3<L>,
+    disturbance: &V3<L>,
+    p: &ParamLanes<L>,
+    dt_s: f64,
+    substeps: L,
+) {
+    let (zero, one) = (L::splat(0.0), L::splat(1.0));
+    let h = L::splat(dt_s) / substeps.max(one);
+    let target: V3<L> = std::array::from_fn(|i| p.torque_gain[i] * tau_sat[i]);
+    let lagged = p.lag.gt(zero);
+    // Unlagged lanes take e^0 (instead of e^{−h/0}) and discard it.
+    let lag = L::select(lagged, p.lag, one);
+    let keep_half = L::select(lagged, math::exp(-(L::splat(0.5) * h) / lag), zero);
+    let keep_full = L::select(lagged, math::exp(-h / lag), zero);
+    let n_max = substeps.reduce_max();
+    let mut k = 0.0;
+    while k < n_max {
+        let active = L::splat(k).lt(substeps);
+        let start: V3<L> = std::array::from_fn(|i| L::select(lagged, state.actuator_torque[i], target[i]));
+        let stage = |keep: L| -> V3<L> { std::array::from_fn(|i| target[i] + (start[i] - target[i]) * keep) };
+        let stages = [start, stage(keep_half), stage(keep_full)];
+        let (q, qd) = rk4_step_lanes(&state.q, &state.qd, &stages, disturbance, p, h);
+        for i in 0..3 {
+            state.q[i] = L::select(active, q[i], state.q[i]);
+            state.qd[i] = L::select(active, qd[i], state.qd[i]);
+            state.actuator_torque[i] = L::select(active, stages[2][i], state.actuator_torque[i]);
+        }
+        k += 1.0;
+    }
+}
+
+/// One classic fourth-order Runge–Kutta step of (q, q̇) over h per lane, with the actuator torque
+/// given at the stage times: `tau = [τ_a(0), τ_a(h/2), τ_a(h)]`. Returns (q, q̇) at the end.
+///
+/// ```text
+/// k₁ = f(q₀, v₀),  k₂ = f(q₀ + v₀h/2, v₀ + k₁h/2),  k₃ = f(q₀ + v₂h/2, v₀ + k₂h/2),
+/// k₄ = f(q₀ + v₃h, v₀ + k₃h),  q = q₀ + (v₀ + 2v₂ + 2v₃ + v₄)h/6,  v = v₀ + (k₁ + 2k₂ + 2k₃ + k₄)h/6
+/// ```
+#[inline(always)]
+pub fn rk4_step_lanes<L: Real>(
+    q0: &V3<L>,
+    v0: &V3<L>,
+    tau: &[V3<L>; 3],
+    disturbance: &V3<L>,
+    p: &ParamLanes<L>,
+    h: L,
+) -> (V3<L>, V3<L>) {
+    let half = L::splat(0.5) * h;
+    let axpy = |x: &V3<L>, y: &V3<L>, s: L| -> V3<L> { std::array::from_fn(|i| x[i] + y[i] * s) };
+    let a1 = acceleration_lanes(q0, v0, &tau[0], disturbance, p);
+    let (q2, v2) = (axpy(q0, v0, half), axpy(v0, &a1, half));
+    let a2 = acceleration_lanes(&q2, &v2, &tau[1], disturbance, p);
+    let (q3, v3) = (axpy(q0, &v2, half), axpy(v0, &a2, half));
+    let a3 = acceleration_lanes(&q3, &v3, &tau[1], disturbance, p);
+    let (q4, v4) = (axpy(q0, &v3, h), axpy(v0, &a3, h));
+    let a4 = acceleration_lanes(&q4, &v4, &tau[2], disturbance, p);
+    let sixth = h / L::splat(6.0);
+    let two = L::splat(2.0);
+    let q = std::array::from_fn(|i| q0[i] + (v0[i] + (v2[i] + v3[i]) * two + v4[i]) * sixth);
+    let v = std::array::from_fn(|i| v0[i] + (a1[i] + (a2[i] + a3[i]) * two + a4[i]) * sixth);
+    (q, v)
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ use super::limits::{check_phase, check_scale, check_spin_rate, field, MAX_FREQUE
 use super::profile::{min_jerk, MIN_JERK_PEAK_ACCEL, MIN_JERK_PEAK_RATE};
 use super::{default_true, uniform, unit_scale, Reference, Trajectory, TrajectoryLimits};
 use crate::error::{check_range, ConfigError};
+use crate::lanes::math;
 use crate::Vec3;
 
 /// The shaft traces a circle (a cone of half-angle ≈ θ) while spinning (JSON `kind`: `cone`):
@@ -149,7 +150,7 @@ impl ConeTrajectory {
         };
         let th = self.half_angle;
         let w = self.omega;
-        let (sn, cs) = (w * t + self.phase).sin_cos();
+        let (sn, cs) = math::sin_cos(w * t + self.phase);
         let d = self.direction;
         let q = Vec3::new(d * th * r * sn, th * r * cs, self.spin_rate * g);
         let qd = Vec3::new(d * th * (dr * sn + r * w * cs), th * (dr * cs - r * w * sn), self.spin_rate * r);

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::limits::{angle_bound, check_phase, field, field_i, MAX_FREQUENCY_HZ};
 use super::{uniform, Reference, Trajectory, TrajectoryLimits};
 use crate::error::{check_positive, check_range, ConfigError};
+use crate::lanes::math;
 use crate::Vec3;
 
 /// Largest Lissajous frequency ratio accepted.
@@ -91,7 +92,7 @@ impl LissajousTrajectory {
         let mut r = Reference::at_rest(Vec3::zeros());
         for i in 0..3 {
             let (a, w) = (self.amplitude[i], self.omega[i]);
-            let (s, c) = (w * t + self.phase[i]).sin_cos();
+            let (s, c) = math::sin_cos(w * t + self.phase[i]);
             r.q[i] = a * s;
             r.qd[i] = a * w * c;
             r.qdd[i] = -a * w * w * s;

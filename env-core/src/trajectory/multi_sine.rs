@@ -10,6 +10,7 @@ use super::limits::{
 };
 use super::{default_true, uniform, unit_scale, Reference, Trajectory, TrajectoryLimits};
 use crate::error::{check_positive, check_range, ConfigError};
+use crate::lanes::math;
 use crate::Vec3;
 
 /// Most sinusoidal components per axis of a multi-sine.
@@ -174,7 +175,7 @@ impl MultiSineTrajectory {
         for i in 0..3 {
             for k in 0..self.count[i] {
                 let (a, w) = (self.amplitude[i][k], self.omega[i][k]);
-                let (s, c) = (w * t + self.phase[i][k]).sin_cos();
+                let (s, c) = math::sin_cos(w * t + self.phase[i][k]);
                 q[i] += a * s;
                 qd[i] += a * w * c;
                 qdd[i] -= a * w * w * s;
