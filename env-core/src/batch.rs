@@ -11,13 +11,18 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::config::EnvConfig;
-use crate::env::{Env, EpisodeOver, StepOutcome, Termination};
+use multiversion::multiversion;
+
+use crate::env::{Env, EpisodeOver, PlantInput, StepOutcome, Termination};
+use crate::lanes::{F64x4, Real, WIDTH};
 use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
+use crate::plant::{advance_lanes, ParamLanes, PlantLanes};
 use crate::reward::RewardTerms;
 use crate::Vec3;
 
-/// Fewest environments one parallel task steps (smaller batches are stepped on the calling thread).
+/// Environments one parallel task steps (whole lane groups; a batch of at most this many is
+/// stepped on the calling thread).
 const PAR_MIN_LEN: usize = 64;
 
 /// What the batch does with an environment whose episode ended (Gymnasium's `AutoresetMode`).
@@ -182,10 +187,17 @@ impl Slot {
         self.was_reset = false;
     }
 
-    /// Steps the environment, or resets it where its episode is over in next-step mode. (In
+    /// The first half of a step: resets the environment where its episode is over in next-step
+    /// mode (`None`: nothing to integrate), else the plant's inputs ([`Env::begin_step`]). (In
     /// same-step mode an episode never stays over, so only a disabled autoreset reports
     /// [`EpisodeOver`]; the outcome of the step before is then kept.)
-    fn step(&mut self, action: &Vec3, offset: &Vec3, mode: AutoresetMode) -> Result<(), EpisodeOver> {
+    #[inline]
+    fn begin(
+        &mut self,
+        action: &Vec3,
+        offset: &Vec3,
+        mode: AutoresetMode,
+    ) -> Result<Option<PlantInput>, EpisodeOver> {
         self.final_obs = None;
         self.final_metrics = None;
         self.was_reset = false;
@@ -193,9 +205,15 @@ impl Slot {
             self.env.reset(None);
             self.outcome = NO_OUTCOME;
             self.was_reset = true;
-            return Ok(());
+            return Ok(None);
         }
-        self.outcome = self.env.step(action, offset)?;
+        self.env.begin_step(action, offset).map(Some)
+    }
+
+    /// The second half of a step, after the plant was advanced with `input`.
+    #[inline]
+    fn finish(&mut self, action: &Vec3, input: &PlantInput, mode: AutoresetMode) {
+        self.outcome = self.env.finish_step(action, input);
         if self.outcome.terminated || self.outcome.truncated {
             self.final_metrics = self.env.last_episode_metrics().copied();
             if mode == AutoresetMode::SameStep {
@@ -203,8 +221,119 @@ impl Slot {
                 self.env.reset(None);
             }
         }
-        Ok(())
     }
+
+    /// Writes this slot's results into row `i` of the output buffers.
+    #[inline]
+    fn write_row(&self, out: &mut StepBuffers<'_>, i: usize) {
+        let o = &self.outcome;
+        out.obs[OBS_DIM * i..OBS_DIM * (i + 1)].copy_from_slice(self.env.observation());
+        out.rewards[i] = o.reward as f32;
+        out.terminated[i] = o.terminated;
+        out.truncated[i] = o.truncated;
+        out.termination[i] = Termination::code(o.termination);
+        for (k, v) in o.terms.to_array().iter().enumerate() {
+            out.reward_terms[5 * i + k] = *v as f32;
+        }
+    }
+}
+
+/// Steps one lane group (at most [`WIDTH`] slots, the first of them environment `first`): each
+/// environment's step up to the plant, the plants of the group integrated together in
+/// [`advance_lanes`], then each environment's step after the plant. Returns the index of an
+/// environment stepped after its episode ended (autoreset disabled).
+///
+/// Lanes of environments that were reset instead of stepped, and the lanes past the end of a
+/// short group, carry a copy of a stepped lane with zero substeps (left unchanged, discarded).
+#[inline(always)]
+fn step_group(
+    group: &mut [Slot],
+    first: usize,
+    actions: &[f64],
+    offsets: Option<&[f64]>,
+    mode: AutoresetMode,
+) -> Result<(), usize> {
+    let row = |v: &[f64], i: usize| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
+    let mut inputs: [Option<PlantInput>; WIDTH] = [None; WIDTH];
+    for (j, slot) in group.iter_mut().enumerate() {
+        let i = first + j;
+        let offset = offsets.map_or(Vec3::zeros(), |o| row(o, i));
+        inputs[j] = slot.begin(&row(actions, i), &offset, mode).map_err(|EpisodeOver| i)?;
+    }
+    let Some(any) = inputs.iter().position(Option::is_some) else {
+        return Ok(());
+    };
+    // Gather: lane j takes slot j where it is stepped, else a copy of slot `any`.
+    let source = |j: usize| if inputs[j].is_some() { j } else { any };
+    let mut state = PlantLanes::<F64x4> {
+        q: [F64x4::splat(0.0); 3],
+        qd: [F64x4::splat(0.0); 3],
+        actuator_torque: [F64x4::splat(0.0); 3],
+    };
+    let (mut tau, mut dist) = ([F64x4::splat(0.0); 3], [F64x4::splat(0.0); 3]);
+    let mut params = ParamLanes::<F64x4>::splat(group[any].env.plant_mut().1);
+    let mut substeps = F64x4::splat(0.0);
+    for j in 0..WIDTH {
+        let k = source(j);
+        let (plant, p) = group[k].env.plant_mut();
+        let input = inputs[k].as_ref().expect("the source lane is stepped");
+        for i in 0..3 {
+            state.q[i].0[j] = plant.q[i];
+            state.qd[i].0[j] = plant.qd[i];
+            state.actuator_torque[i].0[j] = plant.actuator_torque[i];
+            tau[i].0[j] = input.tau_sat[i];
+            dist[i].0[j] = input.disturbance[i];
+            params.viscous[i].0[j] = p.viscous_nms_per_rad[i];
+            params.coulomb[i].0[j] = p.coulomb_nm[i];
+            params.torque_gain[i].0[j] = p.torque_gain[i];
+        }
+        params.rotor.ixx.0[j] = p.inertia.ixx;
+        params.rotor.iyy.0[j] = p.inertia.iyy;
+        params.rotor.izz.0[j] = p.inertia.izz;
+        params.coulomb_velocity.0[j] = p.coulomb_velocity_rad_s;
+        params.lag.0[j] = p.actuator_lag_s;
+        params.unbalance.0[j] = p.unbalance_nm;
+        substeps.0[j] = if k == j { f64::from(input.substeps) } else { 0.0 };
+    }
+    let dt_s = group[any].env.config().dt_s;
+    advance_lanes(&mut state, &tau, &dist, &params, dt_s, substeps);
+    for (j, slot) in group.iter_mut().enumerate() {
+        let Some(input) = inputs[j] else { continue };
+        let (plant, _) = slot.env.plant_mut();
+        for i in 0..3 {
+            plant.q[i] = state.q[i].0[j];
+            plant.qd[i] = state.qd[i].0[j];
+            plant.actuator_torque[i] = state.actuator_torque[i].0[j];
+        }
+        slot.finish(&row(actions, first + j), &input, mode);
+    }
+    Ok(())
+}
+
+/// Steps a run of slots (environment `first` onwards) group by group, and writes each slot's row
+/// into `out` (its rows start at 0) when given.
+///
+/// Compiled for AVX-512, AVX2 + FMA and SSE4.1 and selected at run time for the CPU
+/// (`multiversion`; the baseline x86-64 build otherwise), so that a wheel built for any x86-64
+/// uses the widest vectors it finds. Every clone computes the same bits ([`crate::lanes`]).
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
+fn step_run<'a>(
+    slots: &mut [Slot],
+    first: usize,
+    actions: &[f64],
+    offsets: Option<&[f64]>,
+    mode: AutoresetMode,
+    mut out: Option<StepBuffers<'a>>,
+) -> Result<(), usize> {
+    for (g, group) in slots.chunks_mut(WIDTH).enumerate() {
+        step_group(group, first + g * WIDTH, actions, offsets, mode)?;
+    }
+    if let Some(out) = out.as_mut() {
+        for (i, slot) in slots.iter().enumerate() {
+            slot.write_row(out, i);
+        }
+    }
+    Ok(())
 }
 
 /// Contiguous output buffers of one batched step (row i belongs to environment i).
@@ -221,6 +350,23 @@ pub struct StepBuffers<'a> {
     pub reward_terms: &'a mut [f32],
     /// Termination codes, N ([`Termination::code`]).
     pub termination: &'a mut [u8],
+}
+
+/// Checks that every buffer of `out` has the rows of `n` environments.
+fn check_buffers(out: &StepBuffers<'_>, n: usize) -> Result<(), BatchError> {
+    let check = |name: &'static str, got: usize, expected: usize| {
+        if got == expected {
+            Ok(())
+        } else {
+            Err(BatchError::Shape { name, expected, got })
+        }
+    };
+    check("obs", out.obs.len(), n * OBS_DIM)?;
+    check("rewards", out.rewards.len(), n)?;
+    check("terminated", out.terminated.len(), n)?;
+    check("truncated", out.truncated.len(), n)?;
+    check("reward_terms", out.reward_terms.len(), 5 * n)?;
+    check("termination", out.termination.len(), n)
 }
 
 /// N environments sharing one configuration.
@@ -292,7 +438,27 @@ impl BatchEnv {
     }
 
     /// Steps every environment with normalized actions (N×3) and optional torque offsets (N×3, N·m).
+    /// The results stay in the batch ([`BatchEnv::write_step`] gathers them); [`BatchEnv::step_into`]
+    /// writes them into the caller's buffers as it goes.
     pub fn step(&mut self, actions: &[f64], offsets: Option<&[f64]>) -> Result<(), BatchError> {
+        self.check_inputs(actions, offsets)?;
+        self.run(actions, offsets, None)
+    }
+
+    /// [`BatchEnv::step`], with each environment writing its rows of `out` right after its step,
+    /// on the thread that stepped it (no serial gather afterwards).
+    pub fn step_into(
+        &mut self,
+        actions: &[f64],
+        offsets: Option<&[f64]>,
+        out: StepBuffers<'_>,
+    ) -> Result<(), BatchError> {
+        self.check_inputs(actions, offsets)?;
+        check_buffers(&out, self.slots.len())?;
+        self.run(actions, offsets, Some(out))
+    }
+
+    fn check_inputs(&self, actions: &[f64], offsets: Option<&[f64]>) -> Result<(), BatchError> {
         let n = self.slots.len();
         if actions.len() != 3 * n {
             return Err(BatchError::Shape { name: "actions", expected: 3 * n, got: actions.len() });
@@ -302,21 +468,58 @@ impl BatchEnv {
                 return Err(BatchError::Shape { name: "offsets", expected: 3 * n, got: o.len() });
             }
         }
+        Ok(())
+    }
+
+    /// Steps the slots in runs of [`PAR_MIN_LEN`] (one parallel task each) or all on the calling
+    /// thread (`threads` = 1, or a batch of at most one run: the hand-off to the pool would cost
+    /// more than it saves; the results are the same).
+    fn run(
+        &mut self,
+        actions: &[f64],
+        offsets: Option<&[f64]>,
+        out: Option<StepBuffers<'_>>,
+    ) -> Result<(), BatchError> {
         let mode = self.mode;
-        let work = |(i, slot): (usize, &mut Slot)| {
-            let a = Vec3::new(actions[3 * i], actions[3 * i + 1], actions[3 * i + 2]);
-            let o = offsets.map_or(Vec3::zeros(), |o| Vec3::new(o[3 * i], o[3 * i + 1], o[3 * i + 2]));
-            slot.step(&a, &o, mode).map_err(|EpisodeOver| i)
-        };
-        // A batch of at most PAR_MIN_LEN environments is one parallel chunk anyway: step it on the
-        // calling thread instead of paying a hand-off to the pool (same results, less latency).
-        let result = match (&self.pool, self.threads) {
-            (_, 1) => self.slots.iter_mut().enumerate().try_for_each(work),
-            _ if n <= PAR_MIN_LEN => self.slots.iter_mut().enumerate().try_for_each(work),
-            (Some(pool), _) => pool.install(|| {
-                self.slots.par_iter_mut().enumerate().with_min_len(PAR_MIN_LEN).try_for_each(work)
-            }),
-            (None, _) => self.slots.par_iter_mut().enumerate().with_min_len(PAR_MIN_LEN).try_for_each(work),
+        let serial = self.threads == 1 || self.slots.len() <= PAR_MIN_LEN;
+        let slots = &mut self.slots;
+        let result = if serial {
+            step_run(slots, 0, actions, offsets, mode, out)
+        } else {
+            let parallel = move || match out {
+                None => slots
+                    .par_chunks_mut(PAR_MIN_LEN)
+                    .enumerate()
+                    .try_for_each(|(c, run)| step_run(run, c * PAR_MIN_LEN, actions, offsets, mode, None)),
+                Some(out) => (
+                    slots.par_chunks_mut(PAR_MIN_LEN),
+                    out.obs.par_chunks_mut(PAR_MIN_LEN * OBS_DIM),
+                    out.rewards.par_chunks_mut(PAR_MIN_LEN),
+                    out.terminated.par_chunks_mut(PAR_MIN_LEN),
+                    out.truncated.par_chunks_mut(PAR_MIN_LEN),
+                    out.reward_terms.par_chunks_mut(PAR_MIN_LEN * 5),
+                    out.termination.par_chunks_mut(PAR_MIN_LEN),
+                )
+                    .into_par_iter()
+                    .enumerate()
+                    .try_for_each(
+                        |(c, (run, obs, rewards, terminated, truncated, reward_terms, termination))| {
+                            let rows = StepBuffers {
+                                obs,
+                                rewards,
+                                terminated,
+                                truncated,
+                                reward_terms,
+                                termination,
+                            };
+                            step_run(run, c * PAR_MIN_LEN, actions, offsets, mode, Some(rows))
+                        },
+                    ),
+            };
+            match &self.pool {
+                Some(pool) => pool.install(parallel),
+                None => parallel(),
+            }
         };
         result.map_err(|index| BatchError::EpisodeOver { index })
     }
@@ -334,30 +537,10 @@ impl BatchEnv {
     }
 
     /// Gathers the last step's results into contiguous buffers.
-    pub fn write_step(&self, out: StepBuffers<'_>) -> Result<(), BatchError> {
-        let n = self.slots.len();
-        let check = |name: &'static str, got: usize, expected: usize| {
-            if got == expected {
-                Ok(())
-            } else {
-                Err(BatchError::Shape { name, expected, got })
-            }
-        };
-        check("rewards", out.rewards.len(), n)?;
-        check("terminated", out.terminated.len(), n)?;
-        check("truncated", out.truncated.len(), n)?;
-        check("reward_terms", out.reward_terms.len(), 5 * n)?;
-        check("termination", out.termination.len(), n)?;
-        self.write_observations(out.obs)?;
+    pub fn write_step(&self, mut out: StepBuffers<'_>) -> Result<(), BatchError> {
+        check_buffers(&out, self.slots.len())?;
         for (i, slot) in self.slots.iter().enumerate() {
-            let o = &slot.outcome;
-            out.rewards[i] = o.reward as f32;
-            out.terminated[i] = o.terminated;
-            out.truncated[i] = o.truncated;
-            out.termination[i] = Termination::code(o.termination);
-            for (k, v) in o.terms.to_array().iter().enumerate() {
-                out.reward_terms[5 * i + k] = *v as f32;
-            }
+            slot.write_row(&mut out, i);
         }
         Ok(())
     }

@@ -9,7 +9,8 @@ use serde::Serialize;
 use crate::config::EnvConfig;
 use crate::metrics::{EpisodeMetrics, MetricsAccumulator};
 use crate::observation::{angle_error, encode, OBS_DIM};
-use crate::plant::{advance, saturate, PlantState};
+use crate::params::PlantParams;
+use crate::plant::{advance_substeps, saturate, substeps_for, PlantState};
 use crate::reward::RewardTerms;
 use crate::scenario::SampledScenario;
 use crate::sensor::Sensor;
@@ -83,6 +84,17 @@ pub struct StepOutcome {
     pub truncated: bool,
     /// Why it ended early.
     pub termination: Option<Termination>,
+}
+
+/// What the plant integrates over one control period (see [`Env::begin_step`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PlantInput {
+    /// The saturated command τ_sat, N·m.
+    pub tau_sat: Vec3,
+    /// The disturbance torque held over the period, N·m.
+    pub disturbance: Vec3,
+    /// RK4 substeps ([`substeps_for`]).
+    pub substeps: u32,
 }
 
 /// Stepping an environment whose episode is over.
@@ -182,6 +194,23 @@ impl Env {
     /// built-in controller's torque in residual mode and zero otherwise. The action is expected in
     /// [−1, 1]³ (the Python layer validates it); the saturation models the actuator.
     pub fn step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<StepOutcome, EpisodeOver> {
+        let input = self.begin_step(action, offset_nm)?;
+        advance_substeps(
+            &mut self.state,
+            &input.tau_sat,
+            &input.disturbance,
+            &self.sampled.plant,
+            self.config.dt_s,
+            input.substeps,
+        );
+        Ok(self.finish_step(action, &input))
+    }
+
+    /// The first half of [`Env::step`]: the plant's inputs over the period (saturated command,
+    /// disturbance, substep count). The batch integrates the plants of several environments at
+    /// once between [`Env::begin_step`] and [`Env::finish_step`].
+    #[inline]
+    pub(crate) fn begin_step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<PlantInput, EpisodeOver> {
         if self.done {
             return Err(EpisodeOver);
         }
@@ -191,7 +220,24 @@ impl Env {
         let tau_cmd = offset_nm + Vec3::from_fn(|i, _| action[i] * plant.torque_limit_nm[i]);
         let tau_sat = saturate(&tau_cmd, plant);
         let disturbance = self.sampled.disturbance.torque(t0);
-        advance(&mut self.state, &tau_sat, &disturbance, plant, config.dt_s, config.substeps);
+        let substeps = substeps_for(&self.state.q, plant, config.dt_s, config.substeps);
+        Ok(PlantInput { tau_sat, disturbance, substeps })
+    }
+
+    /// The plant state and parameters the batch integrates (between `begin_step` and
+    /// `finish_step`).
+    #[inline]
+    pub(crate) fn plant_mut(&mut self) -> (&mut PlantState, &PlantParams) {
+        (&mut self.state, &self.sampled.plant)
+    }
+
+    /// The second half of [`Env::step`], after the plant has been advanced with `input`:
+    /// disturbance state, termination, reference, metrics, sensors, reward and observation.
+    #[inline]
+    pub(crate) fn finish_step(&mut self, action: &Vec3, input: &PlantInput) -> StepOutcome {
+        let config = &*self.config;
+        let plant = &self.sampled.plant;
+        let tau_sat = input.tau_sat;
         self.sampled.disturbance.advance(config.dt_s, &mut self.rng);
         self.step_index += 1;
         self.applied_torque = tau_sat;
@@ -222,7 +268,7 @@ impl Env {
             self.done = true;
             self.last_metrics = Some(self.metrics.finish());
         }
-        Ok(StepOutcome { reward: terms.total(), terms, terminated, truncated, termination })
+        StepOutcome { reward: terms.total(), terms, terminated, truncated, termination }
     }
 
     /// The current observation.

@@ -68,17 +68,29 @@ pub struct ParamLanes<L: Real> {
     pub unbalance: L,
 }
 
+impl<L: Real> ParamLanes<L> {
+    /// The parameters `p` in every lane.
+    pub fn splat(p: &PlantParams) -> Self {
+        let v3 = |v: [f64; 3]| v.map(L::splat);
+        ParamLanes {
+            rotor: RotorLanes {
+                ixx: L::splat(p.inertia.ixx),
+                iyy: L::splat(p.inertia.iyy),
+                izz: L::splat(p.inertia.izz),
+            },
+            viscous: v3(p.viscous_nms_per_rad),
+            coulomb: v3(p.coulomb_nm),
+            coulomb_velocity: L::splat(p.coulomb_velocity_rad_s),
+            torque_gain: v3(p.torque_gain),
+            lag: L::splat(p.actuator_lag_s),
+            unbalance: L::splat(p.unbalance_nm),
+        }
+    }
+}
+
 impl From<&PlantParams> for ParamLanes<f64> {
     fn from(p: &PlantParams) -> Self {
-        ParamLanes {
-            rotor: RotorLanes::from(&p.inertia),
-            viscous: p.viscous_nms_per_rad,
-            coulomb: p.coulomb_nm,
-            coulomb_velocity: p.coulomb_velocity_rad_s,
-            torque_gain: p.torque_gain,
-            lag: p.actuator_lag_s,
-            unbalance: p.unbalance_nm,
-        }
+        ParamLanes::splat(p)
     }
 }
 
@@ -86,7 +98,7 @@ impl From<&PlantParams> for ParamLanes<f64> {
 /// [`math::tanh`]).
 #[inline(always)]
 pub fn friction_lanes<L: Real>(qd: &V3<L>, p: &ParamLanes<L>) -> V3<L> {
-    std::array::from_fn(|i| p.viscous[i] * qd[i] + p.coulomb[i] * math::tanh(qd[i] / p.coulomb_velocity))
+    crate::each_axis!(|i| p.viscous[i] * qd[i] + p.coulomb[i] * math::tanh(qd[i] / p.coulomb_velocity))
 }
 
 /// q̈ of the true plant per lane: H⁻¹(τ_a + τ_d + τ_g(q) − τ_f(q̇) − B·v_b − C·v_c).
@@ -99,7 +111,7 @@ pub fn acceleration_lanes<L: Real>(
     p: &ParamLanes<L>,
 ) -> V3<L> {
     let f = friction_lanes(qd, p);
-    let tau = std::array::from_fn(|i| actuator_torque[i] + disturbance[i] - f[i]);
+    let tau = crate::each_axis!(|i| actuator_torque[i] + disturbance[i] - f[i]);
     forward_dynamics_lanes(q, qd, &tau, &p.rotor, p.unbalance)
 }
 
@@ -205,6 +217,20 @@ pub fn advance(
     min_substeps: u32,
 ) -> u32 {
     let n = substeps_for(&state.q, params, dt_s, min_substeps);
+    advance_substeps(state, tau_sat, disturbance, params, dt_s, n);
+    n
+}
+
+/// [`advance`] with the substep count `n` given (as [`substeps_for`] returns it).
+#[inline]
+pub fn advance_substeps(
+    state: &mut PlantState,
+    tau_sat: &Vec3,
+    disturbance: &Vec3,
+    params: &PlantParams,
+    dt_s: f64,
+    n: u32,
+) {
     let mut lanes = PlantLanes::from(&*state);
     advance_lanes(
         &mut lanes,
@@ -217,7 +243,6 @@ pub fn advance(
     state.q = lanes.q.into();
     state.qd = lanes.qd.into();
     state.actuator_torque = lanes.actuator_torque.into();
-    n
 }
 
 /// Advances each lane's plant by one control period `dt_s` in `substeps` (per lane, a whole
@@ -244,7 +269,7 @@ pub fn advance_lanes<L: Real>(
 ) {
     let (zero, one) = (L::splat(0.0), L::splat(1.0));
     let h = L::splat(dt_s) / substeps.max(one);
-    let target: V3<L> = std::array::from_fn(|i| p.torque_gain[i] * tau_sat[i]);
+    let target: V3<L> = crate::each_axis!(|i| p.torque_gain[i] * tau_sat[i]);
     let lagged = p.lag.gt(zero);
     // Unlagged lanes take e^0 (instead of e^{−h/0}) and discard it.
     let lag = L::select(lagged, p.lag, one);
@@ -254,8 +279,8 @@ pub fn advance_lanes<L: Real>(
     let mut k = 0.0;
     while k < n_max {
         let active = L::splat(k).lt(substeps);
-        let start: V3<L> = std::array::from_fn(|i| L::select(lagged, state.actuator_torque[i], target[i]));
-        let stage = |keep: L| -> V3<L> { std::array::from_fn(|i| target[i] + (start[i] - target[i]) * keep) };
+        let start: V3<L> = crate::each_axis!(|i| L::select(lagged, state.actuator_torque[i], target[i]));
+        let stage = |keep: L| -> V3<L> { crate::each_axis!(|i| target[i] + (start[i] - target[i]) * keep) };
         let stages = [start, stage(keep_half), stage(keep_full)];
         let (q, qd) = rk4_step_lanes(&state.q, &state.qd, &stages, disturbance, p, h);
         for i in 0..3 {
@@ -284,7 +309,7 @@ pub fn rk4_step_lanes<L: Real>(
     h: L,
 ) -> (V3<L>, V3<L>) {
     let half = L::splat(0.5) * h;
-    let axpy = |x: &V3<L>, y: &V3<L>, s: L| -> V3<L> { std::array::from_fn(|i| x[i] + y[i] * s) };
+    let axpy = |x: &V3<L>, y: &V3<L>, s: L| -> V3<L> { crate::each_axis!(|i| x[i] + y[i] * s) };
     let a1 = acceleration_lanes(q0, v0, &tau[0], disturbance, p);
     let (q2, v2) = (axpy(q0, v0, half), axpy(v0, &a1, half));
     let a2 = acceleration_lanes(&q2, &v2, &tau[1], disturbance, p);
@@ -294,8 +319,8 @@ pub fn rk4_step_lanes<L: Real>(
     let a4 = acceleration_lanes(&q4, &v4, &tau[2], disturbance, p);
     let sixth = h / L::splat(6.0);
     let two = L::splat(2.0);
-    let q = std::array::from_fn(|i| q0[i] + (v0[i] + (v2[i] + v3[i]) * two + v4[i]) * sixth);
-    let v = std::array::from_fn(|i| v0[i] + (a1[i] + (a2[i] + a3[i]) * two + a4[i]) * sixth);
+    let q = crate::each_axis!(|i| q0[i] + (v0[i] + (v2[i] + v3[i]) * two + v4[i]) * sixth);
+    let v = crate::each_axis!(|i| v0[i] + (a1[i] + (a2[i] + a3[i]) * two + a4[i]) * sixth);
     (q, v)
 }
 

@@ -264,7 +264,9 @@ proptest! {
     }
 
     /// Row i of a batch step is bit for bit what environment i stepped alone gives, on the calling
-    /// thread and on a pool of 2 (more than 64 environments take the parallel path).
+    /// thread and on a pool of 2 (more than 64 environments take the parallel path), for every lane
+    /// position and group remainder (1–4 and 65–70 environments, 4 lanes per group), with the rows
+    /// written in place or gathered; and so is the float64 plant state.
     #[test]
     fn batch_step_equals_single_steps(
         recipe in recipe(),
@@ -286,15 +288,21 @@ proptest! {
             for (i, a) in flat.chunks_exact_mut(3).enumerate() {
                 a.copy_from_slice(&action(k, i));
             }
-            batch.step(&flat, None).unwrap();
-            batch.write_step(StepBuffers {
+            let buffers = StepBuffers {
                 obs: &mut obs,
                 rewards: &mut rewards,
                 terminated: &mut terminated,
                 truncated: &mut truncated,
                 reward_terms: &mut terms,
                 termination: &mut codes,
-            }).unwrap();
+            };
+            // Both ways of getting the rows: written in place, and gathered afterwards.
+            if k % 2 == 0 {
+                batch.step_into(&flat, None, buffers).unwrap();
+            } else {
+                batch.step(&flat, None).unwrap();
+                batch.write_step(buffers).unwrap();
+            }
             for (i, env) in singles.iter_mut().enumerate() {
                 let (reward, ended, cut, code) = if env.is_done() {
                     env.reset(None);
@@ -308,6 +316,11 @@ proptest! {
                 prop_assert_eq!(bits(row), bits(env.observation()), "step {} env {}", k, i);
                 prop_assert_eq!(rewards[i].to_bits(), reward.to_bits(), "step {} env {}", k, i);
                 prop_assert_eq!((terminated[i], truncated[i], codes[i]), (ended, cut, code), "step {} env {}", k, i);
+                // The float64 state too (the float32 observation would hide the last bits).
+                let state = |s: &env_core::plant::PlantState| {
+                    s.q.iter().chain(s.qd.iter()).chain(s.actuator_torque.iter()).map(|v| v.to_bits()).collect::<Vec<_>>()
+                };
+                prop_assert_eq!(state(batch.env(i).state()), state(env.state()), "step {} env {}", k, i);
             }
         }
     }

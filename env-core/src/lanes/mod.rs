@@ -206,18 +206,66 @@ pub struct U64x4(pub [u64; WIDTH]);
 #[repr(C, align(32))]
 pub struct M64x4(pub [u64; WIDTH]);
 
+/// `[f(0), f(1), f(2), f(3)]` written out: `std::array::from_fn` and `array::map` are not
+/// always inlined, and a call in the middle of the kernel would leave the vector code (and run
+/// in the baseline instruction set of the caller's crate).
+macro_rules! each_lane {
+    (|$i:ident| $e:expr) => {
+        [
+            {
+                let $i = 0;
+                $e
+            },
+            {
+                let $i = 1;
+                $e
+            },
+            {
+                let $i = 2;
+                $e
+            },
+            {
+                let $i = 3;
+                $e
+            },
+        ]
+    };
+}
+
+/// `[f(0), f(1), f(2)]` written out (see [`each_lane`]).
+#[macro_export]
+#[doc(hidden)]
+macro_rules! each_axis {
+    (|$i:ident| $e:expr) => {
+        [
+            {
+                let $i = 0;
+                $e
+            },
+            {
+                let $i = 1;
+                $e
+            },
+            {
+                let $i = 2;
+                $e
+            },
+        ]
+    };
+}
+
 impl F64x4 {
     /// The lanes `f(0), …, f(3)`.
     #[inline(always)]
-    pub fn from_fn(f: impl FnMut(usize) -> f64) -> Self {
-        F64x4(std::array::from_fn(f))
+    pub fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
+        F64x4(each_lane!(|i| f(i)))
     }
 }
 
 impl M64x4 {
     #[inline(always)]
     fn from_bools(f: impl Fn(usize) -> bool) -> Self {
-        M64x4(std::array::from_fn(|i| if f(i) { u64::MAX } else { 0 }))
+        M64x4(each_lane!(|i| if f(i) { u64::MAX } else { 0 }))
     }
 }
 
@@ -227,7 +275,7 @@ macro_rules! lanewise_binary {
             type Output = $ty;
             #[inline(always)]
             fn $method(self, rhs: $ty) -> $ty {
-                $ty(std::array::from_fn(|i| self.0[i] $op rhs.0[i]))
+                $ty(each_lane!(|i| self.0[i] $op rhs.0[i]))
             }
         }
     };
@@ -245,7 +293,7 @@ impl Add for U64x4 {
     type Output = U64x4;
     #[inline(always)]
     fn add(self, rhs: U64x4) -> U64x4 {
-        U64x4(std::array::from_fn(|i| self.0[i].wrapping_add(rhs.0[i])))
+        U64x4(each_lane!(|i| self.0[i].wrapping_add(rhs.0[i])))
     }
 }
 
@@ -253,7 +301,7 @@ impl Shl<u32> for U64x4 {
     type Output = U64x4;
     #[inline(always)]
     fn shl(self, rhs: u32) -> U64x4 {
-        U64x4(self.0.map(|v| v << rhs))
+        U64x4(each_lane!(|i| self.0[i] << rhs))
     }
 }
 
@@ -261,7 +309,7 @@ impl Neg for F64x4 {
     type Output = F64x4;
     #[inline(always)]
     fn neg(self) -> F64x4 {
-        F64x4(self.0.map(|v| -v))
+        F64x4(each_lane!(|i| -self.0[i]))
     }
 }
 
@@ -280,19 +328,19 @@ impl Real for F64x4 {
     }
     #[inline(always)]
     fn abs(self) -> Self {
-        F64x4(self.0.map(f64::abs))
+        F64x4(each_lane!(|i| self.0[i].abs()))
     }
     #[inline(always)]
     fn min(self, other: Self) -> Self {
-        F64x4(std::array::from_fn(|i| f64::min(self.0[i], other.0[i])))
+        F64x4(each_lane!(|i| f64::min(self.0[i], other.0[i])))
     }
     #[inline(always)]
     fn max(self, other: Self) -> Self {
-        F64x4(std::array::from_fn(|i| f64::max(self.0[i], other.0[i])))
+        F64x4(each_lane!(|i| f64::max(self.0[i], other.0[i])))
     }
     #[inline(always)]
     fn copysign(self, sign: Self) -> Self {
-        F64x4(std::array::from_fn(|i| f64::copysign(self.0[i], sign.0[i])))
+        F64x4(each_lane!(|i| f64::copysign(self.0[i], sign.0[i])))
     }
     #[inline(always)]
     fn lt(self, other: Self) -> M64x4 {
@@ -308,18 +356,18 @@ impl Real for F64x4 {
     }
     #[inline(always)]
     fn and(a: M64x4, b: M64x4) -> M64x4 {
-        M64x4(std::array::from_fn(|i| a.0[i] & b.0[i]))
+        M64x4(each_lane!(|i| a.0[i] & b.0[i]))
     }
     #[inline(always)]
     fn or(a: M64x4, b: M64x4) -> M64x4 {
-        M64x4(std::array::from_fn(|i| a.0[i] | b.0[i]))
+        M64x4(each_lane!(|i| a.0[i] | b.0[i]))
     }
     #[inline(always)]
     fn select(mask: M64x4, a: Self, b: Self) -> Self {
         // A bitwise blend (what a vector blend does), which keeps NaN payloads and signed zeros.
-        F64x4(std::array::from_fn(|i| {
-            f64::from_bits((a.0[i].to_bits() & mask.0[i]) | (b.0[i].to_bits() & !mask.0[i]))
-        }))
+        F64x4(each_lane!(|i| f64::from_bits(
+            (a.0[i].to_bits() & mask.0[i]) | (b.0[i].to_bits() & !mask.0[i])
+        )))
     }
     #[inline(always)]
     fn any(mask: M64x4) -> bool {
@@ -331,11 +379,11 @@ impl Real for F64x4 {
     }
     #[inline(always)]
     fn to_bits(self) -> U64x4 {
-        U64x4(self.0.map(f64::to_bits))
+        U64x4(each_lane!(|i| self.0[i].to_bits()))
     }
     #[inline(always)]
     fn from_bits(bits: U64x4) -> Self {
-        F64x4(bits.0.map(f64::from_bits))
+        F64x4(each_lane!(|i| f64::from_bits(bits.0[i])))
     }
     #[inline(always)]
     fn bits_nonzero(bits: U64x4) -> M64x4 {
@@ -343,16 +391,16 @@ impl Real for F64x4 {
     }
     #[inline(always)]
     fn map(self, f: impl Fn(f64) -> f64) -> Self {
-        F64x4(self.0.map(f))
+        F64x4(each_lane!(|i| f(self.0[i])))
     }
     #[inline(always)]
     fn map2(self, f: impl Fn(f64) -> (f64, f64)) -> (Self, Self) {
-        let pairs = self.0.map(f);
-        (F64x4(pairs.map(|p| p.0)), F64x4(pairs.map(|p| p.1)))
+        let pairs: [(f64, f64); WIDTH] = each_lane!(|i| f(self.0[i]));
+        (F64x4(each_lane!(|i| pairs[i].0)), F64x4(each_lane!(|i| pairs[i].1)))
     }
     #[inline(always)]
     fn zip_map(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-        F64x4(std::array::from_fn(|i| f(self.0[i], other.0[i])))
+        F64x4(each_lane!(|i| f(self.0[i], other.0[i])))
     }
     #[inline(always)]
     fn reduce_max(self) -> f64 {

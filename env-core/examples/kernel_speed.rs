@@ -1,0 +1,44 @@
+//! Env-steps per second of the batch kernel (`BatchEnv::step`, no Python), per scenario and
+//! batch size, on 1 and 2 threads: `cargo run --release -p env-core --example kernel_speed
+//! [--quick]`. Each figure is the median of 5 interleaved repeats of about 0.2 s.
+use std::sync::Arc;
+
+use env_core::batch::AutoresetMode;
+use env_core::bench::kernel_throughput;
+use env_core::config::EnvConfig;
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let sizes: &[usize] = if quick { &[1024] } else { &[1, 16, 256, 1024, 4096, 16384] };
+    let repeats = if quick { 3 } else { 5 };
+    println!("scenario   N      1 thread (env-steps/s)   2 threads   ns/env-step (1t)");
+    for scenario in ["uncertain", "nominal", "stress"] {
+        let config = Arc::new(EnvConfig::preset(scenario).expect("a preset"));
+        for &n in sizes {
+            let steps = (200_000 / n).clamp(20, 20_000);
+            let mut samples = [Vec::new(), Vec::new()];
+            for _ in 0..repeats {
+                for (t, threads) in [1, 2].into_iter().enumerate() {
+                    let rate = kernel_throughput(
+                        Arc::clone(&config),
+                        n,
+                        steps,
+                        threads,
+                        7,
+                        AutoresetMode::NextStep,
+                        400,
+                        1.0,
+                    )
+                    .expect("valid arguments");
+                    samples[t].push(rate);
+                }
+            }
+            let median = |v: &mut Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            let (one, two) = (median(&mut samples[0]), median(&mut samples[1]));
+            println!("{scenario:<10} {n:<6} {one:>14.0}  {two:>20.0}   {:>8.0}", 1e9 / one);
+        }
+    }
+}
