@@ -18,7 +18,7 @@
 //! the action scaled by s (s = 1: exactly the wrapped environment). These are what the Python
 //! `Env` and `BatchEnv` step.
 
-use env_core::batch::{AutoresetMode, BatchEnv, BatchError};
+use env_core::batch::{AutoresetMode, BatchEnv, BatchError, StepBuffers};
 use env_core::env::{Env, EpisodeOver, StepOutcome};
 use env_core::error::ConfigError;
 use env_core::observation::{decode, OBS_DIM};
@@ -189,6 +189,30 @@ impl ResidualBatch {
     /// With autoreset disabled and controllers, an environment whose episode is over is reported
     /// ([`BatchError::EpisodeOver`]) before any controller acts, so their states are untouched.
     pub fn step(&mut self, actions: &[f64], offsets: Option<&[f64]>) -> Result<(), BatchError> {
+        self.step_with(actions, offsets, None)
+    }
+
+    /// [`ResidualBatch::step`], with each environment writing its rows of `out` in place
+    /// ([`BatchEnv::step_into`]).
+    pub fn step_into(
+        &mut self,
+        actions: &[f64],
+        offsets: Option<&[f64]>,
+        out: StepBuffers<'_>,
+    ) -> Result<(), BatchError> {
+        self.step_with(actions, offsets, Some(out))
+    }
+
+    fn step_with(
+        &mut self,
+        actions: &[f64],
+        offsets: Option<&[f64]>,
+        out: Option<StepBuffers<'_>>,
+    ) -> Result<(), BatchError> {
+        let step = |batch: &mut BatchEnv, actions: &[f64], offsets: Option<&[f64]>, out| match out {
+            Some(out) => batch.step_into(actions, offsets, out),
+            None => batch.step(actions, offsets),
+        };
         let n = self.batch.len();
         if actions.len() != 3 * n {
             return Err(BatchError::Shape { name: "actions", expected: 3 * n, got: actions.len() });
@@ -205,7 +229,7 @@ impl ResidualBatch {
             &self.scaled
         };
         let Some(r) = &mut self.residual else {
-            return self.batch.step(actions, offsets);
+            return step(&mut self.batch, actions, offsets, out);
         };
         let batch = &mut self.batch;
         if batch.autoreset_mode() == AutoresetMode::Disabled {
@@ -236,7 +260,7 @@ impl ResidualBatch {
                 o[i] += tau[i];
             }
         }
-        batch.step(actions, Some(&r.offsets))
+        step(batch, actions, Some(&r.offsets), out)
     }
 }
 

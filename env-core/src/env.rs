@@ -209,7 +209,7 @@ impl Env {
     /// The first half of [`Env::step`]: the plant's inputs over the period (saturated command,
     /// disturbance, substep count). The batch integrates the plants of several environments at
     /// once between [`Env::begin_step`] and [`Env::finish_step`].
-    #[inline]
+    #[inline(always)]
     pub(crate) fn begin_step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<PlantInput, EpisodeOver> {
         if self.done {
             return Err(EpisodeOver);
@@ -233,7 +233,7 @@ impl Env {
 
     /// The second half of [`Env::step`], after the plant has been advanced with `input`:
     /// disturbance state, termination, reference, metrics, sensors, reward and observation.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn finish_step(&mut self, action: &Vec3, input: &PlantInput) -> StepOutcome {
         let config = &*self.config;
         let plant = &self.sampled.plant;

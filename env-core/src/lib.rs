@@ -40,8 +40,12 @@ pub mod trajectory;
 ///
 /// - 1: fixed RK4 substeps, the lagged actuator torque of a substep's end held over the substep;
 /// - 2: stiffness-bounded automatic substeps ([`plant::substeps_for`]) and the exact lagged torque
-///   at every RK4 stage ([`plant::advance`]).
-pub const PHYSICS_VERSION: u32 = 2;
+///   at every RK4 stage ([`plant::advance`]);
+/// - 3: the same integrator on the lanes kernel shared by the single environment and the batch
+///   ([`lanes`]): fdlibm/Cephes sin, cos, exp and tanh instead of the platform's libm (within 1–2
+///   ulp), and the explicit inverse of the mass matrix instead of its Cholesky factorization.
+///   Results move in the last bits.
+pub const PHYSICS_VERSION: u32 = 3;
 
 /// Three-vector of generalized coordinates, rates or torques (SI units).
 pub type Vec3 = nalgebra::Vector3<f64>;

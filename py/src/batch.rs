@@ -238,9 +238,6 @@ impl PyBatchEnv {
             }
             _ => false,
         };
-        let (batch, a, o) = (&mut self.batch, &self.actions, &self.offsets);
-        py.detach(|| batch.step(a, with_offsets.then_some(o.as_slice()))).map_err(batch_error)?;
-
         let terms = RewardTerms::NAMES.len();
         let obs = PyArray2::<f32>::zeros(py, [n, OBS_DIM], false);
         let rewards = PyArray1::<f32>::zeros(py, n, false);
@@ -249,7 +246,7 @@ impl PyBatchEnv {
         let reward_terms = PyArray2::<f32>::zeros(py, [n, terms], false);
         let termination = PyArray1::<u8>::zeros(py, n, false);
         {
-            let (mut o, mut r, mut te, mut tr, mut rt, mut tc) = (
+            let (mut ob, mut r, mut te, mut tr, mut rt, mut tc) = (
                 obs.readwrite(),
                 rewards.readwrite(),
                 terminated.readwrite(),
@@ -257,15 +254,17 @@ impl PyBatchEnv {
                 reward_terms.readwrite(),
                 termination.readwrite(),
             );
-            self.envs()
-                .write_step(StepBuffers {
-                    obs: o.as_slice_mut()?,
-                    rewards: r.as_slice_mut()?,
-                    terminated: te.as_slice_mut()?,
-                    truncated: tr.as_slice_mut()?,
-                    reward_terms: rt.as_slice_mut()?,
-                    termination: tc.as_slice_mut()?,
-                })
+            // Each environment writes its rows on the thread that steps it, without the GIL.
+            let out = StepBuffers {
+                obs: ob.as_slice_mut()?,
+                rewards: r.as_slice_mut()?,
+                terminated: te.as_slice_mut()?,
+                truncated: tr.as_slice_mut()?,
+                reward_terms: rt.as_slice_mut()?,
+                termination: tc.as_slice_mut()?,
+            };
+            let (batch, a, o) = (&mut self.batch, &self.actions, &self.offsets);
+            py.detach(|| batch.step_into(a, with_offsets.then_some(o.as_slice()), out))
                 .map_err(batch_error)?;
         }
         PyTuple::new(

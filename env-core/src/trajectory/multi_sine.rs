@@ -10,11 +10,13 @@ use super::limits::{
 };
 use super::{default_true, uniform, unit_scale, Reference, Trajectory, TrajectoryLimits};
 use crate::error::{check_positive, check_range, ConfigError};
-use crate::lanes::math;
+use crate::lanes::{math, F64x4};
 use crate::Vec3;
 
 /// Most sinusoidal components per axis of a multi-sine.
 pub const MAX_COMPONENTS: usize = 4;
+// `sample` evaluates the components of an axis as the lanes of one `F64x4`.
+const _: () = assert!(MAX_COMPONENTS == crate::lanes::WIDTH);
 
 /// Sum of sinusoids per axis, plus an optional constant spin on γ (JSON `kind`: `multi_sine`):
 ///
@@ -173,9 +175,17 @@ impl MultiSineTrajectory {
         let mut qd = Vec3::zeros();
         let mut qdd = Vec3::zeros();
         for i in 0..3 {
+            // The components of one axis are the lanes of one sin/cos call.
+            let (w, phase) = (&self.omega[i], &self.phase[i]);
+            let (sines, cosines) = math::sin_cos(F64x4([
+                w[0] * t + phase[0],
+                w[1] * t + phase[1],
+                w[2] * t + phase[2],
+                w[3] * t + phase[3],
+            ]));
             for k in 0..self.count[i] {
                 let (a, w) = (self.amplitude[i][k], self.omega[i][k]);
-                let (s, c) = math::sin_cos(w * t + self.phase[i][k]);
+                let (s, c) = (sines.0[k], cosines.0[k]);
                 q[i] += a * s;
                 qd[i] += a * w * c;
                 qdd[i] -= a * w * w * s;
