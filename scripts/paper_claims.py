@@ -1,13 +1,14 @@
 """The paper-claims tables of docs/controllers.md: AFLSMC against sign SMC and boundary-layer SMC on
-the v2 leaderboard suites and on scenarios outside them (other encoders, a heavy payload, a
+the current (v3) leaderboard suites and on scenarios outside them (other encoders, a heavy payload, a
 faster disturbance spectrum).
 
-Run: ``PYTHONPATH=py/python python scripts/paper_claims.py [--threads 2]`` (a few minutes on 2 cores).
+Run: ``PYTHONPATH=py/python python scripts/paper_claims.py [--threads 2]`` (about 10 s on the 2-core machine).
 
 Per suite or scenario the three controllers are: sign SMC (``smc``), boundary-layer SMC and AFLSMC,
 each the preset meant for that sensor class (``smc_sat``/``aflsmc`` on clean sensors, the presets
 tuned on the validation split of ``noisy``/``stress`` otherwise; the scenarios outside the suites
-use the ``@noisy`` presets, tuned on ``validation-noisy-v2``, unchanged). Claims and their measures:
+use the ``@noisy`` presets, tuned on ``validation-noisy-v2`` under physics v2, unchanged). Claims and
+their measures:
 
 - oscillation: chattering of ``smc`` / chattering of AFLSMC (claim: ≥ 10);
 - precision: rmse of AFLSMC / rmse of boundary-layer SMC (claim: ≤ 1);
