@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from spherical_gym import _native, plant
-from spherical_gym.bench import run_benchmarks
+from spherical_gym.bench import evaluate_targets, run_benchmarks
 from spherical_gym.numpy_plant import (
     NOMINAL_PARAMS,
     NumpyPlant,
@@ -68,13 +68,99 @@ def test_quick_harness_writes_every_section_with_finite_numbers(quick_report: An
     rows = written["vector"]["rows"]
     assert [r["n"] for r in rows] == [r["n"] for r in written["kernel"]["rows"]]
     for row in rows:
-        for key in ("native_t1", "native_t2", "numpy"):
+        for key in ("native_t1", "native_t2", "numpy", "numpy_closed_form"):
             assert row[key]["median"] > 0
     assert any("sync" in r for r in rows)
-    assert written["numpy_check"]["passed"] is True
+    check = written["numpy_check"]
+    assert check["passed"] is True
+    for case in ("nominal", "asymmetric_lag_unbalance_substeps2"):
+        assert check[case]["variant"] == "general"
+        assert check["closed_form"][case]["variant"] == "closed_form"
+        for part in (check[case], check["closed_form"][case], check["variants"][case]):
+            assert part["max_abs_diff_q_rad"] < 1e-12
+    sources = {name: t["source"] for name, t in returned["targets"].items()}  # (the JSON sorts keys)
+    assert [name for name, src in sources.items() if src == "issue 14"] == list(ISSUE_TARGETS)
     assert written["sb3"]["spherical_vec_env"]["steps_per_s"]["median"] > 0
     assert 0 < written["sb3"]["dummy_vec_env"]["env_share"]["median"] < 1
     assert written["memory"]["env_state_bytes"] == _native.env_state_bytes()
+
+
+#: Issue 14's targets, in the report's order, with their thresholds.
+ISSUE_TARGETS = {
+    "native_vector_1t_vs_numpy_closed_form": (">=", 2.0),
+    "kernel_1t_vs_numpy_closed_form": (">=", 5.0),
+    "two_threads_vs_one_kernel": (">=", 1.8),
+    "two_threads_vs_one_vector_env": (">=", 1.8),
+    "single_env_step_vs_pendulum": ("<=", 0.25),
+    "closed_loop_smc_episodes_per_s": (">=", 1000.0),
+    "closed_loop_aflsmc_episodes_per_s": (">=", 400.0),
+    "closed_loop_pid_episodes_per_s": (">=", 1000.0),
+    "closed_loop_ctc_episodes_per_s": (">=", 1000.0),
+    "rust_state_per_env": ("<=", 1024.0),
+}
+
+
+def _synthetic_report() -> dict[str, Any]:
+    """A full-size report with made-up rates (env-steps/s), for the target arithmetic."""
+
+    def m(x: float) -> dict[str, float]:
+        return {"median": x}
+
+    sizes = (1, 16, 256, 1024, 4096, 16384)
+    rows, krows = [], []
+    for n in sizes:
+        row = {"n": n, "native_t1": m(1000.0), "native_t2": m(1900.0), "numpy": m(100.0)}
+        row["numpy_closed_form"] = m(400.0)
+        if n <= 1024:
+            row["sync"] = m(10.0)
+        rows.append(row)
+        krows.append({"n": n, "kernel_t1": m(2100.0), "kernel_t2": m(3700.0 if n == 16384 else 4000.0)})
+    controllers = {"smc": 1200.0, "aflsmc": 390.0, "pid": 1000.0, "ctc": 999.0}
+    return {
+        "settings": {"quick": False, "threads": [1, 2]},
+        "vector": {"rows": rows},
+        "kernel": {"rows": krows},
+        "single_env": {"ratio_spherical_over_pendulum": 0.2},
+        "evaluation": {
+            "episode_s": 5.0,
+            "steps_per_episode": 5000,
+            "episodes_per_call": 16,
+            "rows": [{"controller": c, "t1": m(r / 2), "t2": m(r)} for c, r in controllers.items()],
+        },
+        "memory": {"env_state_bytes": 1000, "rss_growth_beyond_outputs_bytes_per_env": 1100.0, "n": 16384},
+    }
+
+
+def test_targets_are_the_issues_against_the_closed_form_numpy_plant() -> None:
+    targets = evaluate_targets(_synthetic_report())
+    assert list(targets)[: len(ISSUE_TARGETS)] == list(ISSUE_TARGETS)
+    for name, (op, threshold) in ISSUE_TARGETS.items():
+        assert (targets[name]["op"], targets[name]["threshold"], targets[name]["source"]) == (
+            op,
+            threshold,
+            "issue 14",
+        ), name
+    value = {name: t["value"] for name, t in targets.items()}
+    met = {name: t["met"] for name, t in targets.items()}
+    assert value["native_vector_1t_vs_numpy_closed_form"] == pytest.approx(2.5)  # 1000 / 400
+    assert value["kernel_1t_vs_numpy_closed_form"] == pytest.approx(5.25)  # 2100 / 400
+    assert value["kernel_1t_vs_numpy_general"] == pytest.approx(21.0)  # against the general plant
+    # Two threads: the worst of N = 4096 (4000/2100) and 16384 (3700/2100), both named.
+    assert value["two_threads_vs_one_kernel"] == pytest.approx(3700 / 2100)
+    assert not met["two_threads_vs_one_kernel"]
+    assert "4096" in targets["two_threads_vs_one_kernel"]["at"]
+    assert "16384" in targets["two_threads_vs_one_kernel"]["at"]
+    assert (
+        value["two_threads_vs_one_vector_env"] == pytest.approx(1.9) and met["two_threads_vs_one_vector_env"]
+    )
+    assert met["single_env_step_vs_pendulum"]
+    # Closed loop at 2 threads: 1000 is met (>=), 999 is not; AFLSMC has its own 400.
+    assert met["closed_loop_smc_episodes_per_s"] and met["closed_loop_pid_episodes_per_s"]
+    assert not met["closed_loop_ctc_episodes_per_s"] and not met["closed_loop_aflsmc_episodes_per_s"]
+    assert "5-s episodes at 1000 Hz" in targets["closed_loop_smc_episodes_per_s"]["at"]
+    # The Rust state meets 1 KiB while the stricter earlier row (with the RSS growth) does not.
+    assert met["rust_state_per_env"] and not met["memory_per_env"]
+    assert all(t["source"] == "earlier target" for name, t in targets.items() if name not in ISSUE_TARGETS)
 
 
 def test_numpy_plant_agrees_with_rust_plant() -> None:

@@ -13,7 +13,9 @@ Sections of the report (:func:`run_benchmarks`):
    and the layers of the spherical step (Rust, binding, Python ``step``, Gymnasium wrappers).
 2. ``vector``: env-steps/s of :class:`spherical_gym.vector.SphericalVectorEnv` (threads 1 and 2),
    of Gymnasium's ``SyncVectorEnv`` over the single environment (small N only: it is slow) and
-   of the batched NumPy plant (:mod:`spherical_gym.numpy_plant`) at each N.
+   of the two batched NumPy plants (:mod:`spherical_gym.numpy_plant`) at each N: the general
+   one (``numpy``: ``einsum``/``linalg.solve``) and the closed-form one (``numpy_closed_form``:
+   explicit H⁻¹, the yardstick of the targets).
 3. ``kernel``: the Rust batch kernel alone (``_native.KernelBench``: N environments stepped
    in Rust with the GIL released), threads 1 and 2, same N.
 4. ``sb3``: stable-baselines3 PPO training throughput with ``SphericalVecEnv`` next to
@@ -23,9 +25,10 @@ Sections of the report (:func:`run_benchmarks`):
 6. ``memory``: RSS growth of a 16384-environment batch created and stepped (child process,
    ``/proc/self/status``), and the bytes of Rust state per environment.
 
-Plus ``numpy_check`` (the NumPy plant against ``spherical_gym.plant.simulate``), ``profile``
-(where the time of one step goes) and ``targets`` (each performance target: value, threshold,
-met or not).
+Plus ``numpy_check`` (both NumPy plants against ``spherical_gym.plant.simulate`` and against each
+other), ``profile`` (where the time of one step goes) and ``targets`` (each performance target:
+value, threshold, met or not, and where it comes from: issue 14's targets first, then the earlier
+ones that still apply).
 """
 
 from __future__ import annotations
@@ -291,11 +294,16 @@ def _sync_case(n: int, rng: np.random.Generator, warmup: int) -> _Case:
     return _Case("sync", n, run, min_steps=2, warmup=warmup)
 
 
-def _numpy_case(n: int, rng: np.random.Generator, config: Any) -> _Case:
-    from spherical_gym.numpy_plant import NumpyPlant
+#: The NumPy plants of the vector section: case name -> ``numpy_plant.PLANT_VARIANTS`` key.
+NUMPY_CASES = {"numpy": "general", "numpy_closed_form": "closed_form"}
 
-    plant = NumpyPlant(n, dt=config.dt_s, substeps=config.substeps)
-    torques = _action_pool(rng, n).astype(np.float64) * np.asarray(config.torque_limit_nm)
+
+def _numpy_case(name: str, n: int, torques: np.ndarray, config: Any) -> _Case:
+    """The NumPy plant ``NUMPY_CASES[name]`` of ``n`` nominal plants stepped through ``torques``
+    (``ACTION_POOL`` batches (n, 3), N·m)."""
+    from spherical_gym.numpy_plant import PLANT_VARIANTS
+
+    plant = PLANT_VARIANTS[NUMPY_CASES[name]](n, dt=config.dt_s, substeps=config.substeps)
     limit = config.workspace_beta_rad
 
     def run(steps: int) -> float:
@@ -310,7 +318,7 @@ def _numpy_case(n: int, rng: np.random.Generator, config: Any) -> _Case:
                 plant.actuator_torque[out] = 0.0
         return time.perf_counter() - start
 
-    return _Case("numpy", n, run, min_steps=2)
+    return _Case(name, n, run, min_steps=2)
 
 
 def _kernel_case(n: int, threads: int, config: Any, warmup: int) -> _Case:
@@ -331,13 +339,14 @@ def bench_vector(s: BenchSettings) -> tuple[dict[str, Any], dict[str, Any]]:
         rng = np.random.default_rng(n)
         cases = [_vector_case(n, t, rng, s.warmup_steps) for t in s.threads]
         cases += [_kernel_case(n, t, config, s.warmup_steps) for t in s.threads]
-        cases.append(_numpy_case(n, rng, config))
+        torques = _action_pool(rng, n).astype(np.float64) * np.asarray(config.torque_limit_nm)
+        cases += [_numpy_case(name, n, torques, config) for name in NUMPY_CASES]
         if n <= s.sync_max_n:
             cases.append(_sync_case(n, rng, s.warmup_steps))
         _measure_interleaved(cases, s.repeats, s.budget_s)
         by = {c.name: c for c in cases}
         row: dict[str, Any] = {"n": n}
-        for name in [f"native_t{t}" for t in s.threads] + ["numpy", "sync"]:
+        for name in [f"native_t{t}" for t in s.threads] + [*NUMPY_CASES, "sync"]:
             if name in by:
                 row[name] = _summary(by[name].rates)
                 row[name]["steps"] = by[name].steps
@@ -356,7 +365,10 @@ def bench_vector(s: BenchSettings) -> tuple[dict[str, Any], dict[str, Any]]:
         "note": "native_tK: SphericalVectorEnv(num_envs=N, threads=K) (next-step autoreset, info "
         "dicts built); sync: gymnasium SyncVectorEnv of gymnasium.make(ENV_ID), measured up to "
         f"N={s.sync_max_n} only; numpy: spherical_gym.numpy_plant.NumpyPlant (plant only: RK4, "
-        "mass matrix, B/C, friction, saturation; plants leaving the workspace are reset); every "
+        "mass matrix, B/C, friction, saturation, einsum and linalg.solve); numpy_closed_form: "
+        "numpy_plant.ClosedFormPlant (the same plant with the explicit inverse of H, B·v_b + C·v_c "
+        "term by term, (3, N) rows); both nominal, the same torques, plants leaving the workspace "
+        "are reset; every "
         "case is warmed up by warmup_steps steps first so that episodes end and reset at their "
         "steady rate (uniform random actions from a pool of 16 batches)",
     }
@@ -371,10 +383,13 @@ def bench_vector(s: BenchSettings) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def check_numpy_plant(s: BenchSettings) -> dict[str, Any]:
-    """The NumPy plant against env-core's RK4 (``spherical_gym.plant.simulate``)."""
-    from spherical_gym.numpy_plant import NOMINAL_PARAMS, check_against_rust
+    """Both NumPy plants against env-core's RK4 (``spherical_gym.plant.simulate``) and against
+    each other, for the nominal rotor and for an asymmetric one with lag, gain errors, unbalance
+    and 2 substeps. The general plant's results keep their historical keys (``nominal``,
+    ``asymmetric_lag_unbalance_substeps2``); the closed-form one's are under ``closed_form`` and
+    the comparison of the two under ``variants``."""
+    from spherical_gym.numpy_plant import NOMINAL_PARAMS, check_against_rust, compare_variants
 
-    nominal = check_against_rust(steps=s.check_steps, n=4, seed=0)
     asym = dict(NOMINAL_PARAMS)
     asym.update(
         inertia={"ixx": 3.0e-3, "iyy": 5.0e-3, "izz": 2.0e-3},
@@ -382,12 +397,23 @@ def check_numpy_plant(s: BenchSettings) -> dict[str, Any]:
         actuator_lag_s=2e-3,
         unbalance_nm=0.002,
     )
-    general = check_against_rust(steps=s.check_steps, n=4, seed=1, params=asym, substeps=2)
-    return {
-        "nominal": nominal,
-        "asymmetric_lag_unbalance_substeps2": general,
-        "passed": bool(nominal["passed"] and general["passed"]),
+    cases: dict[str, dict[str, Any]] = {
+        "nominal": {"seed": 0},
+        "asymmetric_lag_unbalance_substeps2": {"seed": 1, "params": asym, "substeps": 2},
     }
+    out: dict[str, Any] = {}
+    closed: dict[str, Any] = {}
+    variants: dict[str, Any] = {}
+    for name, kw in cases.items():
+        out[name] = check_against_rust(steps=s.check_steps, n=4, variant="general", **kw)
+        closed[name] = check_against_rust(steps=s.check_steps, n=4, variant="closed_form", **kw)
+        variants[name] = compare_variants(steps=s.check_steps, n=4, **kw)
+    out["closed_form"] = closed
+    out["variants"] = variants
+    out["passed"] = bool(
+        all(out[k]["passed"] and closed[k]["passed"] and variants[k]["passed"] for k in cases)
+    )
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -624,13 +650,33 @@ def _row(rows: list[dict[str, Any]], n: int) -> dict[str, Any] | None:
     return next((r for r in rows if r["n"] == n), None)
 
 
-def _target(value: float, threshold: float, op: str, at: str, note: str = "") -> dict[str, Any]:
+ISSUE = "issue 14"
+EARLIER = "earlier target"
+
+
+def _target(
+    value: float, threshold: float, op: str, at: str, note: str = "", source: str = ISSUE
+) -> dict[str, Any]:
     met = value <= threshold if op == "<=" else value >= threshold
-    return {"value": float(value), "threshold": threshold, "op": op, "met": bool(met), "at": at, "note": note}
+    return {
+        "value": float(value),
+        "threshold": threshold,
+        "op": op,
+        "met": bool(met),
+        "at": at,
+        "note": note,
+        "source": source,
+    }
 
 
 def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
-    """Each performance target as ``{value, threshold, op, met, at, note}``."""
+    """Each performance target as ``{value, threshold, op, met, at, note, source}``.
+
+    ``source`` is ``"issue 14"`` for the targets of issue 14 (measured against the closed-form
+    NumPy plant, ``numpy_closed_form``) and ``"earlier target"`` for the earlier ones that still
+    apply (against the general NumPy plant and SyncVectorEnv, the Python overhead, the RSS); the
+    issue's come first. A quick run evaluates the N-dependent ones at its largest N (``note``).
+    """
     quick = report["settings"]["quick"]
     rows, krows = report["vector"]["rows"], report["kernel"]["rows"]
     sizes = [r["n"] for r in rows]
@@ -641,17 +687,58 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
         return n if n in sizes else max([x for x in sizes if x <= n] or [min(sizes)])
 
     targets: dict[str, Any] = {}
-    targets["single_env_step_vs_pendulum"] = _target(
-        report["single_env"]["ratio_spherical_over_pendulum"], 0.25, "<=", "µs/step, spherical / Pendulum-v1"
-    )
     n = pick(1024)
     row, krow = _row(rows, n), _row(krows, n)
     assert row is not None and krow is not None
-    targets["kernel_1t_vs_numpy"] = _target(
-        krow["kernel_t1"]["median"] / row["numpy"]["median"], 3.0, ">=", f"N={n}", note if n != 1024 else ""
+    at_note = note if n != 1024 else ""
+    closed = row["numpy_closed_form"]["median"]
+    targets["native_vector_1t_vs_numpy_closed_form"] = _target(
+        row["native_t1"]["median"] / closed, 2.0, ">=", f"N={n}, full step vs bare plant", at_note
     )
-    targets["native_vector_1t_vs_numpy"] = _target(
-        row["native_t1"]["median"] / row["numpy"]["median"], 1.0, ">=", f"N={n}", note if n != 1024 else ""
+    targets["kernel_1t_vs_numpy_closed_form"] = _target(
+        krow["kernel_t1"]["median"] / closed, 5.0, ">=", f"N={n}", at_note
+    )
+    big = [r["n"] for r in krows if r["n"] >= 4096] or [max(sizes)]
+    big_note = note if max(big) < 4096 else ""
+    for label, table, key in (("kernel", krows, "kernel"), ("vector_env", rows, "native")):
+        ratios = []
+        for m in big:
+            r = _row(table, m)
+            assert r is not None
+            ratios.append((m, r[f"{key}_t2"]["median"] / r[f"{key}_t1"]["median"]))
+        worst = min(ratios, key=lambda x: x[1])
+        each = ", ".join(f"{r:.2f} at N={m}" for m, r in ratios)
+        targets[f"two_threads_vs_one_{label}"] = _target(
+            worst[1], 1.8, ">=", f"worst over N in {big}: {each}", big_note
+        )
+    targets["single_env_step_vs_pendulum"] = _target(
+        report["single_env"]["ratio_spherical_over_pendulum"], 0.25, "<=", "µs/step, spherical / Pendulum-v1"
+    )
+    ev = report["evaluation"]
+    threads = max(report["settings"]["threads"])
+    episode = f"{ev['episode_s']:g}-s episodes at {ev['steps_per_episode'] / ev['episode_s']:g} Hz"
+    for erow in ev["rows"]:
+        ctrl = erow["controller"]
+        targets[f"closed_loop_{ctrl}_episodes_per_s"] = _target(
+            erow[f"t{threads}"]["median"],
+            400.0 if ctrl == "aflsmc" else 1000.0,
+            ">=",
+            f"episodes/s, {threads} threads, {episode}",
+            "; ".join(
+                ([f"quick run: {ev['episodes_per_call']} episodes per call"] if quick else [])
+                + ([] if threads == 2 else ["measured with another thread count than the target's 2"])
+            ),
+        )
+    mem = report["memory"]
+    targets["rust_state_per_env"] = _target(
+        mem["env_state_bytes"], 1024.0, "<=", "bytes/env (_native.env_state_bytes)"
+    )
+    # Earlier targets that still make sense next to the issue's.
+    targets["kernel_1t_vs_numpy_general"] = _target(
+        krow["kernel_t1"]["median"] / row["numpy"]["median"], 3.0, ">=", f"N={n}", at_note, EARLIER
+    )
+    targets["native_vector_1t_vs_numpy_general"] = _target(
+        row["native_t1"]["median"] / row["numpy"]["median"], 1.0, ">=", f"N={n}", at_note, EARLIER
     )
     sync_sizes = [r["n"] for r in rows if "sync" in r]
     ns = n if n in sync_sizes else max(sync_sizes)
@@ -663,19 +750,8 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
         ">=",
         f"N={ns}",
         note if ns != 1024 else "",
+        EARLIER,
     )
-    big = [r["n"] for r in krows if r["n"] >= 4096] or [max(sizes)]
-    big_note = note if max(big) < 4096 else ""
-    for label, table, key in (("kernel", krows, "kernel"), ("vector_env", rows, "native")):
-        ratios = []
-        for m in big:
-            r = _row(table, m)
-            assert r is not None
-            ratios.append((m, r[f"{key}_t2"]["median"] / r[f"{key}_t1"]["median"]))
-        worst = min(ratios, key=lambda x: x[1])
-        targets[f"two_threads_vs_one_{label}"] = _target(
-            worst[1], 1.7, ">=", f"worst over N in {big} (N={worst[0]})", big_note
-        )
     n4 = pick(4096)
     kr, vr = _row(krows, n4), _row(rows, n4)
     assert kr is not None and vr is not None
@@ -685,14 +761,15 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
         ">=",
         f"N={n4}, 1 thread",
         note if n4 != 4096 else "",
+        EARLIER,
     )
-    mem = report["memory"]
     targets["memory_per_env"] = _target(
         max(mem["env_state_bytes"], mem["rss_growth_beyond_outputs_bytes_per_env"]),
         1024.0,
         "<=",
         f"bytes/env, max of Rust state and RSS growth beyond output buffers, N={mem['n']}",
         "target: well under 1 KiB",
+        EARLIER,
     )
     return targets
 
@@ -769,20 +846,28 @@ def format_report(report: dict[str, Any]) -> str:
         "",
         "### 2./3. Batched stepping (env-steps/s, median)",
         "",
-        "| N | Rust kernel 1t | Rust kernel 2t | vector env 1t | vector env 2t | NumPy plant | SyncVectorEnv "
-        "| kernel/NumPy | vec/NumPy | vec/Sync | vec/kernel | kernel 2t/1t |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| N | Rust kernel 1t | Rust kernel 2t | vector env 1t | vector env 2t | NumPy closed-form "
+        "| NumPy general | SyncVectorEnv | kernel/NumPy-cf | vec/NumPy-cf | NumPy cf/general | vec/Sync "
+        "| vec/kernel | kernel 2t/1t | vec 2t/1t |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for row, krow in zip(rows, krows, strict=True):
         k1, k2 = krow["kernel_t1"]["median"], krow["kernel_t2"]["median"]
         v1, v2 = row["native_t1"]["median"], row["native_t2"]["median"]
-        npy = row["numpy"]["median"]
+        npy_cf, npy = row["numpy_closed_form"]["median"], row["numpy"]["median"]
         sync = row["sync"]["median"] if "sync" in row else None
         lines.append(
             f"| {row['n']} | {_fmt_rate(k1)} | {_fmt_rate(k2)} | {_fmt_rate(v1)} | {_fmt_rate(v2)} | "
-            f"{_fmt_rate(npy)} | {_fmt_rate(sync)} | {k1 / npy:.2f} | {v1 / npy:.2f} | "
-            f"{'–' if sync is None else f'{v1 / sync:.0f}'} | {v1 / k1:.2f} | {k2 / k1:.2f} |"
+            f"{_fmt_rate(npy_cf)} | {_fmt_rate(npy)} | {_fmt_rate(sync)} | {k1 / npy_cf:.2f} | "
+            f"{v1 / npy_cf:.2f} | {npy_cf / npy:.2f} | {'–' if sync is None else f'{v1 / sync:.0f}'} | "
+            f"{v1 / k1:.2f} | {k2 / k1:.2f} | {v2 / v1:.2f} |"
         )
+    lines += [
+        "",
+        "NumPy-cf: the closed-form NumPy plant (numpy_plant.ClosedFormPlant), the yardstick of the "
+        "targets; NumPy general: numpy_plant.NumpyPlant (einsum, linalg.solve). Both are the bare "
+        "plant; the kernel and the vector env run the full step.",
+    ]
     sb = report["sb3"]
     lines += [
         "",
@@ -821,12 +906,17 @@ def format_report(report: dict[str, Any]) -> str:
         f"buffers {mem['output_buffer_bytes_per_env']:.0f} B/env; peak RSS {mem['hwm_kib'] / 1024:.1f} MiB",
     ]
     chk = report["numpy_check"]
+    asym = "asymmetric_lag_unbalance_substeps2"
+
+    def dq(c: dict[str, Any]) -> str:
+        return f"{c['nominal']['max_abs_diff_q_rad']:.1e} / {c[asym]['max_abs_diff_q_rad']:.1e}"
+
     lines += [
         "",
-        f"NumPy plant vs Rust (plant.simulate, {chk['nominal']['steps']} steps): max |Δq| "
-        f"{chk['nominal']['max_abs_diff_q_rad']:.1e} rad (nominal), "
-        f"{chk['asymmetric_lag_unbalance_substeps2']['max_abs_diff_q_rad']:.1e} rad (asymmetric, lag, "
-        f"unbalance, 2 substeps): {'passed' if chk['passed'] else 'FAILED'}",
+        f"NumPy plants vs Rust (plant.simulate, {chk['nominal']['steps']} steps), max |Δq| in rad, "
+        "nominal / asymmetric with lag, unbalance and 2 substeps: general "
+        f"{dq(chk)}, closed-form {dq(chk['closed_form'])}, general vs closed-form "
+        f"{dq(chk['variants'])}: {'passed' if chk['passed'] else 'FAILED'}",
         "",
         "### Profile of one step (ns)",
         "",
@@ -835,10 +925,16 @@ def format_report(report: dict[str, Any]) -> str:
     ]
     for k, v in report["profile"]["per_step_ns"].items():
         lines.append(f"| {k} | {v:.0f} |")
-    lines += ["", "### Targets", "", "| target | value | threshold | at | met |", "|---|---:|---:|---|---|"]
+    lines += [
+        "",
+        "### Targets",
+        "",
+        "| target | source | value | threshold | at | met |",
+        "|---|---|---:|---:|---|---|",
+    ]
     for name, t in report["targets"].items():
         lines.append(
-            f"| {name} | {t['value']:.3g} | {t['op']} {t['threshold']:g} | {t['at']} | "
+            f"| {name} | {t['source']} | {t['value']:.3g} | {t['op']} {t['threshold']:g} | {t['at']} | "
             f"{'met' if t['met'] else 'NOT MET'} |"
         )
     return "\n".join(lines)
