@@ -14,6 +14,10 @@
 //! Each lane of an [`F64x4`](super::F64x4) call returns exactly the `f64` call's result for that
 //! lane (tested): the fallback is chosen per lane by the lane's own argument.
 
+// The coefficients are fdlibm's and Cephes' published decimal literals, kept digit for digit so
+// they can be checked against the sources (they round to the same doubles).
+#![allow(clippy::excessive_precision, clippy::approx_constant)]
+
 use super::Real;
 
 /// 1.5·2⁵²: adding and subtracting it rounds a double of magnitude below 2⁵¹ to the nearest
@@ -267,8 +271,8 @@ mod tests {
             }
         });
         xs.extend([0.0, -0.0, 1e-300, std::f64::consts::PI, 1e6, 2e6, -3e9, 1e300]);
-        let sin_worst = worst_ulps(&xs, |x| sin(x), sin::<F64x4>, f64::sin);
-        let cos_worst = worst_ulps(&xs, |x| cos(x), cos::<F64x4>, f64::cos);
+        let sin_worst = worst_ulps(&xs, sin, sin::<F64x4>, f64::sin);
+        let cos_worst = worst_ulps(&xs, cos, cos::<F64x4>, f64::cos);
         assert!(sin_worst <= 1 && cos_worst <= 1, "sin {sin_worst} ulp, cos {cos_worst} ulp");
         assert_eq!(sin(-0.0f64).to_bits(), (-0.0f64).to_bits());
         for special in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
