@@ -21,9 +21,11 @@
 
 use std::sync::Arc;
 
+use env_core::batch::step_lanes;
 use env_core::config::EnvConfig;
 use env_core::env::{Env, Termination};
 use env_core::error::ConfigError;
+use env_core::lanes::WIDTH;
 use env_core::metrics::EpisodeMetrics;
 use env_core::observation::{angle_error, decode, OBS_DIM};
 use env_core::Vec3;
@@ -181,7 +183,46 @@ pub fn evaluate(
     config.validate()?;
     // Build once up front so an invalid spec is reported before any work.
     spec.build(&config.scenario.nominal, config.dt_s)?;
-    per_seed(seeds, threads, |seed| run_episode(config, spec, seed))
+    let groups: Vec<&[u64]> = seeds.chunks(WIDTH).collect();
+    let per_group = per_task(&groups, threads, |group| run_lane_group(config, spec, group))?;
+    Ok(per_group.into_iter().flatten().collect())
+}
+
+/// The episodes of up to [`WIDTH`] seeds stepped together, their plants in the lanes of one group
+/// ([`step_lanes`]): each episode's result is what [`run_episode`] gives for its seed, bit for bit
+/// (the lanes compute what one environment computes; tested).
+fn run_lane_group(
+    config: &Arc<EnvConfig>,
+    spec: &ControllerSpec,
+    seeds: &[u64],
+) -> Result<Vec<EpisodeResult>, ConfigError> {
+    let mut envs: Vec<Env> = seeds.iter().map(|&seed| Env::new(Arc::clone(config), seed)).collect();
+    let mut controllers = seeds
+        .iter()
+        .map(|_| spec.build(&config.scenario.nominal, config.dt_s))
+        .collect::<Result<Vec<_>, _>>()?;
+    controllers.iter_mut().for_each(|c| c.reset());
+    let tau_max = config.scenario.nominal.torque_limit_nm;
+    let n = seeds.len();
+    let (mut actions, offsets) = (vec![Vec3::zeros(); n], vec![Vec3::zeros(); n]);
+    let mut outcomes = vec![None; n];
+    let mut results: Vec<Option<EpisodeResult>> = vec![None; n];
+    while results.iter().any(Option::is_none) {
+        for (i, (env, controller)) in envs.iter().zip(controllers.iter_mut()).enumerate() {
+            if results[i].is_none() {
+                let tau = controller.act(&decode(env.observation(), &config.observation));
+                actions[i] = action_to_vec(&torque_to_action(&tau, &tau_max));
+            }
+        }
+        step_lanes(&mut envs, &actions, &offsets, &mut outcomes);
+        for (i, outcome) in outcomes.iter().enumerate() {
+            if let Some(o) = outcome.filter(|o| o.terminated || o.truncated) {
+                let metrics = *envs[i].last_episode_metrics().expect("a finished episode has metrics");
+                results[i] = Some(EpisodeResult { seed: seeds[i], metrics, termination: o.termination });
+            }
+        }
+    }
+    Ok(results.into_iter().map(|r| r.expect("every episode ended")).collect())
 }
 
 /// Runs one episode of the residual policy `policy` on top of the controller `spec`:
@@ -327,15 +368,24 @@ fn per_seed(
     threads: usize,
     episode: impl Fn(u64) -> Result<EpisodeResult, ConfigError> + Sync,
 ) -> Result<Vec<EpisodeResult>, ConfigError> {
-    let one = |&seed: &u64| episode(seed);
-    if threads == 1 || seeds.len() <= 1 {
-        return seeds.iter().map(one).collect();
+    per_task(seeds, threads, |&seed| episode(seed))
+}
+
+/// `task(item)` for every item, in order, on `threads` (as [`per_seed`]).
+fn per_task<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    task: impl Fn(&T) -> Result<R, ConfigError> + Sync,
+) -> Result<Vec<R>, ConfigError> {
+    let one = |item: &T| task(item);
+    if threads == 1 || items.len() <= 1 {
+        return items.iter().map(one).collect();
     }
     let threads =
         if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
     let pool =
-        rayon::ThreadPoolBuilder::new().num_threads(threads.min(seeds.len())).build().map_err(|e| {
+        rayon::ThreadPoolBuilder::new().num_threads(threads.min(items.len())).build().map_err(|e| {
             ConfigError::new("threads", threads, format!("a thread count the system can start ({e})"))
         })?;
-    pool.install(|| seeds.par_iter().map(one).collect())
+    pool.install(|| items.par_iter().map(one).collect())
 }

@@ -7,7 +7,8 @@ use std::sync::Arc;
 use baselines::action::{action_to_vec, torque_to_action};
 use baselines::aflsmc::{Aflsmc, AflsmcGains};
 use baselines::closed_loop::{
-    evaluate, evaluate_residual, run_episode_trace, run_residual_episode, run_with, EpisodeResult,
+    evaluate, evaluate_residual, run_episode, run_episode_trace, run_residual_episode, run_with,
+    EpisodeResult,
 };
 use baselines::Controller;
 use baselines::{ControllerBatch, ControllerSpec};
@@ -279,4 +280,40 @@ fn evaluate_residual_is_identical_for_any_thread_count() {
     }
     let err = evaluate_residual(&config, &spec("pid"), 0.0, &seeds, 1, &policy).unwrap_err();
     assert_eq!(err.field, "action_scale");
+}
+
+/// `evaluate` steps its episodes in lane groups of four (`env_core::batch::step_lanes`); every
+/// episode's metrics and termination are bit for bit those of the episode run alone, for every
+/// group remainder (1–9 seeds), thread count and scenario (stress fails episodes early, so lanes
+/// end at different steps).
+#[test]
+fn lane_group_evaluation_equals_single_episodes() {
+    let bits = |m: &env_core::metrics::EpisodeMetrics| format!("{m:?}");
+    for name in ["nominal", "noisy", "stress"] {
+        let mut config = EnvConfig::preset(name).unwrap();
+        config.horizon_steps = 600;
+        let config = Arc::new(config);
+        for preset in ["smc", "aflsmc", "ctc"] {
+            let spec = ControllerSpec::preset(preset).unwrap();
+            let all: Vec<u64> = (0..9).map(|k| 500 + 7 * k).collect();
+            for n in [1, 4, 5, 9] {
+                for threads in [1, 2] {
+                    let results = evaluate(&config, &spec, &all[..n], threads).unwrap();
+                    assert_eq!(results.len(), n);
+                    for (result, &seed) in results.iter().zip(&all[..n]) {
+                        let alone = run_episode(&config, &spec, seed).unwrap();
+                        assert_eq!(result.seed, seed);
+                        assert_eq!(result.termination, alone.termination, "{name} {preset} seed {seed}");
+                        assert_eq!(
+                            bits(&result.metrics),
+                            bits(&alone.metrics),
+                            "{name} {preset} seed {seed}"
+                        );
+                        let (a, b) = (result.metrics.rmse_deg.to_bits(), alone.metrics.rmse_deg.to_bits());
+                        assert_eq!(a, b, "{name} {preset} seed {seed}");
+                    }
+                }
+            }
+        }
+    }
 }

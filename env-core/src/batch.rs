@@ -260,22 +260,42 @@ fn step_group(
         let offset = offsets.map_or(Vec3::zeros(), |o| row(o, i));
         inputs[j] = slot.begin(&row(actions, i), &offset, mode).map_err(|EpisodeOver| i)?;
     }
+    let mut envs: [Option<&mut Env>; WIDTH] = [None, None, None, None];
+    for (j, slot) in group.iter_mut().enumerate() {
+        envs[j] = Some(&mut slot.env);
+    }
+    advance_group(&mut envs, &inputs);
+    for (j, slot) in group.iter_mut().enumerate() {
+        if let Some(input) = inputs[j] {
+            slot.finish(&row(actions, first + j), &input, mode);
+        }
+    }
+    Ok(())
+}
+
+/// Integrates the plants of a lane group together: lane j takes `envs[j]` where `inputs[j]` is
+/// set ([`Env::begin_step`] returned it), else a copy of a stepped lane with zero substeps (left
+/// unchanged, discarded); then the stepped environments get their new plant states back.
+#[inline(always)]
+fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInput>; WIDTH]) {
     let Some(any) = inputs.iter().position(Option::is_some) else {
-        return Ok(());
+        return;
     };
-    // Gather: lane j takes slot j where it is stepped, else a copy of slot `any`.
     let source = |j: usize| if inputs[j].is_some() { j } else { any };
-    let mut state = PlantLanes::<F64x4> {
-        q: [F64x4::splat(0.0); 3],
-        qd: [F64x4::splat(0.0); 3],
-        actuator_torque: [F64x4::splat(0.0); 3],
+    let zeros = [F64x4::splat(0.0); 3];
+    let mut state = PlantLanes::<F64x4> { q: zeros, qd: zeros, actuator_torque: zeros };
+    let (mut tau, mut dist) = (zeros, zeros);
+    let mut params = {
+        let env = envs[any].as_mut().expect("a stepped lane has its environment");
+        ParamLanes::<F64x4>::splat(env.plant_mut().1)
     };
-    let (mut tau, mut dist) = ([F64x4::splat(0.0); 3], [F64x4::splat(0.0); 3]);
-    let mut params = ParamLanes::<F64x4>::splat(group[any].env.plant_mut().1);
     let mut substeps = F64x4::splat(0.0);
+    let mut dt_s = 0.0;
     for j in 0..WIDTH {
         let k = source(j);
-        let (plant, p) = group[k].env.plant_mut();
+        let env = envs[k].as_mut().expect("a stepped lane has its environment");
+        dt_s = env.config().dt_s;
+        let (plant, p) = env.plant_mut();
         let input = inputs[k].as_ref().expect("the source lane is stepped");
         for i in 0..3 {
             state.q[i].0[j] = plant.q[i];
@@ -295,19 +315,51 @@ fn step_group(
         params.unbalance.0[j] = p.unbalance_nm;
         substeps.0[j] = if k == j { f64::from(input.substeps) } else { 0.0 };
     }
-    let dt_s = group[any].env.config().dt_s;
     advance_lanes(&mut state, &tau, &dist, &params, dt_s, substeps);
-    for (j, slot) in group.iter_mut().enumerate() {
-        let Some(input) = inputs[j] else { continue };
-        let (plant, _) = slot.env.plant_mut();
+    for (j, env) in envs.iter_mut().enumerate() {
+        let (Some(env), Some(_)) = (env, inputs[j]) else { continue };
+        let (plant, _) = env.plant_mut();
         for i in 0..3 {
             plant.q[i] = state.q[i].0[j];
             plant.qd[i] = state.qd[i].0[j];
             plant.actuator_torque[i] = state.actuator_torque[i].0[j];
         }
-        slot.finish(&row(actions, first + j), &input, mode);
     }
-    Ok(())
+}
+
+/// Steps independent environments (each with its own configuration's `dt_s`; all must share it)
+/// in lane groups of [`WIDTH`], as [`Env::step`] steps each alone, bit for bit: `actions[i]` and
+/// `offsets_nm[i]` for `envs[i]`, its outcome into `outcomes[i]` (`None` where its episode was
+/// already over: that environment is left as it is). For loops that keep their own
+/// environments, such as the closed-loop evaluation of a controller over several episodes.
+///
+/// Runtime-dispatched like the batch ([`BatchEnv`]). Panics if the slices' lengths differ.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
+pub fn step_lanes(
+    envs: &mut [Env],
+    actions: &[Vec3],
+    offsets_nm: &[Vec3],
+    outcomes: &mut [Option<StepOutcome>],
+) {
+    assert!(
+        envs.len() == actions.len() && envs.len() == offsets_nm.len() && envs.len() == outcomes.len(),
+        "step_lanes: one action, offset and outcome per environment"
+    );
+    for (g, group) in envs.chunks_mut(WIDTH).enumerate() {
+        let first = g * WIDTH;
+        let mut inputs: [Option<PlantInput>; WIDTH] = [None; WIDTH];
+        for (j, env) in group.iter_mut().enumerate() {
+            inputs[j] = env.begin_step(&actions[first + j], &offsets_nm[first + j]).ok();
+        }
+        let mut lanes: [Option<&mut Env>; WIDTH] = [None, None, None, None];
+        for (j, env) in group.iter_mut().enumerate() {
+            lanes[j] = Some(env);
+        }
+        advance_group(&mut lanes, &inputs);
+        for (j, env) in group.iter_mut().enumerate() {
+            outcomes[first + j] = inputs[j].map(|input| env.finish_step(&actions[first + j], &input));
+        }
+    }
 }
 
 /// Steps a run of slots (environment `first` onwards) group by group, and writes each slot's row
