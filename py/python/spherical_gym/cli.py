@@ -65,6 +65,26 @@ def _out_dir(text: str) -> Path:
     return path
 
 
+def _add_ray_arguments(p: argparse.ArgumentParser, what: str) -> None:
+    """``--ray [ADDRESS|local]`` and ``--ray-cpus N`` (docs/scaling.md)."""
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS|local",
+        help=f"run on a Ray cluster ({what}): 'local' starts one on this machine, 'auto' joins the one "
+        "of `ray start`, HOST:PORT or ray://HOST:PORT a remote one; without a value, RAY_ADDRESS or a "
+        "running local cluster, else a new one (needs the ray extra)",
+    )
+    p.add_argument(
+        "--ray-cpus",
+        type=_int_in(1, MAX_THREADS),
+        default=None,
+        help=f"CPUs of a new local Ray cluster, 1 to {MAX_THREADS} (default: all cores)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = _Parser(prog="spherical-gym", description=__doc__)
@@ -114,6 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument(
             "--quiet", action="store_true", help="no progress bar or table; print only errors and notices"
+        )
+        _add_ray_arguments(
+            p,
+            "each (policy, suite, episode group) unit is a Ray task; --threads is "
+            "the CPUs of each unit (default 1)",
         )
 
     p = sub.add_parser(
@@ -272,8 +297,22 @@ def _cmd_evaluate(args: argparse.Namespace, leaderboard: bool) -> int:
         also = f" (as {', '.join(spellings)})" if len(spellings) > 1 else ""
         _notice(args, f"policy {given[0]} given {len(given)} times{also}: evaluated once")
     policies = [policy for policy, _ in by_id.values()]
+    evaluate = None
+    if args.ray is not None:
+        from spherical_gym.distributed import RayEvaluator, connect
+
+        evaluate = RayEvaluator(threads=args.threads)
+        connect(args.ray or None, args.ray_cpus)
+    elif args.ray_cpus is not None:
+        raise ValueError("--ray-cpus sets the size of a local Ray cluster: give it with --ray local")
     _, _rows, evaluated = run_leaderboard(
-        policies, suites, args.out, threads=args.threads, progress=not args.quiet, figures=not args.no_figures
+        policies,
+        suites,
+        args.out,
+        threads=args.threads,
+        progress=not args.quiet,
+        figures=not args.no_figures,
+        evaluate=evaluate,
     )
     if not args.quiet:
         print((args.out / "leaderboard.md").read_text())

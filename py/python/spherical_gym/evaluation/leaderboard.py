@@ -300,37 +300,12 @@ def _merge(
     )
 
 
-def run_leaderboard(
-    policies: list[Policy],
-    suites: list[Suite],
-    out: Path,
-    threads: int = 0,
-    progress: bool = True,
-    figures: bool = True,
-    lock_timeout_s: float = LOCK_TIMEOUT_S,
-) -> tuple[dict[str, Any], list[LeaderboardRow], list[tuple[str, str]]]:
-    """Evaluates every (policy, suite) pair not cached in ``out`` and rewrites the outputs.
-
-    Policies with the same id and suites with the same name are taken once. The evaluation runs
-    without the lock on ``out``; the merge with the results on disk and every write hold it, so
-    concurrent runs into one ``out`` keep each other's rows. With ``figures=False`` no trace or
-    figure is drawn, and when this run evaluated something, the figures it made out of date are
-    removed: the summary figures, the torque figures of the suites and the tracking figures of
-    the policies it evaluated (``spherical-gym plot`` redraws what the remaining traces allow).
-
-    Returns the results document, the ranked rows and the (policy id, suite) pairs evaluated now.
-
-    Raises:
-        ValueError: ``out`` is a file, its results.json is not a results file, or the lock on
-            ``out`` was not free within ``lock_timeout_s``.
-    """
+def _evaluate_local(
+    todo: list[tuple[Policy, Suite]], threads: int, figures: bool, progress: bool
+) -> tuple[dict[tuple[str, str], dict[str, Any]], dict[str, dict[str, np.ndarray]]]:
+    """The local evaluation: every (policy, suite) of ``todo`` in turn, in this process."""
     from tqdm.auto import tqdm
 
-    policies = _unique(policies, key=lambda p: p.id)
-    suites = _unique(suites, key=lambda s: s.name)
-    with locked(out, lock_timeout_s):
-        cached = {(r["policy"], r["suite"], r["suite_digest"]) for r in load_results(out)["runs"]}
-    todo = [(p, s) for p in policies for s in suites if (p.id, s.name, s.digest) not in cached]
     total = sum(len(s.episodes) for _, s in todo)
     new_runs: dict[tuple[str, str], dict[str, Any]] = {}
     new_traces: dict[str, dict[str, np.ndarray]] = {}
@@ -346,6 +321,50 @@ def run_leaderboard(
             }
             if figures:
                 new_traces[f"{policy.id}|{suite.name}"] = record_trace(policy, suite, suite.episodes[0])
+    return new_runs, new_traces
+
+
+def run_leaderboard(
+    policies: list[Policy],
+    suites: list[Suite],
+    out: Path,
+    threads: int = 0,
+    progress: bool = True,
+    figures: bool = True,
+    lock_timeout_s: float = LOCK_TIMEOUT_S,
+    evaluate: Callable[..., Any] | None = None,
+) -> tuple[dict[str, Any], list[LeaderboardRow], list[tuple[str, str]]]:
+    """Evaluates every (policy, suite) pair not cached in ``out`` and rewrites the outputs.
+
+    Policies with the same id and suites with the same name are taken once. The evaluation runs
+    without the lock on ``out``; the merge with the results on disk and every write hold it, so
+    concurrent runs into one ``out`` keep each other's rows. With ``figures=False`` no trace or
+    figure is drawn, and when this run evaluated something, the figures it made out of date are
+    removed: the summary figures, the torque figures of the suites and the tracking figures of
+    the policies it evaluated (``spherical-gym plot`` redraws what the remaining traces allow).
+
+    ``evaluate(todo, figures, progress)`` replaces the local evaluation of the (policy, suite)
+    pairs not cached: it returns the new runs and traces as the local loop makes them
+    (:class:`spherical_gym.distributed.RayEvaluator` runs them on a Ray cluster); caching, the
+    merge and every output are the same.
+
+    Returns the results document, the ranked rows and the (policy id, suite) pairs evaluated now.
+
+    Raises:
+        ValueError: ``out`` is a file, its results.json is not a results file, or the lock on
+            ``out`` was not free within ``lock_timeout_s``.
+    """
+    policies = _unique(policies, key=lambda p: p.id)
+    suites = _unique(suites, key=lambda s: s.name)
+    with locked(out, lock_timeout_s):
+        cached = {(r["policy"], r["suite"], r["suite_digest"]) for r in load_results(out)["runs"]}
+    todo = [(p, s) for p in policies for s in suites if (p.id, s.name, s.digest) not in cached]
+    if evaluate is None:
+        new_runs, new_traces = _evaluate_local(todo, threads, figures, progress)
+    elif todo:
+        new_runs, new_traces = evaluate(todo, figures, progress)
+    else:
+        new_runs, new_traces = {}, {}
     evaluated = list(new_runs)
     with locked(out, lock_timeout_s):
         # Re-read: another run may have written since this one looked at the cache.

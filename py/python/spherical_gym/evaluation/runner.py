@@ -12,7 +12,7 @@ import numpy as np
 from .policies import BuiltinPolicy, Policy, SafetensorsPolicy, check_env_options
 from .suites import Episode, Suite, check_runnable
 
-__all__ = ["evaluate_policy", "record_trace", "suite_config"]
+__all__ = ["evaluate_group", "evaluate_policy", "order_rows", "record_trace", "suite_config"]
 
 
 def suite_config(suite: Suite, scenario: str, trajectory: str) -> Any:
@@ -89,17 +89,34 @@ def evaluate_policy(
     check_runnable(suite)
     rows: dict[tuple[str, str, int], dict] = {}
     for (scenario, trajectory), episodes in suite.groups().items():
-        config = suite_config(suite, scenario, trajectory)
-        if isinstance(policy, BuiltinPolicy):
-            group_rows = _closed_loop_rust(policy, config, episodes, threads)
-        elif isinstance(policy, SafetensorsPolicy):
-            group_rows = _closed_loop_safetensors(policy, config, episodes, threads)
-        else:
-            group_rows = _closed_loop_batched(policy, config, episodes, threads)
+        group_rows = evaluate_group(policy, suite, scenario, trajectory, threads)
         for ep, row in zip(episodes, group_rows, strict=False):
             rows[(ep.scenario, ep.trajectory, ep.seed)] = row
         if on_group:
             on_group(len(episodes))
+    return order_rows(suite, rows)
+
+
+def evaluate_group(
+    policy: Policy, suite: Suite, scenario: str, trajectory: str, threads: int = 0
+) -> list[dict[str, Any]]:
+    """Metric rows of ``policy`` on the episodes of one (scenario, trajectory) group of ``suite``.
+
+    The unit of work of the leaderboard: :func:`evaluate_policy` runs every group in turn, the
+    distributed leaderboard (:mod:`spherical_gym.distributed`) runs each group as one Ray task;
+    both call this function, so their rows are the same bit for bit.
+    """
+    episodes = suite.groups()[(scenario, trajectory)]
+    config = suite_config(suite, scenario, trajectory)
+    if isinstance(policy, BuiltinPolicy):
+        return _closed_loop_rust(policy, config, episodes, threads)
+    if isinstance(policy, SafetensorsPolicy):
+        return _closed_loop_safetensors(policy, config, episodes, threads)
+    return _closed_loop_batched(policy, config, episodes, threads)
+
+
+def order_rows(suite: Suite, rows: dict[tuple[str, str, int], dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of ``suite`` keyed by (scenario, trajectory, seed), in suite order."""
     return [rows[(e.scenario, e.trajectory, e.seed)] for e in suite.episodes]
 
 
