@@ -1,4 +1,4 @@
-"""The ``spherical-gym`` command line: suites, leaderboard, evaluate, export, plot, bench, train, tune.
+"""The ``spherical-gym`` command line: suites, leaderboard, evaluate, export, plot, bench, train, sweep, tune.
 
 Every failure is one line on stderr and a non-zero exit status: 2 for a usage or input error
 (argument, suite, policy, model, sidecar, statistics, output directory), 130 when interrupted
@@ -193,6 +193,53 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     p.add_argument("--quiet", action="store_true")
 
+    p = sub.add_parser(
+        "sweep",
+        help="train a recipe over seeds and hyperparameters as Ray Tune trials (validation split only)",
+    )
+    p.add_argument(
+        "config",
+        help=f"a shipped recipe's name ({', '.join(recipe_names())}) or the path of a recipe TOML file",
+    )
+    p.add_argument("--seeds", default="0", help="trial seeds: 1,2,3 or 1-3 (default 0)")
+    p.add_argument(
+        "--grid",
+        action="append",
+        metavar="KEY=V1,V2",
+        help="grid-searched parameter (every value is tried; KEY=[JSON list] for list values); repeatable",
+    )
+    p.add_argument(
+        "--search",
+        action="append",
+        metavar="KEY=DIST:ARGS",
+        help="randomly searched parameter: uniform:LO:HI, loguniform:LO:HI, randint:LO:HI, "
+        "lograndint:LO:HI, choice:A,B; repeatable (with --samples)",
+    )
+    p.add_argument(
+        "--samples",
+        type=_int_in(1, 10_000),
+        default=1,
+        help="draws of the --search parameters per grid point, 1 to 10000 (default 1)",
+    )
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a parameter fixed for every trial")
+    p.add_argument(
+        "--timesteps", type=_int_in(1, 10**12), default=None, help="override the recipe's total timesteps"
+    )
+    p.add_argument(
+        "--cpus-per-trial",
+        type=_int_in(1, MAX_THREADS),
+        default=1,
+        help=f"CPUs each trial holds (its native env's threads), 1 to {MAX_THREADS} (default 1)",
+    )
+    p.add_argument(
+        "--search-seed", type=_int_in(0, MAX_SEED), default=0, help="seed of the random search (default 0)"
+    )
+    p.add_argument(
+        "--out", type=_out_dir, default=None, help="sweep directory (default: sweeps/<config name>)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress or table")
+    _add_ray_arguments(p, "each trial is a Ray Tune trial")
+
     from spherical_gym.tuning import ESTIMATOR_CHOICES, MAX_TRIALS
 
     p = sub.add_parser("tune", help="tune a reference controller's gains with Optuna on a validation suite")
@@ -374,6 +421,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_bench(args)
     if args.command == "train":
         return _cmd_train(args)
+    if args.command == "sweep":
+        from spherical_gym.training.sweep import sweep_from_cli
+
+        return sweep_from_cli(args)
     if args.command == "tune":
         from spherical_gym.tuning import tune_from_cli
 

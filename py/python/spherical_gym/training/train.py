@@ -21,6 +21,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -73,7 +74,12 @@ def _save(model: Any, venv: Any, stem: Path, cfg: TrainConfig, extra: dict[str, 
     stem.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
 
 
-def _callback(cfg: TrainConfig, out: Path, progress: bool) -> Any:
+#: ``on_validation(timesteps, score, rmse_deg, improved)``: called after each validation, once the
+#: best model (``best_model.*``) is written when ``improved`` (Ray Tune sweeps report from it).
+OnValidation = Callable[[int, float, float, bool], None]
+
+
+def _callback(cfg: TrainConfig, out: Path, progress: bool, on_validation: OnValidation | None = None) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm.auto import tqdm
 
@@ -113,7 +119,8 @@ def _callback(cfg: TrainConfig, out: Path, progress: bool) -> Any:
                 writer.writerow([self.num_timesteps, round(time.time() - self.started, 1), score, rmse])
             self.logger.record("validation/score", score)
             self.logger.record("validation/rmse_deg", rmse)
-            if score < self.best:
+            improved = score < self.best
+            if improved:
                 self.best = score
                 _save(
                     self.model,
@@ -128,6 +135,8 @@ def _callback(cfg: TrainConfig, out: Path, progress: bool) -> Any:
                 )
             if self.bar is not None:
                 self.bar.set_postfix(score=f"{score:.3g}", best=f"{self.best:.3g}")
+            if on_validation is not None:
+                on_validation(self.num_timesteps, score, rmse, improved)
 
         def _on_step(self) -> bool:
             if self.bar is not None:
@@ -159,8 +168,17 @@ def _latest_checkpoint(out: Path) -> Path | None:
     return ckpts[-1] if ckpts else None
 
 
-def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = True) -> Path:
-    """Trains the recipe into ``out``; returns the path of the best model."""
+def train(
+    cfg: TrainConfig,
+    out: Path,
+    resume: bool = False,
+    progress: bool = True,
+    on_validation: OnValidation | None = None,
+) -> Path:
+    """Trains the recipe into ``out``; returns the path of the best model.
+
+    ``on_validation`` (see :data:`OnValidation`) is told every validation score.
+    """
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -189,7 +207,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     remaining = max(0, cfg.total_timesteps - model.num_timesteps)
     model.learn(
         remaining,
-        callback=_callback(cfg, out, progress),
+        callback=_callback(cfg, out, progress, on_validation),
         reset_num_timesteps=checkpoint is None,
         tb_log_name=cfg.name,
     )
