@@ -37,7 +37,16 @@ from typing import Any
 
 from spherical_gym.training.config import TrainConfig, _check_env, load_config
 
-__all__ = ["SweepRow", "parse_grid", "parse_search", "parse_seeds", "run_sweep", "sweep_from_cli"]
+__all__ = [
+    "SweepRow",
+    "apply_params",
+    "parse_grid",
+    "parse_search",
+    "parse_seeds",
+    "prepare_sweep",
+    "run_sweep",
+    "sweep_from_cli",
+]
 
 #: Recipe fields a sweep parameter may not set: the run's identity, the seed (``--seeds``) and the
 #: validation suite (the sweep's metric; set it in the recipe).
@@ -324,6 +333,34 @@ def _write_summary(rows: list[SweepRow], names: list[str], out: Path, cfg: Train
     atomic_write_text(out / "sweep.md", "\n".join(md) + "\n")
 
 
+def prepare_sweep(
+    recipe: str | Path | TrainConfig,
+    grid: dict[str, list[Any]],
+    search: dict[str, tuple[str, list[Any]]],
+    fixed: dict[str, Any],
+) -> TrainConfig:
+    """The recipe with the ``fixed`` parameters, once every parameter is checked (no Ray needed).
+
+    Raises:
+        ValueError: see :func:`run_sweep`.
+    """
+    cfg = recipe if isinstance(recipe, TrainConfig) else load_config(recipe)
+    keys = [*grid, *search, *fixed]
+    twice = sorted({k for k in keys if keys.count(k) > 1})
+    if twice:
+        raise ValueError(
+            f"sweep parameter(s) {', '.join(twice)} given in more than one of --grid/--search/--set"
+        )
+    cfg = apply_params(cfg, fixed, "--set")
+    _check_validation_suite(cfg)
+    for key, values in grid.items():
+        for value in values:
+            apply_params(cfg, {key: value}, "--grid")
+    for key, (_dist, args) in search.items():
+        apply_params(cfg, {key: args[0]}, "--search")
+    return cfg
+
+
 def run_sweep(
     recipe: str | Path | TrainConfig,
     out: Path,
@@ -351,21 +388,8 @@ def run_sweep(
     from ray import tune
     from ray.tune.search.basic_variant import BasicVariantGenerator
 
-    cfg = recipe if isinstance(recipe, TrainConfig) else load_config(recipe)
     grid, search, fixed = grid or {}, search or {}, fixed or {}
-    keys = [*grid, *search, *fixed]
-    twice = sorted({k for k in keys if keys.count(k) > 1})
-    if twice:
-        raise ValueError(
-            f"sweep parameter(s) {', '.join(twice)} given in more than one of --grid/--search/--set"
-        )
-    cfg = apply_params(cfg, fixed, "--set")
-    _check_validation_suite(cfg)
-    for key, values in grid.items():
-        for value in values:
-            apply_params(cfg, {key: value}, "--grid")
-    for key, (_dist, args) in search.items():
-        apply_params(cfg, {key: args[0]}, "--search")
+    cfg = prepare_sweep(recipe, grid, search, fixed)
     space: dict[str, Any] = {"seed": tune.grid_search(seeds)}
     space |= {k: tune.grid_search(v) for k, v in grid.items()}
     for key, (dist, args) in search.items():
@@ -408,6 +432,7 @@ def sweep_from_cli(args: argparse.Namespace) -> int:
     grid = parse_grid(args.grid or [])
     search = parse_search(args.search or [])
     out = args.out or Path("sweeps") / cfg.name
+    prepare_sweep(cfg, grid, search, fixed)  # every check before Ray starts
     connect(args.ray or None, args.ray_cpus)
     rows = run_sweep(
         cfg,
