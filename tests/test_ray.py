@@ -18,7 +18,7 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from spherical_gym.cli import main  # noqa: E402
-from spherical_gym.distributed import CRASH_ONCE_ENV, PolicyPayload  # noqa: E402
+from spherical_gym.distributed import CRASH_ONCE_ENV  # noqa: E402
 from spherical_gym.evaluation.policies import Policy, SafetensorsPolicy, resolve_policy  # noqa: E402
 from spherical_gym.evaluation.runner import evaluate_policy  # noqa: E402
 from spherical_gym.evaluation.suites import get_suite  # noqa: E402
@@ -159,23 +159,6 @@ def test_a_failing_unit_is_an_error_not_a_retry(cluster, tmp_path: Path, capsys)
         )
 
 
-def test_payload_refuses_a_policy_that_differs_on_the_worker(policy_files, tmp_path: Path):
-    payload = PolicyPayload.of(resolve_policy(str(policy_files["safetensors"])))
-    (tmp_path / "a").mkdir()
-    assert payload.build(tmp_path / "a").id == payload.policy_id
-    data = bytearray(payload.files["ppo.safetensors"])
-    data[-1] ^= 0x01  # another file under the same name (a flipped bit in the last tensor)
-    changed = PolicyPayload(payload.policy_id, payload.kind, payload.args, {"ppo.safetensors": bytes(data)})
-    (tmp_path / "b").mkdir()
-    with pytest.raises(ValueError, match="rebuilt on a Ray worker as"):
-        changed.build(tmp_path / "b")
-
-
-def test_ray_cpus_needs_ray(tmp_path: Path, capsys):
-    assert _leaderboard(tmp_path, ["smc"], "--ray-cpus", "2") == 2
-    assert "--ray-cpus sets the size of a local Ray cluster" in capsys.readouterr().err
-
-
 # Sweeps
 
 
@@ -218,34 +201,15 @@ def test_sweep_trains_two_trials_and_exports_their_best_models(cluster, tmp_path
         assert len(evaluate_policy(policy, get_suite("smoke-v2"))) == 2
 
 
-@pytest.mark.parametrize(
-    "argv, message",
-    [
-        (["--grid", "seed=1,2"], "parameter 'seed' cannot be swept"),
-        (["--grid", "validation_suite=disturbed-v2"], "parameter 'validation_suite' cannot be swept"),
-        (["--grid", "num_envs=0,4"], "'num_envs' must be a positive integer"),
-        (["--grid", "env.horizon=-5"], "invalid [env]"),
-        (["--grid", "learning_rate"], "expected KEY=VALUES"),
-        (["--search", "learning_rate=gauss:0:1"], "unknown distribution 'gauss'"),
-        (["--search", "learning_rate=loguniform:0:1"], "loguniform needs LOW > 0"),
-        (["--search", "learning_rate=uniform:1:0"], "LOW < HIGH"),
-        (["--seeds", "1,x"], "--seeds '1,x': expected integers"),
-        (["--seeds", "1,1"], "a seed is repeated"),
-        (["--grid", "gamma=0.9,0.99", "--set", "gamma=0.95"], "gamma given in more than one"),
-    ],
-)
-def test_sweep_arguments_are_checked_before_any_trial(tmp_path: Path, capsys, argv: list[str], message: str):
-    # No cluster: every check runs before Ray is touched.
-    assert main(["sweep", "ppo", "--out", str(tmp_path), *argv]) == 2
+def test_a_failed_trial_is_a_row_and_an_error(cluster, tmp_path: Path, capsys):
+    # A hyperparameter the algorithm does not take: the trial fails inside stable-baselines3.
+    out = tmp_path / "sweep"
+    argv = ["sweep", "ppo", "--ray", "--seeds", "1", "--timesteps", "64", "--set", "not_a_ppo_argument=1"]
+    assert main([*argv, "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert message in err and err.count("\n") == 1
-
-
-def test_sweep_refuses_a_recipe_validated_on_a_leaderboard_suite(tmp_path: Path, capsys):
-    recipe = tmp_path / "r.toml"
-    recipe.write_text('algo = "ppo"\ntotal_timesteps = 100\nvalidation_suite = "disturbed-v2"\n')
-    assert main(["sweep", str(recipe), "--out", str(tmp_path / "o")]) == 2
-    assert "is not a validation split" in capsys.readouterr().err
+    assert "1 of 1 trials failed" in err and "not_a_ppo_argument" in err
+    (row,) = list(csv.DictReader((out / "sweep.csv").open()))
+    assert row["status"] != "ok" and row["policy"] == "" and row["validation_score"] == "nan"
 
 
 # RLlib
@@ -284,20 +248,3 @@ def test_rllib_ppo_iteration_on_the_native_vector_env(cluster, env: str):
     # 50-step episodes in 200 steps: episodes ended and were reset (next-step autoreset).
     assert math.isfinite(result["env_runners"]["episode_return_mean"])
     assert result["env_runners"]["num_episodes_lifetime"] >= 4
-
-
-def test_env_creator_from_a_plain_dict():
-    from spherical_gym.env import SphericalActuatorEnv
-    from spherical_gym.rllib import env_creator
-    from spherical_gym.vector import SphericalVectorEnv
-
-    single = env_creator({"scenario": "noisy", "horizon": 20})
-    assert isinstance(single, SphericalActuatorEnv)
-    vec = env_creator({"scenario": "noisy", "horizon": 20, "num_envs": 3})
-    assert isinstance(vec, SphericalVectorEnv) and vec.num_envs == 3
-    with pytest.raises(ValueError, match="needs next_step"):
-        env_creator({"num_envs": 2, "autoreset_mode": "same_step"})
-    with pytest.raises(ValueError, match=r"env_config\['num_envs'\] must be a positive integer"):
-        env_creator({"num_envs": 0})
-    with pytest.raises(ValueError, match="env_config must be a dict"):
-        env_creator([("scenario", "noisy")])

@@ -349,7 +349,7 @@ def _cmd_evaluate(args: argparse.Namespace, leaderboard: bool) -> int:
         from spherical_gym.distributed import RayEvaluator, connect
 
         evaluate = RayEvaluator(threads=args.threads)
-        connect(args.ray or None, args.ray_cpus)
+        connect(args.ray or None, args.ray_cpus, quiet=args.quiet)
     elif args.ray_cpus is not None:
         raise ValueError("--ray-cpus sets the size of a local Ray cluster: give it with --ray local")
     _, _rows, evaluated = run_leaderboard(

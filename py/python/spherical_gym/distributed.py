@@ -75,7 +75,7 @@ def ray_available() -> bool:
     return True
 
 
-def connect(address: str | None, num_cpus: int | None = None) -> None:
+def connect(address: str | None, num_cpus: int | None = None, quiet: bool = False) -> None:
     """Connects this process to a Ray cluster, unless it is connected already.
 
     Args:
@@ -84,6 +84,7 @@ def connect(address: str | None, num_cpus: int | None = None) -> None:
             None does what ``ray.init()`` does (``RAY_ADDRESS``, else a running local cluster,
             else a new one).
         num_cpus: CPUs of a new local cluster (None: all cores); not allowed when joining one.
+        quiet: do not show the workers' output (their logs stay in the cluster's log files).
 
     Raises:
         ValueError: Ray is not installed, ``num_cpus`` is given with a remote address, or the
@@ -105,6 +106,7 @@ def connect(address: str | None, num_cpus: int | None = None) -> None:
             include_dashboard=False,
             logging_level="warning",
             configure_logging=True,
+            log_to_driver=not quiet,
         )
     except (ConnectionError, RuntimeError, ValueError) as err:
         raise ValueError(f"--ray {address or ''}: cannot connect to a Ray cluster: {err}") from None

@@ -433,7 +433,7 @@ def sweep_from_cli(args: argparse.Namespace) -> int:
     search = parse_search(args.search or [])
     out = args.out or Path("sweeps") / cfg.name
     prepare_sweep(cfg, grid, search, fixed)  # every check before Ray starts
-    connect(args.ray or None, args.ray_cpus)
+    connect(args.ray or None, args.ray_cpus, quiet=args.quiet)
     rows = run_sweep(
         cfg,
         out,
