@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -328,10 +327,3 @@ def _assemble(
         if key in traces:
             new_traces[key] = traces[key]
     return new_runs, new_traces
-
-
-#: The signature of ``run_leaderboard``'s ``evaluate`` argument.
-Evaluate = Callable[
-    [list[tuple[Policy, Suite]], bool, bool],
-    tuple[dict[tuple[str, str], dict[str, Any]], dict[str, dict[str, np.ndarray]]],
-]
