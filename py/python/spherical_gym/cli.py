@@ -1,4 +1,4 @@
-"""The ``spherical-gym`` command line: suites, leaderboard, evaluate, export, plot, bench, train, tune.
+"""The ``spherical-gym`` command line: suites, leaderboard, evaluate, export, plot, bench, train, sweep, tune.
 
 Every failure is one line on stderr and a non-zero exit status: 2 for a usage or input error
 (argument, suite, policy, model, sidecar, statistics, output directory), 130 when interrupted
@@ -65,6 +65,26 @@ def _out_dir(text: str) -> Path:
     return path
 
 
+def _add_ray_arguments(p: argparse.ArgumentParser, what: str) -> None:
+    """``--ray [ADDRESS|local]`` and ``--ray-cpus N`` (docs/scaling.md)."""
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS|local",
+        help=f"run on a Ray cluster ({what}): 'local' starts one on this machine, 'auto' joins the one "
+        "of `ray start`, HOST:PORT or ray://HOST:PORT a remote one; without a value, RAY_ADDRESS or a "
+        "running local cluster, else a new one (needs the ray extra)",
+    )
+    p.add_argument(
+        "--ray-cpus",
+        type=_int_in(1, MAX_THREADS),
+        default=None,
+        help=f"CPUs of a new local Ray cluster, 1 to {MAX_THREADS} (default: all cores)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = _Parser(prog="spherical-gym", description=__doc__)
@@ -114,6 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument(
             "--quiet", action="store_true", help="no progress bar or table; print only errors and notices"
+        )
+        _add_ray_arguments(
+            p,
+            "each (policy, suite, episode group) unit is a Ray task; --threads is "
+            "the CPUs of each unit (default 1)",
         )
 
     p = sub.add_parser(
@@ -167,6 +192,53 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
     p.add_argument("--quiet", action="store_true")
+
+    p = sub.add_parser(
+        "sweep",
+        help="train a recipe over seeds and hyperparameters as Ray Tune trials (validation split only)",
+    )
+    p.add_argument(
+        "config",
+        help=f"a shipped recipe's name ({', '.join(recipe_names())}) or the path of a recipe TOML file",
+    )
+    p.add_argument("--seeds", default="0", help="trial seeds: 1,2,3 or 1-3 (default 0)")
+    p.add_argument(
+        "--grid",
+        action="append",
+        metavar="KEY=V1,V2",
+        help="grid-searched parameter (every value is tried; KEY=[JSON list] for list values); repeatable",
+    )
+    p.add_argument(
+        "--search",
+        action="append",
+        metavar="KEY=DIST:ARGS",
+        help="randomly searched parameter: uniform:LO:HI, loguniform:LO:HI, randint:LO:HI, "
+        "lograndint:LO:HI, choice:A,B; repeatable (with --samples)",
+    )
+    p.add_argument(
+        "--samples",
+        type=_int_in(1, 10_000),
+        default=1,
+        help="draws of the --search parameters per grid point, 1 to 10000 (default 1)",
+    )
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a parameter fixed for every trial")
+    p.add_argument(
+        "--timesteps", type=_int_in(1, 10**12), default=None, help="override the recipe's total timesteps"
+    )
+    p.add_argument(
+        "--cpus-per-trial",
+        type=_int_in(1, MAX_THREADS),
+        default=1,
+        help=f"CPUs each trial holds (its native env's threads), 1 to {MAX_THREADS} (default 1)",
+    )
+    p.add_argument(
+        "--search-seed", type=_int_in(0, MAX_SEED), default=0, help="seed of the random search (default 0)"
+    )
+    p.add_argument(
+        "--out", type=_out_dir, default=None, help="sweep directory (default: sweeps/<config name>)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress or table")
+    _add_ray_arguments(p, "each trial is a Ray Tune trial")
 
     from spherical_gym.tuning import ESTIMATOR_CHOICES, MAX_TRIALS
 
@@ -272,8 +344,22 @@ def _cmd_evaluate(args: argparse.Namespace, leaderboard: bool) -> int:
         also = f" (as {', '.join(spellings)})" if len(spellings) > 1 else ""
         _notice(args, f"policy {given[0]} given {len(given)} times{also}: evaluated once")
     policies = [policy for policy, _ in by_id.values()]
+    evaluate = None
+    if args.ray is not None:
+        from spherical_gym.distributed import RayEvaluator, connect
+
+        evaluate = RayEvaluator(threads=args.threads)
+        connect(args.ray or None, args.ray_cpus, quiet=args.quiet)
+    elif args.ray_cpus is not None:
+        raise ValueError("--ray-cpus sets the size of a local Ray cluster: give it with --ray local")
     _, _rows, evaluated = run_leaderboard(
-        policies, suites, args.out, threads=args.threads, progress=not args.quiet, figures=not args.no_figures
+        policies,
+        suites,
+        args.out,
+        threads=args.threads,
+        progress=not args.quiet,
+        figures=not args.no_figures,
+        evaluate=evaluate,
     )
     if not args.quiet:
         print((args.out / "leaderboard.md").read_text())
@@ -335,6 +421,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_bench(args)
     if args.command == "train":
         return _cmd_train(args)
+    if args.command == "sweep":
+        from spherical_gym.training.sweep import sweep_from_cli
+
+        return sweep_from_cli(args)
     if args.command == "tune":
         from spherical_gym.tuning import tune_from_cli
 
