@@ -1,4 +1,5 @@
-//! ns per control step of one environment, and env-steps/s of the batch.
+//! ns per control step of one environment, and env-steps/s of the batch (keeping its rows, and
+//! writing them in place).
 //!
 //! `cargo bench -p env-core --bench env_step`
 
@@ -7,9 +8,10 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use env_core::batch::{AutoresetMode, BatchEnv};
+use env_core::batch::{AutoresetMode, BatchEnv, StepBuffers};
 use env_core::config::EnvConfig;
 use env_core::env::Env;
+use env_core::observation::OBS_DIM;
 use env_core::Vec3;
 
 fn single_step(c: &mut Criterion) {
@@ -41,6 +43,24 @@ fn batch_step(c: &mut Criterion) {
                 BatchEnv::new(Arc::clone(&config), n, 0, AutoresetMode::SameStep, threads).unwrap();
             group.bench_with_input(BenchmarkId::new(format!("threads{threads}"), n), &n, |b, _| {
                 b.iter(|| batch.step(black_box(&actions), None).unwrap())
+            });
+            // The same step writing every row into the caller's buffers on the stepping threads.
+            let mut obs = vec![0f32; n * OBS_DIM];
+            let (mut rewards, mut terminated, mut truncated) =
+                (vec![0f32; n], vec![false; n], vec![false; n]);
+            let (mut terms, mut codes) = (vec![0f32; 5 * n], vec![0u8; n]);
+            group.bench_with_input(BenchmarkId::new(format!("step_into_threads{threads}"), n), &n, |b, _| {
+                b.iter(|| {
+                    let out = StepBuffers {
+                        obs: &mut obs,
+                        rewards: &mut rewards,
+                        terminated: &mut terminated,
+                        truncated: &mut truncated,
+                        reward_terms: &mut terms,
+                        termination: &mut codes,
+                    };
+                    batch.step_into(black_box(&actions), None, out).unwrap()
+                })
             });
         }
     }
