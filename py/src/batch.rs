@@ -7,9 +7,11 @@ use env_core::batch::{AutoresetMode, BatchEnv, StepBuffers};
 use env_core::metrics::EpisodeMetrics;
 use env_core::observation::OBS_DIM;
 use env_core::reward::RewardTerms;
-use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use env_core::scenario::SampledScenario;
+use env_core::sensor::VelocitySource;
+use numpy::{Element, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
+use pyo3::types::{PyDict, PyString, PyTuple};
 
 use crate::arrays::{check_unit_range, read_f64, Spec};
 use crate::baselines::PyControllerSpec;
@@ -21,6 +23,245 @@ use crate::errors::{batch_error, config_error, invalid_argument};
 type Masked<'py, T> = (Bound<'py, PyArray1<bool>>, Bound<'py, PyArray2<T>>);
 /// Two (N, 3) arrays.
 type Pair2<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
+/// How one leaf of the true parameters becomes a column of the vector env's reset info: what
+/// Gymnasium's `_add_info` makes of the value `parse_true_params` gives for it (a float: float64
+/// (N,); a per-axis list: float64 (N, 3); an int: int64 (N,); a string: object (N,), None in the
+/// rows of other environments).
+enum Leaf {
+    F64(fn(&SampledScenario) -> f64),
+    Axes(fn(&SampledScenario) -> [f64; 3]),
+    Int(fn(&SampledScenario) -> i64),
+    Name(fn(&SampledScenario) -> &'static str),
+}
+
+/// A key of the true parameters (in the order of their JSON, `true_params_json`) with the key of
+/// its Gymnasium mask (`_key`), and either a leaf or a nested dict.
+struct Node {
+    name: &'static str,
+    mask_key: &'static str,
+    kind: Kind,
+}
+
+enum Kind {
+    Leaf(Leaf),
+    Dict(&'static [Node]),
+}
+
+macro_rules! leaf {
+    ($name:literal, $kind:ident, $get:expr) => {
+        Node { name: $name, mask_key: concat!("_", $name), kind: Kind::Leaf(Leaf::$kind($get)) }
+    };
+}
+
+macro_rules! dict {
+    ($name:literal, $children:expr) => {
+        Node { name: $name, mask_key: concat!("_", $name), kind: Kind::Dict($children) }
+    };
+}
+
+fn velocity_name(s: &SampledScenario) -> &'static str {
+    match s.sensor.velocity {
+        VelocitySource::Noisy => "noisy",
+        VelocitySource::FiniteDifference => "finite_difference",
+    }
+}
+
+/// The reset info `{"true_params": ..., "_true_params": mask}` as a tree: the fields of
+/// `SampledScenario` as serialized by `true_params_json` (same names, order and types; the test
+/// `tests/test_vector_infos.py` compares the two for every scenario preset).
+static TRUE_PARAMS: &[Node] = &[dict!(
+    "true_params",
+    &[
+        dict!(
+            "plant",
+            &[
+                dict!(
+                    "inertia",
+                    &[
+                        leaf!("ixx", F64, |s| s.plant.inertia.ixx),
+                        leaf!("iyy", F64, |s| s.plant.inertia.iyy),
+                        leaf!("izz", F64, |s| s.plant.inertia.izz),
+                    ]
+                ),
+                leaf!("viscous_nms_per_rad", Axes, |s| s.plant.viscous_nms_per_rad),
+                leaf!("coulomb_nm", Axes, |s| s.plant.coulomb_nm),
+                leaf!("coulomb_velocity_rad_s", F64, |s| s.plant.coulomb_velocity_rad_s),
+                leaf!("torque_gain", Axes, |s| s.plant.torque_gain),
+                leaf!("actuator_lag_s", F64, |s| s.plant.actuator_lag_s),
+                leaf!("torque_limit_nm", Axes, |s| s.plant.torque_limit_nm),
+                leaf!("unbalance_nm", F64, |s| s.plant.unbalance_nm),
+            ]
+        ),
+        dict!(
+            "disturbance",
+            &[
+                leaf!("sine_amplitude", Axes, |s| s.disturbance.sine_amplitude.into()),
+                leaf!("sine_omega", Axes, |s| s.disturbance.sine_omega.into()),
+                leaf!("sine_phase", Axes, |s| s.disturbance.sine_phase.into()),
+                leaf!("step", Axes, |s| s.disturbance.step.into()),
+                leaf!("step_time_s", F64, |s| s.disturbance.step_time_s),
+                leaf!("impulse", Axes, |s| s.disturbance.impulse.into()),
+                leaf!("impulse_time_s", F64, |s| s.disturbance.impulse_time_s),
+                leaf!("impulse_duration_s", F64, |s| s.disturbance.impulse_duration_s),
+                leaf!("noise_std", F64, |s| s.disturbance.noise_std),
+                leaf!("noise_correlation_s", F64, |s| s.disturbance.noise_correlation_s),
+            ]
+        ),
+        dict!(
+            "sensor",
+            &[
+                leaf!("angle_noise_rad", F64, |s| s.sensor.angle_noise_rad),
+                leaf!("rate_noise_rad_s", F64, |s| s.sensor.rate_noise_rad_s),
+                leaf!("encoder_resolution_rad", F64, |s| s.sensor.encoder_resolution_rad),
+                leaf!("velocity", Name, velocity_name),
+                leaf!("delay_steps", Int, |s| i64::from(s.sensor.delay_steps)),
+            ]
+        ),
+    ]
+)];
+
+/// Whether every float of `s` under `nodes` is finite. JSON writes a non-finite float as `null`,
+/// which `_add_info` stores in an object array; such parameters take the JSON path instead.
+fn all_finite(nodes: &[Node], s: &SampledScenario) -> bool {
+    nodes.iter().all(|node| match &node.kind {
+        Kind::Dict(children) => all_finite(children, s),
+        Kind::Leaf(Leaf::F64(get)) => get(s).is_finite(),
+        Kind::Leaf(Leaf::Axes(get)) => get(s).iter().all(|v| v.is_finite()),
+        Kind::Leaf(Leaf::Int(_) | Leaf::Name(_)) => true,
+    })
+}
+
+/// A NumPy-allocated (N,) array, zero except `value(i)` in the rows `rows`. (NumPy's own
+/// allocation, not a Rust `Vec` handed over: the latter page-faulted afresh on every step here,
+/// about 150 faults for the reset info of a step at N = 4096.)
+fn column<'py, T: Element + Copy>(
+    py: Python<'py>,
+    n: usize,
+    rows: &[usize],
+    value: impl Fn(usize) -> T,
+) -> PyResult<Bound<'py, PyArray1<T>>> {
+    let col = PyArray1::<T>::zeros(py, n, false);
+    // SAFETY: `col` was just created here; nothing else can view its data yet.
+    let values = unsafe { col.as_slice_mut()? };
+    for &i in rows {
+        values[i] = value(i);
+    }
+    Ok(col)
+}
+
+/// One column (N,) or (N, 3) of `leaf` with the values of the environments in `rows`, zero (None
+/// for strings) elsewhere.
+fn leaf_column<'py>(
+    py: Python<'py>,
+    leaf: &Leaf,
+    envs: &BatchEnv,
+    rows: &[usize],
+) -> PyResult<Bound<'py, PyAny>> {
+    let n = envs.len();
+    let sampled = |i: usize| envs.env(i).sampled();
+    Ok(match leaf {
+        Leaf::F64(get) => column(py, n, rows, |i| get(sampled(i)))?.into_any(),
+        Leaf::Axes(get) => {
+            let col = PyArray2::<f64>::zeros(py, [n, 3], false);
+            // SAFETY: `col` was just created here; nothing else can view its data yet.
+            let values = unsafe { col.as_slice_mut()? };
+            for &i in rows {
+                values[3 * i..3 * i + 3].copy_from_slice(&get(sampled(i)));
+            }
+            col.into_any()
+        }
+        Leaf::Int(get) => column(py, n, rows, |i| get(sampled(i)))?.into_any(),
+        Leaf::Name(get) => {
+            let mut col: Vec<Py<PyAny>> = (0..n).map(|_| py.None()).collect();
+            for &i in rows {
+                col[i] = PyString::intern(py, get(sampled(i))).into_any().unbind();
+            }
+            PyArray1::from_vec(py, col).into_any()
+        }
+    })
+}
+
+/// The dict of `nodes` for the environments in `rows` (ascending), each key followed by its mask
+/// (a fresh copy of `mask` per key, as `_add_info` allocates one per key).
+fn params_dict<'py>(
+    py: Python<'py>,
+    nodes: &[Node],
+    envs: &BatchEnv,
+    rows: &[usize],
+    mask: &[bool],
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for node in nodes {
+        let value = match &node.kind {
+            Kind::Dict(children) => params_dict(py, children, envs, rows, mask)?.into_any(),
+            Kind::Leaf(leaf) => leaf_column(py, leaf, envs, rows)?,
+        };
+        d.set_item(node.name, value)?;
+        d.set_item(node.mask_key, PyArray1::from_slice(py, mask))?;
+    }
+    Ok(d)
+}
+
+/// The reset info of the environments in `rows` (ascending; `mask` the same as (N,) bools):
+/// `{}` when `rows` is empty, None when a parameter is not finite (the caller then takes the
+/// JSON path), else `{"true_params": {...}, "_true_params": mask}`, exactly what Gymnasium's
+/// `_add_info` builds from `parse_true_params` of each environment.
+fn true_params_info<'py>(
+    py: Python<'py>,
+    envs: &BatchEnv,
+    rows: &[usize],
+    mask: &[bool],
+) -> PyResult<Option<Bound<'py, PyDict>>> {
+    if !rows.iter().all(|&i| all_finite(TRUE_PARAMS, envs.env(i).sampled())) {
+        return Ok(None);
+    }
+    if rows.is_empty() {
+        return Ok(Some(PyDict::new(py)));
+    }
+    params_dict(py, TRUE_PARAMS, envs, rows, mask).map(Some)
+}
+
+/// The metric names and their mask keys (`_name`) as Python strings, made once.
+static METRIC_KEYS: pyo3::sync::PyOnceLock<Vec<(Py<PyString>, Py<PyString>)>> = pyo3::sync::PyOnceLock::new();
+
+/// The `episode_metrics` info of the environments whose episode ended in the last step, looked up
+/// only among the rows `ended` (the others have no final metrics): `(mask (N,) bool, {name:
+/// column, "_name": mask, ...})` in the order of `METRIC_NAMES`, `failed` bool, `steps` int64,
+/// the rest float64, zero in the rows of other environments.
+fn episode_metrics_info<'py>(
+    py: Python<'py>,
+    envs: &BatchEnv,
+    ended: &[usize],
+) -> PyResult<(Bound<'py, PyArray1<bool>>, Bound<'py, PyDict>)> {
+    let n = envs.len();
+    let mut mask = vec![false; n];
+    for &i in ended {
+        mask[i] = envs.final_metrics(i).is_some();
+    }
+    let keys = METRIC_KEYS.get_or_init(py, || {
+        EpisodeMetrics::NAMES
+            .iter()
+            .map(|name| {
+                (PyString::intern(py, name).unbind(), PyString::new(py, &format!("_{name}")).unbind())
+            })
+            .collect()
+    });
+    let d = PyDict::new(py);
+    for (k, name) in EpisodeMetrics::NAMES.iter().enumerate() {
+        let value = |i: usize| envs.final_metrics(i).map(|m| m.to_array()[k]);
+        let col = match *name {
+            "failed" => column(py, n, ended, |i| value(i).is_some_and(|v| v != 0.0))?.into_any(),
+            // As NumPy's astype(int64) of the float64 metric: truncation.
+            "steps" => column(py, n, ended, |i| value(i).map_or(0, |v| v as i64))?.into_any(),
+            _ => column(py, n, ended, |i| value(i).unwrap_or(0.0))?.into_any(),
+        };
+        let (key, mask_key) = &keys[k];
+        d.set_item(key.bind(py), col)?;
+        d.set_item(mask_key.bind(py), PyArray1::from_slice(py, &mask))?;
+    }
+    Ok((PyArray1::from_slice(py, &mask), d))
+}
 
 /// Most environments in one batch.
 const MAX_ENVS: usize = 1 << 20;
@@ -53,6 +294,16 @@ pub struct PyBatchEnv {
     seed: u64,
     actions: Vec<f64>,
     offsets: Vec<f64>,
+    /// Scratch of `step_with_info`: the rows whose episode ended in the step, the rows whose true
+    /// parameters are reported, and the latter as a mask (N,).
+    ended_rows: Vec<usize>,
+    info_rows: Vec<usize>,
+    info_mask: Vec<bool>,
+    /// Whether `ended_rows` holds the rows that ended in the last successful step less those reset
+    /// since (in next-step mode exactly the environments whose episode is over; an episode ends
+    /// only in a step). Then `step_with_info` finds the environments that next-step autoreset
+    /// resets among them instead of reading every slot.
+    ended_known: bool,
 }
 
 impl PyBatchEnv {
@@ -100,6 +351,76 @@ impl PyBatchEnv {
         }
         Ok((PyArray1::from_vec(py, mask), PyArray1::from_vec(py, values).reshape([n, names])?))
     }
+    /// Validates `actions` (and `offsets`), steps every environment (each writing its rows on the
+    /// thread that steps it, without the GIL) and returns the six output arrays of `step`.
+    fn step_arrays<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+        offsets: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<[Bound<'py, PyAny>; 6]> {
+        let n = self.envs().len();
+        let shape = read_f64(
+            actions,
+            &Spec { name: "actions", shape: &[Some(n), Some(3)], labels: &[] },
+            &mut self.actions,
+        )?;
+        check_unit_range("actions", &mut self.actions, &shape, self.action_clip)?;
+        let with_offsets = match offsets {
+            Some(o) if !o.is_none() => {
+                read_f64(
+                    o,
+                    &Spec { name: "offsets", shape: &[Some(n), Some(3)], labels: &[] },
+                    &mut self.offsets,
+                )?;
+                true
+            }
+            _ => false,
+        };
+        let terms = RewardTerms::NAMES.len();
+        let obs = PyArray2::<f32>::zeros(py, [n, OBS_DIM], false);
+        let rewards = PyArray1::<f32>::zeros(py, n, false);
+        let terminated = PyArray1::<bool>::zeros(py, n, false);
+        let truncated = PyArray1::<bool>::zeros(py, n, false);
+        let reward_terms = PyArray2::<f32>::zeros(py, [n, terms], false);
+        let termination = PyArray1::<u8>::zeros(py, n, false);
+        {
+            let (mut ob, mut r, mut te, mut tr, mut rt, mut tc) = (
+                obs.readwrite(),
+                rewards.readwrite(),
+                terminated.readwrite(),
+                truncated.readwrite(),
+                reward_terms.readwrite(),
+                termination.readwrite(),
+            );
+            // Each environment writes its rows on the thread that steps it, without the GIL.
+            let out = StepBuffers {
+                obs: ob.as_slice_mut()?,
+                rewards: r.as_slice_mut()?,
+                terminated: te.as_slice_mut()?,
+                truncated: tr.as_slice_mut()?,
+                reward_terms: rt.as_slice_mut()?,
+                termination: tc.as_slice_mut()?,
+            };
+            let (batch, a, o) = (&mut self.batch, &self.actions, &self.offsets);
+            // A failed step may have stepped some environments: forget which are over.
+            self.ended_known = false;
+            py.detach(|| batch.step_into(a, with_offsets.then_some(o.as_slice()), out))
+                .map_err(batch_error)?;
+            let (te, tr) = (te.as_slice()?, tr.as_slice()?);
+            self.ended_rows.clear();
+            self.ended_rows.extend((0..n).filter(|&i| te[i] || tr[i]));
+            self.ended_known = true;
+        }
+        Ok([
+            obs.into_any(),
+            rewards.into_any(),
+            terminated.into_any(),
+            truncated.into_any(),
+            reward_terms.into_any(),
+            termination.into_any(),
+        ])
+    }
 }
 
 #[pymethods]
@@ -132,7 +453,18 @@ impl PyBatchEnv {
         let batch = py.detach(|| BatchEnv::new(shared, n, seed, mode, threads)).map_err(batch_error)?;
         let batch = ResidualBatch::new(batch, action_scale, residual.as_ref().map(|s| &s.inner))
             .map_err(config_error)?;
-        Ok(Self { batch, config, action_clip, seed, actions: vec![0.0; 3 * n], offsets: vec![0.0; 3 * n] })
+        Ok(Self {
+            batch,
+            config,
+            action_clip,
+            seed,
+            actions: vec![0.0; 3 * n],
+            offsets: vec![0.0; 3 * n],
+            ended_rows: Vec::with_capacity(n),
+            info_rows: Vec::with_capacity(n),
+            info_mask: vec![false; n],
+            ended_known: false,
+        })
     }
 
     /// Number of environments.
@@ -193,6 +525,8 @@ impl PyBatchEnv {
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let batch = self.batch.batch_mut();
         py.detach(|| batch.reset(seed));
+        self.ended_rows.clear();
+        self.ended_known = true;
         self.obs_array(py)
     }
 
@@ -206,6 +540,7 @@ impl PyBatchEnv {
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         self.check_index(index)?;
         self.batch.batch_mut().reset_one(index, seed);
+        self.ended_rows.retain(|&i| i != index);
         Ok(PyArray1::from_slice(py, self.envs().env(index).observation()))
     }
 
@@ -220,64 +555,101 @@ impl PyBatchEnv {
         actions: &Bound<'py, PyAny>,
         offsets: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let n = self.envs().len();
-        let shape = read_f64(
-            actions,
-            &Spec { name: "actions", shape: &[Some(n), Some(3)], labels: &[] },
-            &mut self.actions,
-        )?;
-        check_unit_range("actions", &mut self.actions, &shape, self.action_clip)?;
-        let with_offsets = match offsets {
-            Some(o) if !o.is_none() => {
-                read_f64(
-                    o,
-                    &Spec { name: "offsets", shape: &[Some(n), Some(3)], labels: &[] },
-                    &mut self.offsets,
-                )?;
-                true
-            }
-            _ => false,
-        };
-        let terms = RewardTerms::NAMES.len();
-        let obs = PyArray2::<f32>::zeros(py, [n, OBS_DIM], false);
-        let rewards = PyArray1::<f32>::zeros(py, n, false);
-        let terminated = PyArray1::<bool>::zeros(py, n, false);
-        let truncated = PyArray1::<bool>::zeros(py, n, false);
-        let reward_terms = PyArray2::<f32>::zeros(py, [n, terms], false);
-        let termination = PyArray1::<u8>::zeros(py, n, false);
-        {
-            let (mut ob, mut r, mut te, mut tr, mut rt, mut tc) = (
-                obs.readwrite(),
-                rewards.readwrite(),
-                terminated.readwrite(),
-                truncated.readwrite(),
-                reward_terms.readwrite(),
-                termination.readwrite(),
-            );
-            // Each environment writes its rows on the thread that steps it, without the GIL.
-            let out = StepBuffers {
-                obs: ob.as_slice_mut()?,
-                rewards: r.as_slice_mut()?,
-                terminated: te.as_slice_mut()?,
-                truncated: tr.as_slice_mut()?,
-                reward_terms: rt.as_slice_mut()?,
-                termination: tc.as_slice_mut()?,
-            };
-            let (batch, a, o) = (&mut self.batch, &self.actions, &self.offsets);
-            py.detach(|| batch.step_into(a, with_offsets.then_some(o.as_slice()), out))
-                .map_err(batch_error)?;
+        PyTuple::new(py, self.step_arrays(py, actions, offsets)?)
+    }
+
+    /// `step` plus, in the same call, what the vector env's info needs (so that it reads no
+    /// per-environment state afterwards): returns the six arrays of `step` followed by
+    ///
+    /// - `was_reset` (N,) bool: as `was_reset()` (all False unless next-step autoreset);
+    /// - `episode_metrics`: None if no episode ended in the step, else `(mask (N,) bool, info)`,
+    ///   `info` the per-metric columns with their `_name` masks of `final_metrics()` (`failed`
+    ///   bool, `steps` int64, the rest float64);
+    /// - `reset_info`: the true-parameter info (see `true_params_info`) of the environments whose
+    ///   new episode started in the step (next-step: the reset ones; same-step: the ended ones;
+    ///   disabled: none, `{}`); None where the JSON path must build it.
+    #[pyo3(signature = (actions, offsets = None))]
+    fn step_with_info<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+        offsets: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let mode = self.envs().autoreset_mode();
+        // The environments over before this step: only they can be reset by it (next-step).
+        self.info_rows.clear();
+        if self.ended_known {
+            self.info_rows.extend_from_slice(&self.ended_rows);
         }
+        let over_known = self.ended_known;
+        let arrays = self.step_arrays(py, actions, offsets)?;
+        let n = self.envs().len();
+        let mut was_reset = vec![false; n];
+        self.info_mask.fill(false);
+        match mode {
+            AutoresetMode::NextStep => {
+                let envs = self.batch.batch();
+                if over_known {
+                    self.info_rows.retain(|&i| envs.was_reset(i));
+                } else {
+                    self.info_rows.clear();
+                    self.info_rows.extend((0..n).filter(|&i| envs.was_reset(i)));
+                }
+                for &i in &self.info_rows {
+                    was_reset[i] = true;
+                }
+            }
+            AutoresetMode::SameStep => {
+                self.info_rows.clear();
+                self.info_rows.extend_from_slice(&self.ended_rows);
+            }
+            AutoresetMode::Disabled => self.info_rows.clear(),
+        }
+        for &i in &self.info_rows {
+            self.info_mask[i] = true;
+        }
+        let envs = self.batch.batch();
+        let metrics = if self.ended_rows.is_empty() {
+            py.None().into_bound(py)
+        } else {
+            episode_metrics_info(py, envs, &self.ended_rows)?.into_pyobject(py)?.into_any()
+        };
+        let reset_info = true_params_info(py, envs, &self.info_rows, &self.info_mask)?;
+        let [obs, rewards, terminated, truncated, reward_terms, termination] = arrays;
         PyTuple::new(
             py,
             [
-                obs.into_any(),
-                rewards.into_any(),
-                terminated.into_any(),
-                truncated.into_any(),
-                reward_terms.into_any(),
-                termination.into_any(),
+                obs,
+                rewards,
+                terminated,
+                truncated,
+                reward_terms,
+                termination,
+                PyArray1::from_slice(py, &was_reset).into_any(),
+                metrics,
+                reset_info.map_or_else(|| py.None().into_bound(py), Bound::into_any),
             ],
         )
+    }
+
+    /// The reset info of the environments in `mask` ((N,) bool) as the vector env reports it:
+    /// `{}` if none, else `{"true_params": {...}, "_true_params": mask}` with the parameters as
+    /// columns (float64 (N,) or (N, 3), int64, object for names; zero or None in other rows) and
+    /// a `_key` mask per key, exactly what Gymnasium's `_add_info` builds from `parse_true_params`
+    /// of each. None when a parameter is not finite (JSON writes it as null; then use
+    /// `true_params_json`).
+    fn true_params_info<'py>(
+        &self,
+        py: Python<'py>,
+        mask: PyReadonlyArray1<'py, bool>,
+    ) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let n = self.envs().len();
+        let mask: Vec<bool> = mask.as_array().iter().copied().collect();
+        if mask.len() != n {
+            return Err(invalid_argument("mask", mask.len(), &format!("a bool array of shape ({n},)")));
+        }
+        let rows: Vec<usize> = (0..n).filter(|&i| mask[i]).collect();
+        true_params_info(py, self.envs(), &rows, &mask)
     }
 
     /// Current observations (N, 26) float32.

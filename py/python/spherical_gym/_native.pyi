@@ -136,6 +136,27 @@ class BatchEnv:
     def step(
         self, actions: _ArrayLike, offsets: _ArrayLike | None = None
     ) -> tuple[_F32, _F32, _Bool, _Bool, _F32, npt.NDArray[np.uint8]]: ...
+    def step_with_info(
+        self, actions: _ArrayLike, offsets: _ArrayLike | None = None
+    ) -> tuple[
+        _F32,
+        _F32,
+        _Bool,
+        _Bool,
+        _F32,
+        npt.NDArray[np.uint8],
+        _Bool,
+        tuple[_Bool, dict[str, npt.NDArray[Any]]] | None,
+        dict[str, Any] | None,
+    ]:
+        """``step``'s arrays, then was_reset (N,), the ended episodes' ``(mask, metric columns)``
+        or None, and the started episodes' true-parameter info (``{}`` if none; None: use the
+        JSON path)."""
+        ...
+    def true_params_info(self, mask: _Bool) -> dict[str, Any] | None:
+        """``{"true_params": columns, "_true_params": mask}`` of the masked environments
+        (``{}`` if none; None where a parameter is not finite)."""
+        ...
     def observations(self) -> _F32: ...
     def final_observations(self) -> tuple[_Bool, _F32]: ...
     def final_metrics(self) -> tuple[_Bool, _F64]: ...

@@ -280,8 +280,14 @@ class SphericalVectorEnv(VectorEnv):
 
     def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
         """``{"true_params": ..., "_true_params": mask}`` of the environments in ``mask``: what
-        Gymnasium's ``_add_info`` gives for ``parse_true_params`` of each, built column-wise by
-        ``_stack_infos``."""
+        Gymnasium's ``_add_info`` gives for ``parse_true_params`` of each, built as columns by the
+        native batch (``true_params_info``), or by ``_reset_info_json`` where it declines (a
+        parameter that is not finite)."""
+        info = self._batch.true_params_info(mask)
+        return self._reset_info_json(mask) if info is None else info
+
+    def _reset_info_json(self, mask: np.ndarray) -> dict[str, Any]:
+        """``_reset_info`` through ``true_params_json`` and ``_stack_infos`` (the general path)."""
         indices = [int(i) for i in np.flatnonzero(mask)]
         if not indices:
             return {}
@@ -372,19 +378,18 @@ class SphericalVectorEnv(VectorEnv):
         """
         if self._needs_reset:
             raise ResetNeeded("call reset() before step()")
-        obs, rewards, terminated, truncated, terms, codes = self._batch.step(actions)
-        ended = terminated | truncated
+        # One native call: the step's arrays, was_reset, the ended episodes' metrics and the
+        # started episodes' true parameters, already as info columns.
+        obs, rewards, terminated, truncated, terms, codes, was_reset, metrics, reset_info = (
+            self._batch.step_with_info(actions)
+        )
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
-            info = self._same_step_info(terminated, ended, terms, codes)
+            ended = terminated | truncated
+            info = self._same_step_info(terminated, ended, terms, codes, metrics, reset_info)
         else:
-            was_reset = (
-                self._batch.was_reset()
-                if self.autoreset_mode == AutoresetMode.NEXT_STEP
-                else np.zeros_like(ended)
-            )
-            info = self._step_info(~was_reset, terminated, ended, terms, codes)
+            info = self._step_info(~was_reset, terminated, terms, codes, metrics)
             if was_reset.any():
-                info.update(self._reset_info(was_reset))
+                info.update(self._reset_info_json(was_reset) if reset_info is None else reset_info)
                 if self._renderer is not None:
                     self._renderer.clear(was_reset)
         if self._renderer is not None:
@@ -395,10 +400,13 @@ class SphericalVectorEnv(VectorEnv):
         self,
         stepped: np.ndarray,
         terminated: np.ndarray,
-        ended: np.ndarray,
         terms: np.ndarray,
         codes: np.ndarray,
+        metrics: tuple[np.ndarray, dict[str, np.ndarray]] | None,
     ) -> dict[str, Any]:
+        """The info of a step: ``reward_terms`` masked to ``stepped``, ``termination`` reasons of
+        the ``terminated`` environments, and ``metrics`` (``(mask, masked per-metric dict)`` from
+        ``step_with_info``, None: no episode ended) as ``episode_metrics``."""
         info: dict[str, Any] = {
             "reward_terms": _masked({name: terms[:, k] for k, name in enumerate(REWARD_TERM_NAMES)}, stepped),
             "_reward_terms": stepped.copy(),
@@ -409,18 +417,24 @@ class SphericalVectorEnv(VectorEnv):
                 reasons[i] = TERMINATION_NAMES[int(codes[i])]
             info["termination"] = reasons
             info["_termination"] = terminated.copy()
-        if ended.any():
-            mask, rows = self._batch.final_metrics()
-            info["episode_metrics"] = _masked(metrics_arrays(rows), mask)
+        if metrics is not None:
+            mask, columns = metrics
+            info["episode_metrics"] = columns
             info["_episode_metrics"] = mask
         return info
 
     def _same_step_info(
-        self, terminated: np.ndarray, ended: np.ndarray, terms: np.ndarray, codes: np.ndarray
+        self,
+        terminated: np.ndarray,
+        ended: np.ndarray,
+        terms: np.ndarray,
+        codes: np.ndarray,
+        metrics: tuple[np.ndarray, dict[str, np.ndarray]] | None,
+        reset_info: dict[str, Any] | None,
     ) -> dict[str, Any]:
-        info = self._step_info(~ended, np.zeros_like(terminated), np.zeros_like(ended), terms, codes)
+        info = self._step_info(~ended, np.zeros_like(terminated), terms, codes, None)
         if ended.any():
-            final = self._step_info(ended, terminated, ended, terms, codes)
+            final = self._step_info(ended, terminated, terms, codes, metrics)
             mask, final_obs = self._batch.final_observations()
             objs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(mask):
@@ -429,7 +443,7 @@ class SphericalVectorEnv(VectorEnv):
             info["_final_obs"] = mask
             info["final_info"] = final
             info["_final_info"] = ended.copy()
-            info.update(self._reset_info(ended))
+            info.update(self._reset_info_json(ended) if reset_info is None else reset_info)
             if self._renderer is not None:
                 self._renderer.clear(ended)
         return info
