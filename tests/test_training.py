@@ -115,7 +115,16 @@ def test_resume_continues_from_checkpoint(tmp_path: Path):
 
 
 def test_shipped_configs_load_and_bad_configs_are_rejected(tmp_path: Path):
-    assert recipe_names() == ["ppo", "residual_sac_aflsmc", "sac", "td3"]
+    assert recipe_names() == [
+        "ppo",
+        "ppo_dagger_smc_sat",
+        "ppo_dagger_smc_tanh",
+        "ppo_native",
+        "residual_ppo_noisy",
+        "residual_sac_aflsmc",
+        "sac",
+        "td3",
+    ]
     for name in recipe_names():
         cfg = load_config(name)
         assert cfg.name == name and load_config(RECIPE_DIR / f"{name}.toml") == cfg
@@ -159,7 +168,7 @@ def test_unknown_recipe_says_where_it_looked(tmp_path: Path, capsys, monkeypatch
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "not found" in err
     assert f"relative to {tmp_path}" in err and str(RECIPE_DIR) in err
-    assert "ppo, residual_sac_aflsmc, sac, td3" in err and "did you mean the shipped recipe 'sac'" in err
+    assert ", ".join(recipe_names()) in err and "did you mean the shipped recipe 'sac'" in err
     with pytest.raises(ValueError, match="is a directory"):
         load_config(tmp_path)
 

@@ -72,8 +72,10 @@ class EnvOptions:
         action_mode: ``"torque"`` (default; τ_cmd = a·τ_max) or ``"residual"``
             (τ_cmd = τ_ctrl + s·a·τ_max, τ_ctrl from ``residual_controller``).
         residual_controller: residual mode only: a controller preset name (``smc``, ``aflsmc``,
-            ``ctc``, any of :data:`~spherical_gym._common.RESIDUAL_CONTROLLERS`) or a
-            ``ControllerSpec``; None means ``aflsmc``.
+            ``ctc``, any of :data:`~spherical_gym._common.RESIDUAL_CONTROLLERS`, the tuned presets
+            ``<base>@<scenario>`` such as ``aflsmc@noisy`` with their estimators included) or a
+            ``ControllerSpec``; None means ``aflsmc``. A policy file records the name and the
+            leaderboard builds the same controller.
         residual_scale: residual mode only: s ∈ (0, 1]; None means 1.
         action_clip: clip actions to [-1, 1] instead of rejecting out-of-range ones.
         env_config: the resolved native configuration (derived, not an argument).

@@ -11,6 +11,10 @@
 - :mod:`~spherical_gym.training.validation`: :func:`validation_score` (selection on a
   validation split only);
 - :mod:`~spherical_gym.training.curves`: :func:`plot_curves` (learning curves);
+- :mod:`~spherical_gym.training.reward`: ``VecScoreReward`` (``reward = "score"``: the reward in
+  the leaderboard score's units; imports stable-baselines3);
+- :mod:`~spherical_gym.training.imitation`: DAgger pre-training from a memoryless reference
+  controller (a recipe's ``[imitation]`` table);
 - ``VecActionRepeat`` and ``ActionHold`` (decisions at a lower rate), from
   :mod:`spherical_gym.wrappers`.
 

@@ -13,13 +13,25 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ALGORITHMS", "RECIPE_DIR", "TrainConfig", "load_config", "recipe_names", "recipe_path"]
+__all__ = [
+    "ALGORITHMS",
+    "RECIPE_DIR",
+    "REWARD_KINDS",
+    "TrainConfig",
+    "load_config",
+    "recipe_names",
+    "recipe_path",
+]
 
 #: The directory of the shipped recipes (inside the installed package).
 RECIPE_DIR = Path(__file__).resolve().parent / "recipes"
 
 #: Algorithms a recipe may name (``tqc`` needs sb3-contrib).
 ALGORITHMS = ("ppo", "sac", "td3", "tqc")
+
+#: Rewards a recipe may train on: the environment's weighted reward, or the leaderboard score's
+#: units (:mod:`spherical_gym.training.reward`).
+REWARD_KINDS = ("env", "score")
 
 #: ``[env]`` keys that are not environment options but settings of the training VecEnv.
 _VEC_ENV_KEYS = ("threads", "info_reward_terms")
@@ -47,6 +59,14 @@ class TrainConfig:
         norm_reward: VecNormalize also normalizes the reward.
         action_repeat: decisions every ``action_repeat`` control steps (zero-order hold, see
             :class:`spherical_gym.wrappers.VecActionRepeat`).
+        reward: ``"env"`` (the environment's weighted reward, ``env.reward_weights``) or
+            ``"score"`` (minus the per-step share of the leaderboard score,
+            :mod:`spherical_gym.training.reward`; then ``env.reward_weights`` must be absent).
+        score_rmse_ref_deg: ``reward = "score"`` only: the rmse r₀ (°) the rmse term is
+            linearized around, > 0.
+        imitation: the ``[imitation]`` table: DAgger pre-training of a torque-mode PPO agent from a
+            memoryless reference controller before reinforcement learning
+            (:class:`spherical_gym.training.imitation.ImitationConfig`); empty: none.
     """
 
     name: str
@@ -62,11 +82,17 @@ class TrainConfig:
     checkpoint_every: int = 100_000
     norm_reward: bool = True
     action_repeat: int = 1
+    reward: str = "env"
+    score_rmse_ref_deg: float = 0.05
+    imitation: dict[str, Any] = field(default_factory=dict)
 
     @property
     def env_options(self) -> dict[str, Any]:
-        """Options an evaluation must give the environment (the action mode of residual agents)."""
-        keys = ("action_mode", "residual_controller", "residual_scale")
+        """Options an evaluation must give the environment, written to the model's sidecar and
+        from there into its policy file: the action mode of residual agents and the observation
+        scales (every key of ``spherical_gym.evaluation.policies.POLICY_ENV_OPTIONS`` the recipe
+        sets)."""
+        keys = ("action_mode", "residual_controller", "residual_scale", "observation_scales")
         return {k: self.env[k] for k in keys if k in self.env}
 
 
@@ -129,7 +155,32 @@ def load_config(path_or_name: str | Path) -> TrainConfig:
     if not isinstance(cfg.algo, str) or cfg.algo.lower() not in ALGORITHMS:
         raise ValueError(f"{path}: algo must be one of {', '.join(ALGORITHMS)}; got {cfg.algo!r}")
     _check_env(cfg.env, path)
+    _check_reward(cfg, path)
+    if cfg.imitation:
+        from spherical_gym.training.imitation import ImitationConfig, check_recipe
+
+        ImitationConfig.from_table(cfg.imitation, str(path))
+        try:
+            check_recipe(cfg)
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from None
     return cfg
+
+
+def _check_reward(cfg: TrainConfig, path: Path) -> None:
+    """Validates ``reward`` and ``score_rmse_ref_deg`` (and their combination with ``[env]``)."""
+    import math
+
+    if cfg.reward not in REWARD_KINDS:
+        raise ValueError(f"{path}: unknown reward {cfg.reward!r}; allowed: {', '.join(REWARD_KINDS)}")
+    ref = cfg.score_rmse_ref_deg
+    if isinstance(ref, bool) or not isinstance(ref, int | float) or not (math.isfinite(ref) and ref > 0):
+        raise ValueError(f"{path}: invalid score_rmse_ref_deg = {ref!r}: allowed a finite number > 0 (°)")
+    if cfg.reward == "score" and "reward_weights" in cfg.env:
+        raise ValueError(
+            f'{path}: reward = "score" sets the environment\'s reward weights itself; '
+            "remove [env.reward_weights]"
+        )
 
 
 def _check_env(env: Any, path: Path) -> None:

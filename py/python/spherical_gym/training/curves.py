@@ -22,14 +22,30 @@ DEFAULT_SUITE = "validation-disturbed-v2"
 
 
 def read_curve(run: Path) -> tuple[list[int], list[float], list[float]]:
-    """(timesteps, score, rmse) of a run's ``validation.csv``."""
+    """(timesteps, score, rmse) of a run's ``validation.csv``.
+
+    A run that started with imitation (``imitation.csv``, :mod:`spherical_gym.training.imitation`)
+    starts with its DAgger iterations, at the environment steps they took; the validations of the
+    reinforcement-learning phase follow, their timesteps counted after those steps.
+    """
+    steps: list[int] = []
+    score: list[float] = []
+    rmse: list[float] = []
+    offset = 0
+    if (run / "imitation.csv").exists():
+        with open(run / "imitation.csv", newline="") as fh:
+            for r in csv.DictReader(fh):
+                steps.append(int(r["env_steps"]))
+                score.append(float(r["score"]))
+                rmse.append(float(r["rmse_deg"]))
+        offset = steps[-1] if steps else 0
     with open(run / "validation.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    return (
-        [int(r["timesteps"]) for r in rows],
-        [float(r["score"]) for r in rows],
-        [float(r["rmse_deg"]) for r in rows],
-    )
+    for r in rows:
+        steps.append(offset + int(r["timesteps"]))
+        score.append(float(r["score"]))
+        rmse.append(float(r["rmse_deg"]))
+    return steps, score, rmse
 
 
 def reference_scores(suite_name: str, names: Sequence[str]) -> dict[str, float]:
@@ -69,7 +85,10 @@ def plot_curves(
         ax_score.axhline(value, ls="--", lw=1, color=f"C{len(runs) + i}", label=f"{name} (reference)")
     for ax, label in ((ax_score, "validation score (lower is better)"), (ax_rmse, "validation rmse [°]")):
         ax.set_yscale("log")
-        ax.set_xlabel("timesteps")
+        # Runs of a few hundred thousand and of tens of millions of steps on one axis.
+        ax.set_xscale("symlog", linthresh=1e4)
+        ax.set_xlim(left=0)
+        ax.set_xlabel("timesteps (decisions; imitation: environment steps)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, which="both")
     ax_score.legend(fontsize=8)

@@ -41,13 +41,32 @@ def _algorithm(name: str) -> type:
 
 
 def make_training_env(cfg: TrainConfig, seed: int) -> Any:
-    """SphericalVecEnv → (VecActionRepeat) → VecMonitor → VecNormalize for the recipe."""
+    """SphericalVecEnv → (VecScoreReward) → (VecActionRepeat) → VecMonitor → VecNormalize for the recipe."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from spherical_gym.sb3 import SphericalVecEnv
     from spherical_gym.wrappers import VecActionRepeat
 
-    venv = SphericalVecEnv(num_envs=cfg.num_envs, seed=seed, **cfg.env)
+    env = dict(cfg.env)
+    if cfg.reward == "score":
+        from spherical_gym.training.reward import VecScoreReward, score_reward_weights
+
+        probe = SphericalVecEnv(num_envs=1, **env)
+        config = json.loads(probe.config.to_json())
+        probe.close()
+        limits = config["scenario"]["nominal"]["torque_limit_nm"]
+        env["reward_weights"] = score_reward_weights(
+            float(config["observation"]["angle_error_rad"]),
+            float(max(limits) if isinstance(limits, list) else limits),
+            float(config["dt_s"]),
+            cfg.score_rmse_ref_deg,
+            # A failed episode costs what a failure rate of 1 costs: 100 score points per step.
+            termination_penalty=100.0 * int(config["horizon_steps"]),
+        )
+        native = SphericalVecEnv(num_envs=cfg.num_envs, seed=seed, **env)
+        venv = VecScoreReward(native, cfg.score_rmse_ref_deg)
+    else:
+        venv = SphericalVecEnv(num_envs=cfg.num_envs, seed=seed, **env)
     if cfg.action_repeat > 1:
         venv = VecActionRepeat(venv, cfg.action_repeat)
     venv = VecMonitor(venv)
@@ -186,6 +205,13 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             verbose=0,
             **cfg.hyperparams,
         )
+        if cfg.imitation:
+            from spherical_gym.training.imitation import pretrain
+
+            steps = pretrain(model, venv, cfg, out, log=lambda m: print(m, file=sys.stderr))
+            (out / "imitation.json").write_text(
+                json.dumps({"env_steps": steps, **cfg.imitation}, indent=2) + "\n"
+            )
     remaining = max(0, cfg.total_timesteps - model.num_timesteps)
     model.learn(
         remaining,
