@@ -41,7 +41,7 @@ def _score_env(n: int, seed: int, ref: float = DEFAULT_RMSE_REF_DEG, **env: obje
     ],
 )
 def test_score_reward_is_the_per_step_score_share(env: dict):
-    """r = −[Σe²/(3·2·r₀·0.1°) + Σ|Δu|/(100·dt) + R_m·Σ(u·τ_max)²·dt]: checked against the
+    """r = −[Σe²/(3·2·r₀·0.1°) + Σ|Δu|/(100·dt) + K·R_m·Σ(u·τ_max)²·dt]: checked against the
     true errors of a twin environment (default weights, reward terms in infos)."""
     n, ref = 4, 0.07
     scored = _score_env(n, 3, ref, horizon=200, **env)
@@ -60,7 +60,7 @@ def test_score_reward_is_the_per_step_score_share(env: dict):
         expected = -(
             np.degrees(np.sqrt(e2_rad)) ** 2 / (3 * 2 * ref * 0.1)
             + np.abs(u - prev).sum(axis=1) / (100 * DT)
-            + 4.0 * ((u * TAU_MAX) ** 2).sum(axis=1) * DT
+            + 5000 * 4.0 * ((u * TAU_MAX) ** 2).sum(axis=1) * DT
         )
         np.testing.assert_allclose(r, expected, rtol=2e-5, atol=1e-6)
         prev = np.where(dones[:, None], 0.0, u)
@@ -123,7 +123,7 @@ def test_training_env_of_a_score_recipe_is_wrapped():
     venv = make_training_env(cfg, 0)
     assert isinstance(venv.venv.venv, VecScoreReward)
     weights = json.loads(venv.venv.venv.venv.config.to_json())["reward"]
-    assert weights["termination_penalty"] * venv.venv.venv._k == pytest.approx(100.0 * 100)
+    assert weights["termination_penalty"] * venv.venv.venv._k == pytest.approx(100.0 * 5000)
 
 
 def test_recipe_records_every_policy_option_for_the_leaderboard():

@@ -10,10 +10,14 @@ rmse r₀:
 
     r_k = −[ Σᵢ eᵢ² / (3·2·r₀·0.1°)              (rmse term: d(rmse/0.1°)/d(mean e²) at r₀, e in °)
             + Σᵢ |uₖᵢ − uₖ₋₁ᵢ| / (100 s⁻¹ · dt)    (chattering term, u the applied share of τ_max)
-            + R_m·Σᵢ (uₖᵢ·τ_maxᵢ)²·dt / 1 J         (copper-loss part of the energy term)
+            + K·R_m·Σᵢ (uₖᵢ·τ_maxᵢ)²·dt / 1 J       (copper-loss part of the energy term)
             + P·1[terminated] ]
 
-so that the summed reward of an episode is about −K times its score (K the episode's steps).
+with K the steps of a leaderboard episode (5000): the score's energy term is an episode's total
+energy, while its rmse and chattering terms are per-step means, so a step's share of the energy
+term is K times its energy. Summed over K steps the reward is −K times the score's chattering and
+copper-loss terms, and its rmse term is K·rmse²/(2·r₀·0.1°): the score's rmse term rmse/0.1° to
+first order around r₀ (equal slope; at r₀ the value is half).
 The tracking error is the true one (as the metric); u is the applied share s·a of the agent's
 action (in residual mode the built-in controller's own torque changes are not seen: what the
 agent is charged for is what it adds). The native environment computes e² (its tracking weight
@@ -33,7 +37,13 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepRetu
 
 from spherical_gym.training.config import REWARD_KINDS
 
-__all__ = ["DEFAULT_RMSE_REF_DEG", "REWARD_KINDS", "VecScoreReward", "score_reward_weights"]
+__all__ = [
+    "DEFAULT_RMSE_REF_DEG",
+    "LEADERBOARD_EPISODE_STEPS",
+    "REWARD_KINDS",
+    "VecScoreReward",
+    "score_reward_weights",
+]
 
 #: Default reference rmse r₀ (°) the rmse term is linearized around (AFLSMC's order on v2).
 DEFAULT_RMSE_REF_DEG = 0.05
@@ -41,6 +51,8 @@ DEFAULT_RMSE_REF_DEG = 0.05
 _RMSE_UNIT_DEG, _CHATTER_UNIT, _ENERGY_UNIT_J = 0.1, 100.0, 1.0
 #: Copper-loss coefficient of the energy metric, W/(N·m)² (docs/design.md#metrics).
 _COPPER_W_PER_NM2 = 4.0
+#: Steps of a leaderboard episode (5 s at 1 kHz): the energy term's per-step share scales with it.
+LEADERBOARD_EPISODE_STEPS = 5000
 
 
 def _tracking_scale(angle_error_scale_rad: float, rmse_ref_deg: float) -> float:
@@ -63,8 +75,8 @@ def score_reward_weights(
         torque_limit_nm: τ_max (N·m; one value, the nominal limit of every axis).
         dt_s: the control period (s).
         rmse_ref_deg: the reference rmse r₀ (°), > 0.
-        termination_penalty: P in score units (a failure rate of 1 costs 100 score points, so an
-            episode that fails should cost at least its steps times its score's share).
+        termination_penalty: P in the reward's units (K times the score: a failure rate of 1
+            costs 100 score points, so P = 100·K is its share; what make_training_env uses).
 
     Raises:
         ValueError: a non-positive or non-finite argument (the message names it).
@@ -79,7 +91,7 @@ def score_reward_weights(
         if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
             raise ValueError(f"invalid `{name}` = {value!r}: allowed a finite number > 0")
     k = _tracking_scale(angle_error_scale_rad, rmse_ref_deg)
-    copper = _COPPER_W_PER_NM2 * torque_limit_nm**2 * dt_s / _ENERGY_UNIT_J
+    copper = _COPPER_W_PER_NM2 * torque_limit_nm**2 * dt_s * LEADERBOARD_EPISODE_STEPS / _ENERGY_UNIT_J
     return {
         "tracking": 1.0,
         "rate": 0.0,

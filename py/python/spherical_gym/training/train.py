@@ -49,7 +49,11 @@ def make_training_env(cfg: TrainConfig, seed: int) -> Any:
 
     env = dict(cfg.env)
     if cfg.reward == "score":
-        from spherical_gym.training.reward import VecScoreReward, score_reward_weights
+        from spherical_gym.training.reward import (
+            LEADERBOARD_EPISODE_STEPS,
+            VecScoreReward,
+            score_reward_weights,
+        )
 
         probe = SphericalVecEnv(num_envs=1, **env)
         config = json.loads(probe.config.to_json())
@@ -60,8 +64,9 @@ def make_training_env(cfg: TrainConfig, seed: int) -> Any:
             float(max(limits) if isinstance(limits, list) else limits),
             float(config["dt_s"]),
             cfg.score_rmse_ref_deg,
-            # A failed episode costs what a failure rate of 1 costs: 100 score points per step.
-            termination_penalty=100.0 * int(config["horizon_steps"]),
+            # A failure costs what a failure rate of 1 costs, 100 score points, in the reward's
+            # units (K times the score, K the steps of a leaderboard episode).
+            termination_penalty=100.0 * LEADERBOARD_EPISODE_STEPS,
         )
         native = SphericalVecEnv(num_envs=cfg.num_envs, seed=seed, **env)
         venv = VecScoreReward(native, cfg.score_rmse_ref_deg)
