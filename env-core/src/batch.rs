@@ -14,7 +14,7 @@ use crate::config::EnvConfig;
 use multiversion::multiversion;
 
 use crate::env::{Env, EpisodeOver, PlantInput, StepOutcome, Termination};
-use crate::lanes::{F64x4, Real, WIDTH};
+use crate::lanes::{BatchLanes, Real, WIDTH};
 use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
 use crate::plant::{advance_lanes, ParamLanes, PlantLanes};
@@ -260,7 +260,7 @@ fn step_group(
         let offset = offsets.map_or(Vec3::zeros(), |o| row(o, i));
         inputs[j] = slot.begin(&row(actions, i), &offset, mode).map_err(|EpisodeOver| i)?;
     }
-    let mut envs: [Option<&mut Env>; WIDTH] = [None, None, None, None];
+    let mut envs: [Option<&mut Env>; WIDTH] = [const { None }; WIDTH];
     for (j, slot) in group.iter_mut().enumerate() {
         envs[j] = Some(&mut slot.env);
     }
@@ -282,14 +282,14 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
         return;
     };
     let source = |j: usize| if inputs[j].is_some() { j } else { any };
-    let zeros = [F64x4::splat(0.0); 3];
-    let mut state = PlantLanes::<F64x4> { q: zeros, qd: zeros, actuator_torque: zeros };
+    let zeros = [BatchLanes::splat(0.0); 3];
+    let mut state = PlantLanes::<BatchLanes> { q: zeros, qd: zeros, actuator_torque: zeros };
     let (mut tau, mut dist) = (zeros, zeros);
     let mut params = {
         let env = envs[any].as_mut().expect("a stepped lane has its environment");
-        ParamLanes::<F64x4>::splat(env.plant_mut().1)
+        ParamLanes::<BatchLanes>::splat(env.plant_mut().1)
     };
-    let mut substeps = F64x4::splat(0.0);
+    let mut substeps = BatchLanes::splat(0.0);
     let mut dt_s = 0.0;
     for j in 0..WIDTH {
         let k = source(j);
@@ -351,7 +351,7 @@ pub fn step_lanes(
         for (j, env) in group.iter_mut().enumerate() {
             inputs[j] = env.begin_step(&actions[first + j], &offsets_nm[first + j]).ok();
         }
-        let mut lanes: [Option<&mut Env>; WIDTH] = [None, None, None, None];
+        let mut lanes: [Option<&mut Env>; WIDTH] = [const { None }; WIDTH];
         for (j, env) in group.iter_mut().enumerate() {
             lanes[j] = Some(env);
         }

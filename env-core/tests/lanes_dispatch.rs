@@ -7,44 +7,44 @@
 //! plants (the ones this CPU supports), against the one-lane kernel.
 
 use env_core::dynamics::RotorLanes;
-use env_core::lanes::{F64x4, Real, V3};
+use env_core::lanes::{BatchLanes, Real, V3, WIDTH};
 use env_core::plant::{advance_lanes, ParamLanes, PlantLanes};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-type Case = (PlantLanes<F64x4>, V3<F64x4>, V3<F64x4>, ParamLanes<F64x4>, F64x4);
+type Case = (PlantLanes<BatchLanes>, V3<BatchLanes>, V3<BatchLanes>, ParamLanes<BatchLanes>, BatchLanes);
 
 #[inline(always)]
-fn kernel(case: &Case) -> PlantLanes<F64x4> {
+fn kernel(case: &Case) -> PlantLanes<BatchLanes> {
     let (mut state, tau, dist, params, substeps) = *case;
     advance_lanes(&mut state, &tau, &dist, &params, 1e-3, substeps);
     state
 }
 
-fn baseline(case: &Case) -> PlantLanes<F64x4> {
+fn baseline(case: &Case) -> PlantLanes<BatchLanes> {
     kernel(case)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "sse4.1")]
-unsafe fn sse41(case: &Case) -> PlantLanes<F64x4> {
+unsafe fn sse41(case: &Case) -> PlantLanes<BatchLanes> {
     kernel(case)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn avx2_fma(case: &Case) -> PlantLanes<F64x4> {
+unsafe fn avx2_fma(case: &Case) -> PlantLanes<BatchLanes> {
     kernel(case)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
-unsafe fn avx512(case: &Case) -> PlantLanes<F64x4> {
+unsafe fn avx512(case: &Case) -> PlantLanes<BatchLanes> {
     kernel(case)
 }
 
 fn random_case(rng: &mut ChaCha8Rng) -> Case {
-    let mut lanes = |lo: f64, hi: f64| F64x4::from_fn(|_| rng.random_range(lo..hi));
+    let mut lanes = |lo: f64, hi: f64| BatchLanes::from_fn(|_| rng.random_range(lo..hi));
     let state = PlantLanes {
         q: [lanes(-3.0, 3.0), lanes(-1.2, 1.2), lanes(-6.0, 6.0)],
         qd: [lanes(-20.0, 20.0), lanes(-20.0, 20.0), lanes(-60.0, 60.0)],
@@ -59,14 +59,14 @@ fn random_case(rng: &mut ChaCha8Rng) -> Case {
         coulomb_velocity: lanes(0.005, 0.05),
         torque_gain: [lanes(0.8, 1.2), lanes(0.8, 1.2), lanes(0.8, 1.2)],
         // Lanes with and without lag and unbalance side by side.
-        lag: F64x4::from_fn(|k| if k % 2 == 0 { 0.0 } else { 1e-3 }),
-        unbalance: F64x4::from_fn(|k| if k < 2 { 0.0 } else { 0.03 }),
+        lag: BatchLanes::from_fn(|k| if k % 2 == 0 { 0.0 } else { 1e-3 }),
+        unbalance: BatchLanes::from_fn(|k| if k % 4 < 2 { 0.0 } else { 0.03 }),
     };
-    let substeps = F64x4([1.0, 3.0, 0.0, 2.0]);
+    let substeps = BatchLanes::from_fn(|k| [1.0, 3.0, 0.0, 2.0, 1.0, 0.0, 4.0, 1.0][k]);
     (state, tau, dist, params, substeps)
 }
 
-fn bits(s: &PlantLanes<F64x4>) -> Vec<u64> {
+fn bits(s: &PlantLanes<BatchLanes>) -> Vec<u64> {
     [s.q, s.qd, s.actuator_torque].iter().flatten().flat_map(|v| v.0).map(f64::to_bits).collect()
 }
 
@@ -79,8 +79,8 @@ fn every_instruction_set_computes_the_one_lane_bits() {
         let reference = bits(&baseline(&case));
         // Lane by lane, the one-lane kernel (what a single environment runs).
         let (state, tau, dist, params, substeps) = case;
-        for k in 0..4 {
-            let lane = |v: &V3<F64x4>| [v[0].0[k], v[1].0[k], v[2].0[k]];
+        for k in 0..WIDTH {
+            let lane = |v: &V3<BatchLanes>| [v[0].0[k], v[1].0[k], v[2].0[k]];
             let mut one = PlantLanes {
                 q: lane(&state.q),
                 qd: lane(&state.qd),
@@ -102,7 +102,7 @@ fn every_instruction_set_computes_the_one_lane_bits() {
             advance_lanes(&mut one, &lane(&tau), &lane(&dist), &p, 1e-3, substeps.0[k]);
             let got: Vec<u64> =
                 [one.q, one.qd, one.actuator_torque].iter().flatten().map(|v| v.to_bits()).collect();
-            let want: Vec<u64> = (0..9).map(|j| reference[4 * j + k]).collect();
+            let want: Vec<u64> = (0..9).map(|j| reference[WIDTH * j + k]).collect();
             assert_eq!(got, want, "lane {k} differs from the one-lane kernel");
         }
         #[cfg(target_arch = "x86_64")]
@@ -138,5 +138,5 @@ fn a_lane_with_zero_substeps_is_left_unchanged() {
         assert_eq!(after.actuator_torque[i].0[2].to_bits(), case.0.actuator_torque[i].0[2].to_bits());
         assert_ne!(after.q[i].0[1].to_bits(), case.0.q[i].0[1].to_bits());
     }
-    assert!(F64x4::splat(1.0).reduce_max() == 1.0);
+    assert!(BatchLanes::splat(1.0).reduce_max() == 1.0);
 }

@@ -265,13 +265,13 @@ proptest! {
 
     /// Row i of a batch step is bit for bit what environment i stepped alone gives, on the calling
     /// thread and on a pool of 2 (more than 64 environments take the parallel path), for every lane
-    /// position and group remainder (1–4 and 65–70 environments, 4 lanes per group), with the rows
+    /// position and group remainder (1–9 and 65–72 environments, 8 lanes per group), with the rows
     /// written in place or gathered; and so is the float64 plant state.
     #[test]
     fn batch_step_equals_single_steps(
         recipe in recipe(),
         actions in actions(16),
-        n in prop_oneof![1..=4usize, 65..=70usize],
+        n in prop_oneof![1..=9usize, 65..=72usize],
         threads in prop_oneof![Just(1usize), Just(2usize)],
         seed: u64,
     ) {

@@ -24,8 +24,15 @@ use std::ops::{Add, BitAnd, BitOr, BitXor, Div, Mul, Neg, Shl, Sub};
 
 pub mod math;
 
-/// Environments per lane group of the batch.
-pub const WIDTH: usize = 4;
+/// Environments per lane group of the batch: [`BatchLanes`] holds one value of each.
+///
+/// Eight, not four: with two AVX2 registers (or one AVX-512 register) per value, the independent
+/// halves hide the latency of the divisions and polynomial chains, which four lanes leave exposed
+/// (1.2–1.3× the throughput of four lanes, same bits; docs/performance.md).
+pub const WIDTH: usize = 8;
+
+/// The lane type of the batch's groups.
+pub type BatchLanes = F64x8;
 
 /// A floating-point value per lane: `f64` (one lane) or [`F64x4`].
 ///
@@ -191,26 +198,13 @@ impl Real for f64 {
     }
 }
 
-/// Four f64 lanes, element-wise (see the module documentation for why a plain array).
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[repr(C, align(32))]
-pub struct F64x4(pub [f64; WIDTH]);
-
-/// Four u64 lanes: the bit patterns of an [`F64x4`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(C, align(32))]
-pub struct U64x4(pub [u64; WIDTH]);
-
-/// Four lane masks (all ones = true), the layout of a vector comparison's result.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(C, align(32))]
-pub struct M64x4(pub [u64; WIDTH]);
-
-/// `[f(0), f(1), f(2), f(3)]` written out: `std::array::from_fn` and `array::map` are not
-/// always inlined, and a call in the middle of the kernel would leave the vector code (and run
-/// in the baseline instruction set of the caller's crate).
-macro_rules! each_lane {
-    (|$i:ident| $e:expr) => {
+/// `[e(0), e(1), …, e(n − 1)]` for a lane count of 4 or 8, written out: LLVM turns the written-out
+/// lanes into vector instructions inside the kernel. (`std::array::from_fn` and `array::map` are
+/// not always inlined, and a call in the middle of the kernel would leave the vector code and run
+/// in the baseline instruction set of the caller's crate; a counted loop is unrolled too, but
+/// measured 12 % slower.)
+macro_rules! lanes_of {
+    (4, |$i:ident| $e:expr) => {
         [
             {
                 let $i = 0;
@@ -230,9 +224,45 @@ macro_rules! each_lane {
             },
         ]
     };
+    (8, |$i:ident| $e:expr) => {
+        [
+            {
+                let $i = 0;
+                $e
+            },
+            {
+                let $i = 1;
+                $e
+            },
+            {
+                let $i = 2;
+                $e
+            },
+            {
+                let $i = 3;
+                $e
+            },
+            {
+                let $i = 4;
+                $e
+            },
+            {
+                let $i = 5;
+                $e
+            },
+            {
+                let $i = 6;
+                $e
+            },
+            {
+                let $i = 7;
+                $e
+            },
+        ]
+    };
 }
 
-/// `[f(0), f(1), f(2)]` written out (see [`each_lane`]).
+/// `[f(0), f(1), f(2)]` written out (see [`lanes_of`]).
 #[macro_export]
 #[doc(hidden)]
 macro_rules! each_axis {
@@ -254,159 +284,183 @@ macro_rules! each_axis {
     };
 }
 
-impl F64x4 {
-    /// The lanes `f(0), …, f(3)`.
-    #[inline(always)]
-    pub fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
-        F64x4(each_lane!(|i| f(i)))
-    }
-}
-
-impl M64x4 {
-    #[inline(always)]
-    fn from_bools(f: impl Fn(usize) -> bool) -> Self {
-        M64x4(each_lane!(|i| if f(i) { u64::MAX } else { 0 }))
-    }
-}
-
 macro_rules! lanewise_binary {
-    ($ty:ident, $trait:ident, $method:ident, $op:tt) => {
+    ($ty:ident, $n:tt, $trait:ident, $method:ident, $op:tt) => {
         impl $trait for $ty {
             type Output = $ty;
             #[inline(always)]
             fn $method(self, rhs: $ty) -> $ty {
-                $ty(each_lane!(|i| self.0[i] $op rhs.0[i]))
+                $ty(lanes_of!($n, |i| self.0[i] $op rhs.0[i]))
             }
         }
     };
 }
 
-lanewise_binary!(F64x4, Add, add, +);
-lanewise_binary!(F64x4, Sub, sub, -);
-lanewise_binary!(F64x4, Mul, mul, *);
-lanewise_binary!(F64x4, Div, div, /);
-lanewise_binary!(U64x4, BitAnd, bitand, &);
-lanewise_binary!(U64x4, BitOr, bitor, |);
-lanewise_binary!(U64x4, BitXor, bitxor, ^);
+/// The lane types of one width: the f64 lanes, their bit patterns and their masks.
+macro_rules! lane_types {
+    ($f:ident, $u:ident, $m:ident, $n:tt, $align:literal) => {
+#[doc = concat!(stringify!($n), " f64 lanes, element-wise (see the module documentation for why a plain array).")]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align($align))]
+pub struct $f(pub [f64; $n]);
 
-impl Add for U64x4 {
-    type Output = U64x4;
+#[doc = concat!(stringify!($n), " u64 lanes: the bit patterns of an [`", stringify!($f), "`].")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C, align($align))]
+pub struct $u(pub [u64; $n]);
+
+#[doc = concat!(stringify!($n), " lane masks (all ones = true), the layout of a vector comparison's result.")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C, align($align))]
+pub struct $m(pub [u64; $n]);
+
+impl $f {
+    /// The lanes `f(0), f(1), …`.
     #[inline(always)]
-    fn add(self, rhs: U64x4) -> U64x4 {
-        U64x4(each_lane!(|i| self.0[i].wrapping_add(rhs.0[i])))
+    pub fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
+        $f(lanes_of!($n, |i| f(i)))
     }
 }
 
-impl Shl<u32> for U64x4 {
-    type Output = U64x4;
+impl $m {
     #[inline(always)]
-    fn shl(self, rhs: u32) -> U64x4 {
-        U64x4(each_lane!(|i| self.0[i] << rhs))
+    fn from_bools(f: impl Fn(usize) -> bool) -> Self {
+        $m(lanes_of!($n, |i| if f(i) { u64::MAX } else { 0 }))
     }
 }
 
-impl Neg for F64x4 {
-    type Output = F64x4;
+lanewise_binary!($f, $n, Add, add, +);
+lanewise_binary!($f, $n, Sub, sub, -);
+lanewise_binary!($f, $n, Mul, mul, *);
+lanewise_binary!($f, $n, Div, div, /);
+lanewise_binary!($u, $n, BitAnd, bitand, &);
+lanewise_binary!($u, $n, BitOr, bitor, |);
+lanewise_binary!($u, $n, BitXor, bitxor, ^);
+
+impl Add for $u {
+    type Output = $u;
     #[inline(always)]
-    fn neg(self) -> F64x4 {
-        F64x4(each_lane!(|i| -self.0[i]))
+    fn add(self, rhs: $u) -> $u {
+        $u(lanes_of!($n, |i| self.0[i].wrapping_add(rhs.0[i])))
     }
 }
 
-impl Real for F64x4 {
-    type Mask = M64x4;
-    type Bits = U64x4;
-    const LANES: usize = WIDTH;
+impl Shl<u32> for $u {
+    type Output = $u;
+    #[inline(always)]
+    fn shl(self, rhs: u32) -> $u {
+        $u(lanes_of!($n, |i| self.0[i] << rhs))
+    }
+}
+
+impl Neg for $f {
+    type Output = $f;
+    #[inline(always)]
+    fn neg(self) -> $f {
+        $f(lanes_of!($n, |i| -self.0[i]))
+    }
+}
+
+impl Real for $f {
+    type Mask = $m;
+    type Bits = $u;
+    const LANES: usize = $n;
 
     #[inline(always)]
     fn splat(v: f64) -> Self {
-        F64x4([v; WIDTH])
+        $f([v; $n])
     }
     #[inline(always)]
-    fn splat_bits(v: u64) -> U64x4 {
-        U64x4([v; WIDTH])
+    fn splat_bits(v: u64) -> $u {
+        $u([v; $n])
     }
     #[inline(always)]
     fn abs(self) -> Self {
-        F64x4(each_lane!(|i| self.0[i].abs()))
+        $f(lanes_of!($n, |i| self.0[i].abs()))
     }
     #[inline(always)]
     fn min(self, other: Self) -> Self {
-        F64x4(each_lane!(|i| f64::min(self.0[i], other.0[i])))
+        $f(lanes_of!($n, |i| f64::min(self.0[i], other.0[i])))
     }
     #[inline(always)]
     fn max(self, other: Self) -> Self {
-        F64x4(each_lane!(|i| f64::max(self.0[i], other.0[i])))
+        $f(lanes_of!($n, |i| f64::max(self.0[i], other.0[i])))
     }
     #[inline(always)]
     fn copysign(self, sign: Self) -> Self {
-        F64x4(each_lane!(|i| f64::copysign(self.0[i], sign.0[i])))
+        $f(lanes_of!($n, |i| f64::copysign(self.0[i], sign.0[i])))
     }
     #[inline(always)]
-    fn lt(self, other: Self) -> M64x4 {
-        M64x4::from_bools(|i| self.0[i] < other.0[i])
+    fn lt(self, other: Self) -> $m {
+        $m::from_bools(|i| self.0[i] < other.0[i])
     }
     #[inline(always)]
-    fn gt(self, other: Self) -> M64x4 {
-        M64x4::from_bools(|i| self.0[i] > other.0[i])
+    fn gt(self, other: Self) -> $m {
+        $m::from_bools(|i| self.0[i] > other.0[i])
     }
     #[inline(always)]
-    fn ne(self, other: Self) -> M64x4 {
-        M64x4::from_bools(|i| self.0[i] != other.0[i])
+    fn ne(self, other: Self) -> $m {
+        $m::from_bools(|i| self.0[i] != other.0[i])
     }
     #[inline(always)]
-    fn and(a: M64x4, b: M64x4) -> M64x4 {
-        M64x4(each_lane!(|i| a.0[i] & b.0[i]))
+    fn and(a: $m, b: $m) -> $m {
+        $m(lanes_of!($n, |i| a.0[i] & b.0[i]))
     }
     #[inline(always)]
-    fn or(a: M64x4, b: M64x4) -> M64x4 {
-        M64x4(each_lane!(|i| a.0[i] | b.0[i]))
+    fn or(a: $m, b: $m) -> $m {
+        $m(lanes_of!($n, |i| a.0[i] | b.0[i]))
     }
     #[inline(always)]
-    fn select(mask: M64x4, a: Self, b: Self) -> Self {
+    fn select(mask: $m, a: Self, b: Self) -> Self {
         // A bitwise blend (what a vector blend does), which keeps NaN payloads and signed zeros.
-        F64x4(each_lane!(|i| f64::from_bits(
+        $f(lanes_of!($n, |i| f64::from_bits(
             (a.0[i].to_bits() & mask.0[i]) | (b.0[i].to_bits() & !mask.0[i])
         )))
     }
     #[inline(always)]
-    fn any(mask: M64x4) -> bool {
-        (mask.0[0] | mask.0[1] | mask.0[2] | mask.0[3]) != 0
+    fn any(mask: $m) -> bool {
+        mask.0.iter().fold(0, |a, &b| a | b) != 0
     }
     #[inline(always)]
-    fn all(mask: M64x4) -> bool {
-        (mask.0[0] & mask.0[1] & mask.0[2] & mask.0[3]) == u64::MAX
+    fn all(mask: $m) -> bool {
+        mask.0.iter().fold(u64::MAX, |a, &b| a & b) == u64::MAX
     }
     #[inline(always)]
-    fn to_bits(self) -> U64x4 {
-        U64x4(each_lane!(|i| self.0[i].to_bits()))
+    fn to_bits(self) -> $u {
+        $u(lanes_of!($n, |i| self.0[i].to_bits()))
     }
     #[inline(always)]
-    fn from_bits(bits: U64x4) -> Self {
-        F64x4(each_lane!(|i| f64::from_bits(bits.0[i])))
+    fn from_bits(bits: $u) -> Self {
+        $f(lanes_of!($n, |i| f64::from_bits(bits.0[i])))
     }
     #[inline(always)]
-    fn bits_nonzero(bits: U64x4) -> M64x4 {
-        M64x4::from_bools(|i| bits.0[i] != 0)
+    fn bits_nonzero(bits: $u) -> $m {
+        $m::from_bools(|i| bits.0[i] != 0)
     }
     #[inline(always)]
     fn map(self, f: impl Fn(f64) -> f64) -> Self {
-        F64x4(each_lane!(|i| f(self.0[i])))
+        $f(lanes_of!($n, |i| f(self.0[i])))
     }
     #[inline(always)]
     fn map2(self, f: impl Fn(f64) -> (f64, f64)) -> (Self, Self) {
-        let pairs: [(f64, f64); WIDTH] = each_lane!(|i| f(self.0[i]));
-        (F64x4(each_lane!(|i| pairs[i].0)), F64x4(each_lane!(|i| pairs[i].1)))
+        let pairs: [(f64, f64); $n] = lanes_of!($n, |i| f(self.0[i]));
+        ($f(lanes_of!($n, |i| pairs[i].0)), $f(lanes_of!($n, |i| pairs[i].1)))
     }
     #[inline(always)]
     fn zip_map(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-        F64x4(each_lane!(|i| f(self.0[i], other.0[i])))
+        $f(lanes_of!($n, |i| f(self.0[i], other.0[i])))
     }
     #[inline(always)]
     fn reduce_max(self) -> f64 {
-        self.0[0].max(self.0[1]).max(self.0[2].max(self.0[3]))
+        self.0.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b))
     }
 }
+
+    };
+}
+
+lane_types!(F64x4, U64x4, M64x4, 4, 32);
+lane_types!(F64x8, U64x8, M64x8, 8, 64);
 
 /// A three-vector per lane (generalized coordinates, rates or torques of each lane's
 /// environment), as an array: `[x, y, z]`.

@@ -16,7 +16,7 @@ use crate::Vec3;
 /// Most sinusoidal components per axis of a multi-sine.
 pub const MAX_COMPONENTS: usize = 4;
 // `sample` evaluates the components of an axis as the lanes of one `F64x4`.
-const _: () = assert!(MAX_COMPONENTS == crate::lanes::WIDTH);
+const _: () = assert!(MAX_COMPONENTS == <F64x4 as crate::lanes::Real>::LANES);
 
 /// Sum of sinusoids per axis, plus an optional constant spin on γ (JSON `kind`: `multi_sine`):
 ///
