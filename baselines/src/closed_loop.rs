@@ -27,7 +27,7 @@ use env_core::env::{Env, Termination};
 use env_core::error::ConfigError;
 use env_core::lanes::WIDTH;
 use env_core::metrics::EpisodeMetrics;
-use env_core::observation::{angle_error, decode, OBS_DIM};
+use env_core::observation::{angle_error, decode, ObservationScales, OBS_DIM};
 use env_core::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -102,6 +102,19 @@ impl Trace {
     }
 }
 
+/// One control decision: the controller's torque τ_cmd for the environment's current observation
+/// and the normalized action that commands it with the nominal τ_max.
+#[inline]
+fn decide<C: Controller + ?Sized>(
+    controller: &mut C,
+    env: &Env,
+    scales: &ObservationScales,
+    tau_max: &[f64; 3],
+) -> (Vec3, Vec3) {
+    let tau = controller.act(&decode(env.observation(), scales));
+    (tau, action_to_vec(&torque_to_action(&tau, tau_max)))
+}
+
 /// Runs one episode of `controller` (reset first) on `Env::new(config, seed)`, calling
 /// `observe(env, τ_cmd)` after every step.
 pub fn run_with<C: Controller + ?Sized>(
@@ -114,9 +127,7 @@ pub fn run_with<C: Controller + ?Sized>(
     controller.reset();
     let tau_max = config.scenario.nominal.torque_limit_nm;
     let termination = loop {
-        let obs = decode(env.observation(), &config.observation);
-        let tau = controller.act(&obs);
-        let action = action_to_vec(&torque_to_action(&tau, &tau_max));
+        let (tau, action) = decide(controller, &env, &config.observation, &tau_max);
         let outcome = env.step(&action, &Vec3::zeros()).expect("the loop stops when the episode ends");
         observe(&env, &tau);
         if outcome.terminated || outcome.truncated {
@@ -210,8 +221,7 @@ fn run_lane_group(
     while results.iter().any(Option::is_none) {
         for (i, (env, controller)) in envs.iter().zip(controllers.iter_mut()).enumerate() {
             if results[i].is_none() {
-                let tau = controller.act(&decode(env.observation(), &config.observation));
-                actions[i] = action_to_vec(&torque_to_action(&tau, &tau_max));
+                actions[i] = decide(controller, env, &config.observation, &tau_max).1;
             }
         }
         step_lanes(&mut envs, &actions, &offsets, &mut outcomes);

@@ -213,13 +213,8 @@ impl ResidualBatch {
             Some(out) => batch.step_into(actions, offsets, out),
             None => batch.step(actions, offsets),
         };
+        self.batch.check_inputs(actions, offsets)?;
         let n = self.batch.len();
-        if actions.len() != 3 * n {
-            return Err(BatchError::Shape { name: "actions", expected: 3 * n, got: actions.len() });
-        }
-        if let Some(o) = offsets.filter(|o| o.len() != 3 * n) {
-            return Err(BatchError::Shape { name: "offsets", expected: 3 * n, got: o.len() });
-        }
         let actions = if self.scaled.is_empty() {
             actions
         } else {

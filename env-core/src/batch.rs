@@ -290,11 +290,10 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
         ParamLanes::<BatchLanes>::splat(env.plant_mut().1)
     };
     let mut substeps = BatchLanes::splat(0.0);
-    let mut dt_s = 0.0;
+    let dt_s = envs[any].as_ref().expect("a stepped lane has its environment").config().dt_s;
     for j in 0..WIDTH {
         let k = source(j);
         let env = envs[k].as_mut().expect("a stepped lane has its environment");
-        dt_s = env.config().dt_s;
         let (plant, p) = env.plant_mut();
         let input = inputs[k].as_ref().expect("the source lane is stepped");
         for i in 0..3 {
@@ -510,7 +509,8 @@ impl BatchEnv {
         self.run(actions, offsets, Some(out))
     }
 
-    fn check_inputs(&self, actions: &[f64], offsets: Option<&[f64]>) -> Result<(), BatchError> {
+    /// Checks that `actions` (and `offsets`, if given) hold N×3 values, naming the argument.
+    pub fn check_inputs(&self, actions: &[f64], offsets: Option<&[f64]>) -> Result<(), BatchError> {
         let n = self.slots.len();
         if actions.len() != 3 * n {
             return Err(BatchError::Shape { name: "actions", expected: 3 * n, got: actions.len() });
