@@ -190,14 +190,25 @@ const TQ2: f64 = 4.844_063_053_251_254_860_48e3;
 
 /// tanh x: Cephes' rational approximation x + x³·P(x²)/Q(x²) below |x| = 0.625,
 /// 1 − 2/(e^{2|x|} + 1) with the sign of x up to |x| = 20, ±1 beyond (where tanh rounds to ±1),
-/// NaN for NaN. Every lane computes both forms; a selection keeps the one its |x| needs.
+/// NaN for NaN. Lanes of both ranges compute both forms and a selection keeps the one each |x|
+/// needs; a group whose lanes are all in one range computes only its form.
 #[inline(always)]
 pub fn tanh<L: Real>(x: L) -> L {
     let y = x.abs();
+    // Every lane saturated (|x| > 20: no NaN, and the selections below would all keep ±1): skip
+    // both forms. The friction's tanh(q̇/v_s) saturates above 20·v_s (0.4 rad/s by default), so
+    // whole lane groups often do; the result is the same bits as the general path (test).
+    if L::all(y.gt(L::splat(20.0))) {
+        return L::splat(1.0).copysign(x);
+    }
     let s = x * x;
     let ratio = ((L::splat(TP0) * s + L::splat(TP1)) * s + L::splat(TP2))
         / (((s + L::splat(TQ0)) * s + L::splat(TQ1)) * s + L::splat(TQ2));
     let small = x + x * s * ratio;
+    // Every lane below 0.625 (no NaN): the rational form alone, without the exponential.
+    if L::all(y.lt(L::splat(0.625))) {
+        return small.copysign(x);
+    }
     // f64::min keeps 20 for a NaN y, so the exponential stays in exp's fast range.
     let e = exp_reduced(L::splat(2.0) * y.min(L::splat(20.0)));
     let large = (L::splat(1.0) - L::splat(2.0) / (e + L::splat(1.0))).copysign(x);
@@ -278,6 +289,23 @@ mod tests {
         for special in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             let (s, c) = sin_cos(special);
             assert!(s.is_nan() && c.is_nan(), "{special}");
+        }
+    }
+
+    #[test]
+    fn tanh_of_a_uniform_group_equals_the_mixed_path() {
+        // A group whose lanes are all saturated or all below 0.625 takes a shortcut; a group mixing
+        // x with 1.0 (the exponential's range) always computes every form. Both must agree.
+        let xs = arguments(3, 100_000, |r| match r.random_range(0..3) {
+            0 => r.random_range(-0.7..0.7),
+            1 => r.random_range(-25.0..25.0),
+            _ => r.random_range(-1e3..1e3),
+        });
+        for x in xs.into_iter().chain([0.0, -0.0, 0.625, -0.625, 20.0, -20.0, f64::INFINITY, f64::NAN]) {
+            let uniform = tanh(F64x4::splat(x)).0[0];
+            let mixed = tanh(F64x4([x, 1.0, 1.0, 1.0])).0[0];
+            assert_eq!(uniform.to_bits(), mixed.to_bits(), "tanh({x:e})");
+            assert_eq!(tanh(x).to_bits(), mixed.to_bits(), "one lane, tanh({x:e})");
         }
     }
 
