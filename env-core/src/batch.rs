@@ -17,7 +17,7 @@ use crate::env::{Env, EpisodeOver, PlantInput, StepOutcome, Termination};
 use crate::lanes::{BatchLanes, Real, WIDTH};
 use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
-use crate::plant::{advance_lanes, ParamLanes, PlantLanes};
+use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes};
 use crate::reward::RewardTerms;
 use crate::Vec3;
 
@@ -289,7 +289,7 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
         let env = envs[any].as_mut().expect("a stepped lane has its environment");
         ParamLanes::<BatchLanes>::splat(env.plant_mut().1)
     };
-    let mut substeps = BatchLanes::splat(0.0);
+    let mut min_substeps = [0u32; WIDTH];
     let dt_s = envs[any].as_ref().expect("a stepped lane has its environment").config().dt_s;
     for j in 0..WIDTH {
         let k = source(j);
@@ -312,8 +312,16 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
         params.coulomb_velocity.0[j] = p.coulomb_velocity_rad_s;
         params.lag.0[j] = p.actuator_lag_s;
         params.unbalance.0[j] = p.unbalance_nm;
-        substeps.0[j] = if k == j { f64::from(input.substeps) } else { 0.0 };
+        min_substeps[j] = env.config().substeps;
     }
+    let demand = substep_demand_lanes(&state.q, &params, dt_s);
+    let substeps = BatchLanes::from_fn(|j| {
+        if inputs[j].is_some() {
+            f64::from(substep_count(demand.0[j], min_substeps[j]))
+        } else {
+            0.0
+        }
+    });
     advance_lanes(&mut state, &tau, &dist, &params, dt_s, substeps);
     for (j, env) in envs.iter_mut().enumerate() {
         let (Some(env), Some(_)) = (env, inputs[j]) else { continue };

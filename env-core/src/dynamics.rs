@@ -176,7 +176,13 @@ fn mass_matrix_of(t: &Trig, inertia: &Inertia) -> Mat3 {
 /// [`mass_matrix_min_eigenvalue_bound`] at large |β|, at the cost of one sine.
 #[inline]
 pub fn mass_matrix_min_eigenvalue_quick_bound(q: &Vec3, inertia: &Inertia) -> f64 {
-    inertia.ixx.min(inertia.iyy).min(inertia.izz) * (1.0 - math::sin(q.y).abs())
+    min_eigenvalue_quick_bound_lanes(q.y, &RotorLanes::from(inertia))
+}
+
+/// [`mass_matrix_min_eigenvalue_quick_bound`] per lane, from β and the rotor.
+#[inline(always)]
+pub fn min_eigenvalue_quick_bound_lanes<L: Real>(beta: L, rotor: &RotorLanes<L>) -> L {
+    rotor.ixx.min(rotor.iyy).min(rotor.izz) * (L::splat(1.0) - math::sin(beta).abs())
 }
 
 /// A lower bound of the smallest eigenvalue of H(q), kg·m² (the inertia the stiffest mode sees).
@@ -191,21 +197,30 @@ pub fn mass_matrix_min_eigenvalue_quick_bound(q: &Vec3, inertia: &Inertia) -> f6
 /// Returns 0 at the singularity |β| = π/2.
 #[inline]
 pub fn mass_matrix_min_eigenvalue_bound(q: &Vec3, inertia: &Inertia) -> f64 {
-    let t = Trig::of(q);
-    let h = mass_matrix_of(&t, inertia);
-    let i1 = h[(0, 0)] + h[(1, 1)] + h[(2, 2)];
-    let i2 = h[(0, 0)] * h[(1, 1)] - h[(0, 1)] * h[(0, 1)] + h[(0, 0)] * h[(2, 2)] - h[(0, 2)] * h[(0, 2)]
-        + h[(1, 1)] * h[(2, 2)]
-        - h[(1, 2)] * h[(1, 2)];
+    min_eigenvalue_bound_lanes(&Trig::of(q), &RotorLanes::from(inertia))
+}
+
+/// [`mass_matrix_min_eigenvalue_bound`] per lane, from the trigonometric values of β and γ and the
+/// rotor: the entries of H as [`mass_matrix`] forms them, then the invariants and four Newton steps.
+#[inline(always)]
+pub fn min_eigenvalue_bound_lanes<L: Real>(t: &Trig<L>, rotor: &RotorLanes<L>) -> L {
+    let (ixx, iyy, izz) = (rotor.ixx, rotor.iyy, rotor.izz);
+    let d = ixx - iyy;
+    let i1 = ixx * t.cg * t.cg + iyy * t.sg * t.sg;
+    let (h00, h11, h22) = (t.cb * t.cb * i1 + izz * t.sb * t.sb, ixx * t.sg * t.sg + iyy * t.cg * t.cg, izz);
+    let (h01, h02, h12) = (d * t.cb * t.sg * t.cg, izz * t.sb, L::splat(0.0));
+    let inv1 = h00 + h11 + h22;
+    let inv2 = h00 * h11 - h01 * h01 + h00 * h22 - h02 * h02 + h11 * h22 - h12 * h12;
     let cb = t.cb;
-    let i3 = cb * cb * inertia.ixx * inertia.iyy * inertia.izz;
-    let mut lambda = 0.0;
+    let inv3 = cb * cb * ixx * iyy * izz;
+    let (two, three) = (L::splat(2.0), L::splat(3.0));
+    let mut lambda = L::splat(0.0);
     for _ in 0..4 {
-        let p = i3 - lambda * (i2 - lambda * (i1 - lambda));
-        let dp = -i2 + lambda * (2.0 * i1 - 3.0 * lambda);
-        lambda -= p / dp;
+        let p = inv3 - lambda * (inv2 - lambda * (inv1 - lambda));
+        let dp = -inv2 + lambda * (two * inv1 - three * lambda);
+        lambda = lambda - p / dp;
     }
-    lambda.max(0.0)
+    lambda.max(L::splat(0.0))
 }
 
 /// Coriolis matrix B(q), the coefficients of the rate products v_b = [α̇β̇, α̇γ̇, β̇γ̇].

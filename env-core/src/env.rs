@@ -93,8 +93,6 @@ pub(crate) struct PlantInput {
     pub tau_sat: Vec3,
     /// The disturbance torque held over the period, N·m.
     pub disturbance: Vec3,
-    /// RK4 substeps ([`substeps_for`]).
-    pub substeps: u32,
 }
 
 /// Stepping an environment whose episode is over.
@@ -195,19 +193,14 @@ impl Env {
     /// [−1, 1]³ (the Python layer validates it); the saturation models the actuator.
     pub fn step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<StepOutcome, EpisodeOver> {
         let input = self.begin_step(action, offset_nm)?;
-        advance_substeps(
-            &mut self.state,
-            &input.tau_sat,
-            &input.disturbance,
-            &self.sampled.plant,
-            self.config.dt_s,
-            input.substeps,
-        );
+        let (config, plant) = (&*self.config, &self.sampled.plant);
+        let substeps = substeps_for(&self.state.q, plant, config.dt_s, config.substeps);
+        advance_substeps(&mut self.state, &input.tau_sat, &input.disturbance, plant, config.dt_s, substeps);
         Ok(self.finish_step(action, &input))
     }
 
     /// The first half of [`Env::step`]: the plant's inputs over the period (saturated command,
-    /// disturbance, substep count). The batch integrates the plants of several environments at
+    /// disturbance; the substep count follows from the state, [`substeps_for`]). The batch integrates the plants of several environments at
     /// once between [`Env::begin_step`] and [`Env::finish_step`].
     #[inline(always)]
     pub(crate) fn begin_step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<PlantInput, EpisodeOver> {
@@ -220,8 +213,7 @@ impl Env {
         let tau_cmd = offset_nm + Vec3::from_fn(|i, _| action[i] * plant.torque_limit_nm[i]);
         let tau_sat = saturate(&tau_cmd, plant);
         let disturbance = self.sampled.disturbance.torque(t0);
-        let substeps = substeps_for(&self.state.q, plant, config.dt_s, config.substeps);
-        Ok(PlantInput { tau_sat, disturbance, substeps })
+        Ok(PlantInput { tau_sat, disturbance })
     }
 
     /// The plant state and parameters the batch integrates (between `begin_step` and

@@ -2,8 +2,7 @@
 //! integrated by classic RK4 with a zero-order hold and stiffness-bounded automatic substeps.
 
 use crate::dynamics::{
-    forward_dynamics_lanes, mass_matrix_min_eigenvalue_bound, mass_matrix_min_eigenvalue_quick_bound,
-    RotorLanes,
+    forward_dynamics_lanes, min_eigenvalue_bound_lanes, min_eigenvalue_quick_bound_lanes, RotorLanes, Trig,
 };
 use crate::lanes::{math, Real, V3};
 use crate::params::PlantParams;
@@ -173,33 +172,54 @@ pub const LAG_STEP_RATIO: f64 = 2.0;
 pub const MAX_AUTO_SUBSTEPS: u32 = 1000;
 
 /// Substeps for one control period `dt_s` from state `q`: at least `min_substeps`, and enough that
-/// each substep h keeps h·k_f/λ̲ ≤ [`FRICTION_STEP_RATIO`] and h/T ≤ [`LAG_STEP_RATIO`].
-///
-/// λ̲ = max(quick, Newton) of the two lower bounds of λ_min(H(q)) at the period's start
-/// ([`mass_matrix_min_eigenvalue_quick_bound`], [`mass_matrix_min_eigenvalue_bound`]; β moves by at
-/// most |β̇|·dt ≤ 0.05 rad within a period at the rate guard). The tight bound is only evaluated when
-/// the quick one asks for more than one substep, which keeps the common case (the default scenario,
-/// n = 1) at one sine and a few flops; the count is the same as if both were always evaluated.
+/// each substep h keeps h·k_f/λ̲ ≤ [`FRICTION_STEP_RATIO`] and h/T ≤ [`LAG_STEP_RATIO`]
+/// ([`substep_demand_lanes`] with one lane, rounded up by [`substep_count`]).
 #[inline]
 pub fn substeps_for(q: &Vec3, params: &PlantParams, dt_s: f64, min_substeps: u32) -> u32 {
-    let friction_slope = (0..3)
-        .map(|i| params.viscous_nms_per_rad[i] + params.coulomb_nm[i] / params.coulomb_velocity_rad_s)
-        .fold(0.0, f64::max);
-    let mut needed = 1.0f64;
-    if friction_slope > 0.0 {
-        let per_inertia = dt_s * friction_slope / FRICTION_STEP_RATIO;
-        let quick = mass_matrix_min_eigenvalue_quick_bound(q, &params.inertia);
-        let mut friction = per_inertia / quick;
-        if friction > 1.0 {
-            friction = per_inertia / quick.max(mass_matrix_min_eigenvalue_bound(q, &params.inertia));
-        }
-        needed = needed.max(friction);
+    substep_count(substep_demand_lanes(&[q.x, q.y, q.z], &ParamLanes::from(params), dt_s), min_substeps)
+}
+
+/// The substep demand per lane before rounding: max(1, h-bound of the friction, h-bound of the
+/// lag), the number of substeps of h = `dt_s`/n that would meet both ratios exactly:
+///
+/// n_f = dt·k_f / (1.5·λ̲),  k_f = max(0, maxᵢ(bᵢ + τcᵢ/v_s)),  n_T = dt / (2·T)  (T > 0).
+///
+/// λ̲ = max(quick, Newton) of the two lower bounds of λ_min(H(q)) at the period's start
+/// ([`crate::dynamics::mass_matrix_min_eigenvalue_quick_bound`],
+/// [`crate::dynamics::mass_matrix_min_eigenvalue_bound`]; β moves by at
+/// most |β̇|·dt ≤ 0.05 rad within a period at the rate guard). The Newton bound is evaluated only
+/// when the quick bound asks for more than one substep in some lane (never in the default
+/// scenario), which keeps the common case at one sine and a few flops per lane; the demand is the
+/// same as if both bounds were always evaluated.
+#[inline(always)]
+pub fn substep_demand_lanes<L: Real>(q: &V3<L>, p: &ParamLanes<L>, dt_s: f64) -> L {
+    let (zero, one) = (L::splat(0.0), L::splat(1.0));
+    let mut slope = zero;
+    for i in 0..3 {
+        slope = slope.max(p.viscous[i] + p.coulomb[i] / p.coulomb_velocity);
     }
-    if params.actuator_lag_s > 0.0 {
-        needed = needed.max(dt_s / (LAG_STEP_RATIO * params.actuator_lag_s));
+    let has_friction = slope.gt(zero);
+    let per_inertia = L::splat(dt_s) * slope / L::splat(FRICTION_STEP_RATIO);
+    let quick = min_eigenvalue_quick_bound_lanes(q[1], &p.rotor);
+    let mut friction = per_inertia / quick;
+    let loose = L::and(has_friction, friction.gt(one));
+    if L::any(loose) {
+        let tight = min_eigenvalue_bound_lanes(&Trig::of_lanes(q), &p.rotor);
+        friction = L::select(loose, per_inertia / quick.max(tight), friction);
     }
-    // `needed` is +inf (or NaN) at the singularity; both map to the cap.
-    let auto = if needed.is_finite() { needed.ceil().min(f64::from(MAX_AUTO_SUBSTEPS)) } else { 1e9 };
+    let mut needed = L::select(has_friction, one.max(friction), one);
+    let lagged = p.lag.gt(zero);
+    let lag = L::select(lagged, p.lag, one);
+    needed = L::select(lagged, needed.max(L::splat(dt_s) / (L::splat(LAG_STEP_RATIO) * lag)), needed);
+    needed
+}
+
+/// The substep count of a demand ([`substep_demand_lanes`]): ⌈demand⌉, at least `min_substeps`,
+/// at most [`MAX_AUTO_SUBSTEPS`] automatic ones (a demand of +∞ or NaN, at the singularity, maps to
+/// the cap).
+#[inline]
+pub fn substep_count(demand: f64, min_substeps: u32) -> u32 {
+    let auto = if demand.is_finite() { demand.ceil().min(f64::from(MAX_AUTO_SUBSTEPS)) } else { 1e9 };
     min_substeps.max((auto as u32).min(MAX_AUTO_SUBSTEPS))
 }
 
