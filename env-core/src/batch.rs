@@ -19,6 +19,7 @@ use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
 use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes};
 use crate::reward::RewardTerms;
+use crate::trajectory::{MultiSineLanes, Reference, ReferenceLanes, Trajectory};
 use crate::Vec3;
 
 /// Environments one parallel task steps (whole lane groups; a batch of at most this many is
@@ -212,8 +213,14 @@ impl Slot {
 
     /// The second half of a step, after the plant was advanced with `input`.
     #[inline]
-    fn finish(&mut self, action: &Vec3, input: &PlantInput, mode: AutoresetMode) {
-        self.outcome = self.env.finish_step(action, input);
+    fn finish(
+        &mut self,
+        action: &Vec3,
+        input: &PlantInput,
+        mode: AutoresetMode,
+        reference: Option<Reference>,
+    ) {
+        self.outcome = self.env.finish_step(action, input, reference);
         if self.outcome.terminated || self.outcome.truncated {
             self.final_metrics = self.env.last_episode_metrics().copied();
             if mode == AutoresetMode::SameStep {
@@ -265,9 +272,10 @@ fn step_group(
         envs[j] = Some(&mut slot.env);
     }
     advance_group(&mut envs, &inputs);
+    let references = group_references(&envs, &inputs);
     for (j, slot) in group.iter_mut().enumerate() {
         if let Some(input) = inputs[j] {
-            slot.finish(&row(actions, first + j), &input, mode);
+            slot.finish(&row(actions, first + j), &input, mode, references.map(|r| r.lane(j)));
         }
     }
     Ok(())
@@ -291,9 +299,10 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
     };
     let mut min_substeps = [0u32; WIDTH];
     let dt_s = envs[any].as_ref().expect("a stepped lane has its environment").config().dt_s;
-    for j in 0..WIDTH {
+    for (j, min) in min_substeps.iter_mut().enumerate() {
         let k = source(j);
         let env = envs[k].as_mut().expect("a stepped lane has its environment");
+        *min = env.config().substeps;
         let (plant, p) = env.plant_mut();
         let input = inputs[k].as_ref().expect("the source lane is stepped");
         for i in 0..3 {
@@ -312,7 +321,6 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
         params.coulomb_velocity.0[j] = p.coulomb_velocity_rad_s;
         params.lag.0[j] = p.actuator_lag_s;
         params.unbalance.0[j] = p.unbalance_nm;
-        min_substeps[j] = env.config().substeps;
     }
     let demand = substep_demand_lanes(&state.q, &params, dt_s);
     let substeps = BatchLanes::from_fn(|j| {
@@ -332,6 +340,29 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
             plant.actuator_torque[i] = state.actuator_torque[i].0[j];
         }
     }
+}
+
+/// The references after this step of a lane group's stepped environments, sampled together
+/// ([`MultiSineLanes`]) when every one of them follows a multi-sine; `None` otherwise (each
+/// environment then samples its own trajectory). Lanes without a stepped environment repeat a
+/// stepped one.
+#[inline(always)]
+fn group_references(
+    envs: &[Option<&mut Env>; WIDTH],
+    inputs: &[Option<PlantInput>; WIDTH],
+) -> Option<ReferenceLanes> {
+    let any = inputs.iter().position(Option::is_some)?;
+    let mut trajectories = [None; WIDTH];
+    let mut t_s = BatchLanes::splat(0.0);
+    for j in 0..WIDTH {
+        let env = envs[if inputs[j].is_some() { j } else { any }].as_deref()?;
+        let Trajectory::MultiSine(m) = env.trajectory() else { return None };
+        trajectories[j] = Some(m);
+        // The time after this step, as `Env::finish_step` forms it.
+        t_s.0[j] = f64::from(env.step_index() + 1) * env.config().dt_s;
+    }
+    let trajectories = trajectories.map(|m| m.expect("every lane was set"));
+    Some(MultiSineLanes::gather(&trajectories).sample(t_s))
 }
 
 /// Steps independent environments (each with its own configuration's `dt_s`; all must share it)
@@ -363,8 +394,11 @@ pub fn step_lanes(
             lanes[j] = Some(env);
         }
         advance_group(&mut lanes, &inputs);
+        let references = group_references(&lanes, &inputs);
         for (j, env) in group.iter_mut().enumerate() {
-            outcomes[first + j] = inputs[j].map(|input| env.finish_step(&actions[first + j], &input));
+            let reference = references.map(|r| r.lane(j));
+            outcomes[first + j] =
+                inputs[j].map(|input| env.finish_step(&actions[first + j], &input, reference));
         }
     }
 }

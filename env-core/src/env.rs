@@ -196,7 +196,7 @@ impl Env {
         let (config, plant) = (&*self.config, &self.sampled.plant);
         let substeps = substeps_for(&self.state.q, plant, config.dt_s, config.substeps);
         advance_substeps(&mut self.state, &input.tau_sat, &input.disturbance, plant, config.dt_s, substeps);
-        Ok(self.finish_step(action, &input))
+        Ok(self.finish_step(action, &input, None))
     }
 
     /// The first half of [`Env::step`]: the plant's inputs over the period (saturated command,
@@ -225,8 +225,15 @@ impl Env {
 
     /// The second half of [`Env::step`], after the plant has been advanced with `input`:
     /// disturbance state, termination, reference, metrics, sensors, reward and observation.
+    /// `reference` is the trajectory's sample at the time after this step when the caller has it
+    /// (the batch samples a lane group's multi-sines together), else `None`.
     #[inline(always)]
-    pub(crate) fn finish_step(&mut self, action: &Vec3, input: &PlantInput) -> StepOutcome {
+    pub(crate) fn finish_step(
+        &mut self,
+        action: &Vec3,
+        input: &PlantInput,
+        reference: Option<Reference>,
+    ) -> StepOutcome {
         let config = &*self.config;
         let plant = &self.sampled.plant;
         let tau_sat = input.tau_sat;
@@ -242,7 +249,8 @@ impl Env {
             // Keep the last finite observation; the reward is the penalty alone.
             RewardTerms { termination: -config.reward.termination_penalty, ..RewardTerms::default() }
         } else {
-            self.reference = self.trajectory.sample(f64::from(self.step_index) * config.dt_s);
+            self.reference =
+                reference.unwrap_or_else(|| self.trajectory.sample(f64::from(self.step_index) * config.dt_s));
             let e = angle_error(&self.state.q, &self.reference.q);
             let ed = self.state.qd - self.reference.qd;
             self.metrics.push(&e, &tau_sat, &self.state.qd, &plant.torque_limit_nm);
@@ -266,6 +274,11 @@ impl Env {
     /// The current observation.
     pub fn observation(&self) -> &[f32; OBS_DIM] {
         &self.obs
+    }
+
+    /// The reference trajectory of the current episode.
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
     }
 
     /// The configuration.

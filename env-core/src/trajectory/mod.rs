@@ -47,7 +47,7 @@ pub use cone::{ConeSpec, ConeTrajectory};
 pub use constant::ConstantSpec;
 pub use limits::{TrajectoryLimits, MAX_FREQUENCY_HZ, MAX_GAMMA_RAD};
 pub use lissajous::{LissajousSpec, LissajousTrajectory};
-pub use multi_sine::{MultiSineSpec, MultiSineTrajectory, MAX_COMPONENTS};
+pub use multi_sine::{MultiSineLanes, MultiSineSpec, MultiSineTrajectory, ReferenceLanes, MAX_COMPONENTS};
 pub use profile::{MIN_JERK_PEAK_ACCEL, MIN_JERK_PEAK_RATE};
 pub use steps::{SmoothStepsSpec, SmoothStepsTrajectory};
 pub use waypoints::{WaypointsSpec, WaypointsTrajectory, MAX_TIME_S, MAX_WAYPOINTS};

@@ -10,7 +10,7 @@ use super::limits::{
 };
 use super::{default_true, uniform, unit_scale, Reference, Trajectory, TrajectoryLimits};
 use crate::error::{check_positive, check_range, ConfigError};
-use crate::lanes::{math, F64x4};
+use crate::lanes::{math, BatchLanes, F64x4, Real, V3, WIDTH};
 use crate::Vec3;
 
 /// Most sinusoidal components per axis of a multi-sine.
@@ -197,6 +197,96 @@ impl MultiSineTrajectory {
     }
 }
 
+/// The multi-sines of a lane group, one per lane ([`MultiSineLanes::gather`]), sampled together:
+/// component k of axis i of every lane is one lane of a single sin/cos call. Each lane gives the
+/// bits of [`MultiSineTrajectory::sample`] (the same element-wise operations in the same order;
+/// test).
+#[derive(Clone, Copy, Debug)]
+pub struct MultiSineLanes {
+    offset: V3<BatchLanes>,
+    amplitude: [[BatchLanes; MAX_COMPONENTS]; 3],
+    omega: [[BatchLanes; MAX_COMPONENTS]; 3],
+    phase: [[BatchLanes; MAX_COMPONENTS]; 3],
+    /// Lane j has component k on axis i (k < its count): 1, else 0.
+    active: [[BatchLanes; MAX_COMPONENTS]; 3],
+    spin_rate: BatchLanes,
+}
+
+/// A reference per lane (see [`Reference`]).
+#[derive(Clone, Copy, Debug)]
+pub struct ReferenceLanes {
+    /// q_d, rad.
+    pub q: V3<BatchLanes>,
+    /// q̇_d, rad/s.
+    pub qd: V3<BatchLanes>,
+    /// q̈_d, rad/s².
+    pub qdd: V3<BatchLanes>,
+}
+
+impl ReferenceLanes {
+    /// Lane `j`'s reference.
+    #[inline(always)]
+    pub fn lane(&self, j: usize) -> Reference {
+        let v = |x: &V3<BatchLanes>| Vec3::new(x[0].0[j], x[1].0[j], x[2].0[j]);
+        Reference { q: v(&self.q), qd: v(&self.qd), qdd: v(&self.qdd) }
+    }
+}
+
+impl MultiSineLanes {
+    /// The multi-sines `lanes[j]` in lane j.
+    #[inline(always)]
+    pub fn gather(lanes: &[&MultiSineTrajectory; WIDTH]) -> Self {
+        let zero = BatchLanes::splat(0.0);
+        let table = [[zero; MAX_COMPONENTS]; 3];
+        let mut out = MultiSineLanes {
+            offset: [zero; 3],
+            amplitude: table,
+            omega: table,
+            phase: table,
+            active: table,
+            spin_rate: zero,
+        };
+        for (j, m) in lanes.iter().enumerate() {
+            for i in 0..3 {
+                out.offset[i].0[j] = m.offset[i];
+                for k in 0..MAX_COMPONENTS {
+                    out.amplitude[i][k].0[j] = m.amplitude[i][k];
+                    out.omega[i][k].0[j] = m.omega[i][k];
+                    out.phase[i][k].0[j] = m.phase[i][k];
+                    out.active[i][k].0[j] = if k < m.count[i] { 1.0 } else { 0.0 };
+                }
+            }
+            out.spin_rate.0[j] = m.spin_rate;
+        }
+        out
+    }
+
+    /// The references at `t` (s, per lane): [`MultiSineTrajectory::sample`] in every lane. A
+    /// component no lane has is skipped; one that only some lanes have is masked out of the others.
+    #[inline(always)]
+    pub fn sample(&self, t: BatchLanes) -> ReferenceLanes {
+        let zero = BatchLanes::splat(0.0);
+        let mut q = self.offset;
+        let (mut qd, mut qdd) = ([zero; 3], [zero; 3]);
+        for i in 0..3 {
+            for k in 0..MAX_COMPONENTS {
+                let active = self.active[i][k].gt(zero);
+                if !BatchLanes::any(active) {
+                    continue;
+                }
+                let (a, w) = (self.amplitude[i][k], self.omega[i][k]);
+                let (s, c) = math::sin_cos(w * t + self.phase[i][k]);
+                q[i] = BatchLanes::select(active, q[i] + a * s, q[i]);
+                qd[i] = BatchLanes::select(active, qd[i] + a * w * c, qd[i]);
+                qdd[i] = BatchLanes::select(active, qdd[i] - a * w * w * s, qdd[i]);
+            }
+        }
+        q[2] = q[2] + self.spin_rate * t;
+        qd[2] = qd[2] + self.spin_rate;
+        ReferenceLanes { q, qd, qdd }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::tests::expect_field;
@@ -258,6 +348,46 @@ mod tests {
         assert_eq!((m.amplitude_scale, m.spin_rate_rad_s, m.offset_rad), ([1.0, 1.0], 0.0, [0.0; 3]));
         assert_eq!(m.phase_rad, [vec![], vec![], vec![]] as [Vec<f64>; 3]);
         spec.validate(&TrajectoryLimits::default()).unwrap();
+    }
+
+    #[test]
+    fn a_lane_group_samples_each_lanes_multi_sine_bit_for_bit() {
+        use rand::RngExt;
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..200 {
+            // A different multi-sine in every lane: 0 to 4 components per axis, random phases,
+            // amplitude factors and spin, and its own time.
+            let trajectories: [MultiSineTrajectory; WIDTH] = std::array::from_fn(|_| {
+                let counts: [usize; 3] = std::array::from_fn(|_| rng.random_range(0..=MAX_COMPONENTS));
+                let spec = MultiSineSpec {
+                    offset_rad: [rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), -0.0],
+                    amplitude_rad: counts.map(|n| (0..n).map(|k| 0.02 / (k + 1) as f64).collect()),
+                    frequency_hz: counts.map(|n| (0..n).map(|k| 0.1 + 0.37 * k as f64).collect()),
+                    phase_rad: [vec![], vec![], vec![]],
+                    random_phase: true,
+                    amplitude_scale: [0.5, 1.5],
+                    spin_rate_rad_s: if rng.random_range(0..2) == 0 {
+                        0.0
+                    } else {
+                        rng.random_range(-1.0..1.0)
+                    },
+                };
+                match spec.instantiate(&mut rng) {
+                    Trajectory::MultiSine(m) => m,
+                    other => panic!("{other:?}"),
+                }
+            });
+            let t = BatchLanes::from_fn(|_| rng.random_range(0.0..100.0));
+            let lanes = MultiSineLanes::gather(&trajectories.each_ref()).sample(t);
+            for (j, m) in trajectories.iter().enumerate() {
+                let (single, lane) = (m.sample(t.0[j]), lanes.lane(j));
+                for (a, b) in [(single.q, lane.q), (single.qd, lane.qd), (single.qdd, lane.qdd)] {
+                    for i in 0..3 {
+                        assert_eq!(a[i].to_bits(), b[i].to_bits(), "lane {j} axis {i}: {a:?} vs {b:?}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
