@@ -420,10 +420,12 @@ fn step_run<'a>(
 ) -> Result<(), usize> {
     for (g, group) in slots.chunks_mut(WIDTH).enumerate() {
         step_group(group, first + g * WIDTH, actions, offsets, mode)?;
-    }
-    if let Some(out) = out.as_mut() {
-        for (i, slot) in slots.iter().enumerate() {
-            slot.write_row(out, i);
+        // Each group's rows right after its step, while its slots are in cache (a second pass
+        // over the run would read every slot again: 35 MB at N = 16384 on one thread).
+        if let Some(out) = out.as_mut() {
+            for (j, slot) in group.iter().enumerate() {
+                slot.write_row(out, g * WIDTH + j);
+            }
         }
     }
     Ok(())
