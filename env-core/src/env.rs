@@ -93,8 +93,6 @@ pub(crate) struct PlantInput {
     pub tau_sat: Vec3,
     /// The disturbance torque held over the period, N·m.
     pub disturbance: Vec3,
-    /// RK4 substeps ([`substeps_for`]).
-    pub substeps: u32,
 }
 
 /// Stepping an environment whose episode is over.
@@ -195,19 +193,14 @@ impl Env {
     /// [−1, 1]³ (the Python layer validates it); the saturation models the actuator.
     pub fn step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<StepOutcome, EpisodeOver> {
         let input = self.begin_step(action, offset_nm)?;
-        advance_substeps(
-            &mut self.state,
-            &input.tau_sat,
-            &input.disturbance,
-            &self.sampled.plant,
-            self.config.dt_s,
-            input.substeps,
-        );
-        Ok(self.finish_step(action, &input))
+        let (config, plant) = (&*self.config, &self.sampled.plant);
+        let substeps = substeps_for(&self.state.q, plant, config.dt_s, config.substeps);
+        advance_substeps(&mut self.state, &input.tau_sat, &input.disturbance, plant, config.dt_s, substeps);
+        Ok(self.finish_step(action, &input, None))
     }
 
     /// The first half of [`Env::step`]: the plant's inputs over the period (saturated command,
-    /// disturbance, substep count). The batch integrates the plants of several environments at
+    /// disturbance; the substep count follows from the state, [`substeps_for`]). The batch integrates the plants of several environments at
     /// once between [`Env::begin_step`] and [`Env::finish_step`].
     #[inline(always)]
     pub(crate) fn begin_step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<PlantInput, EpisodeOver> {
@@ -220,8 +213,7 @@ impl Env {
         let tau_cmd = offset_nm + Vec3::from_fn(|i, _| action[i] * plant.torque_limit_nm[i]);
         let tau_sat = saturate(&tau_cmd, plant);
         let disturbance = self.sampled.disturbance.torque(t0);
-        let substeps = substeps_for(&self.state.q, plant, config.dt_s, config.substeps);
-        Ok(PlantInput { tau_sat, disturbance, substeps })
+        Ok(PlantInput { tau_sat, disturbance })
     }
 
     /// The plant state and parameters the batch integrates (between `begin_step` and
@@ -233,8 +225,15 @@ impl Env {
 
     /// The second half of [`Env::step`], after the plant has been advanced with `input`:
     /// disturbance state, termination, reference, metrics, sensors, reward and observation.
+    /// `reference` is the trajectory's sample at the time after this step when the caller has it
+    /// (the batch samples a lane group's multi-sines together), else `None`.
     #[inline(always)]
-    pub(crate) fn finish_step(&mut self, action: &Vec3, input: &PlantInput) -> StepOutcome {
+    pub(crate) fn finish_step(
+        &mut self,
+        action: &Vec3,
+        input: &PlantInput,
+        reference: Option<Reference>,
+    ) -> StepOutcome {
         let config = &*self.config;
         let plant = &self.sampled.plant;
         let tau_sat = input.tau_sat;
@@ -250,7 +249,8 @@ impl Env {
             // Keep the last finite observation; the reward is the penalty alone.
             RewardTerms { termination: -config.reward.termination_penalty, ..RewardTerms::default() }
         } else {
-            self.reference = self.trajectory.sample(f64::from(self.step_index) * config.dt_s);
+            self.reference =
+                reference.unwrap_or_else(|| self.trajectory.sample(f64::from(self.step_index) * config.dt_s));
             let e = angle_error(&self.state.q, &self.reference.q);
             let ed = self.state.qd - self.reference.qd;
             self.metrics.push(&e, &tau_sat, &self.state.qd, &plant.torque_limit_nm);
@@ -274,6 +274,11 @@ impl Env {
     /// The current observation.
     pub fn observation(&self) -> &[f32; OBS_DIM] {
         &self.obs
+    }
+
+    /// The reference trajectory of the current episode.
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
     }
 
     /// The configuration.
