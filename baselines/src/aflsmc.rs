@@ -35,6 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::approximator::FuzzyApproximator;
 use crate::controller::Controller;
+use crate::decode::ObservationNeeds;
 use crate::estimator::EstimatorSpec;
 use crate::fuzzy::{LookupSurface, MamdaniEngine, MAX_TERMS};
 use crate::gains::{axes, check_axes, check_model, check_sliding_gains, check_value};
@@ -284,6 +285,11 @@ impl Aflsmc {
 }
 
 impl Controller for Aflsmc {
+    /// The nominal model reads the measured angles q; the reference enters through e, ė, q̈_d.
+    fn needs(&self) -> ObservationNeeds {
+        ObservationNeeds::NO_REFERENCE_ANGLES
+    }
+
     fn reset(&mut self) {
         self.approximators.iter_mut().for_each(FuzzyApproximator::reset);
         self.alpha = Vec3::repeat(1.0);

@@ -12,6 +12,7 @@ use env_core::Vec3;
 use crate::aflsmc::Aflsmc;
 use crate::controller::Controller;
 use crate::ctc::Ctc;
+use crate::decode::ObservationNeeds;
 use crate::estimator::{Estimated, Estimator};
 use crate::filter::RateFiltered;
 use crate::pid::Pid;
@@ -88,6 +89,18 @@ impl Controller for AnyController {
             Self::Ctc(c) => c.act(obs),
             Self::RateFiltered(c) => c.act(obs),
             Self::Estimated(c) => c.act(obs),
+        }
+    }
+
+    #[inline]
+    fn needs(&self) -> ObservationNeeds {
+        match self {
+            Self::Smc(c) => c.needs(),
+            Self::Aflsmc(c) => c.needs(),
+            Self::Pid(c) => c.needs(),
+            Self::Ctc(c) => c.needs(),
+            Self::RateFiltered(c) => c.needs(),
+            Self::Estimated(c) => c.needs(),
         }
     }
 }

@@ -27,7 +27,7 @@ use env_core::env::{Env, Termination};
 use env_core::error::ConfigError;
 use env_core::lanes::WIDTH;
 use env_core::metrics::EpisodeMetrics;
-use env_core::observation::{angle_error, decode, ObservationScales, OBS_DIM};
+use env_core::observation::{angle_error, ObservationScales, OBS_DIM};
 use env_core::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -36,6 +36,7 @@ use policy::{Kernel, Scratch};
 
 use crate::action::{action_to_vec, torque_to_action};
 use crate::controller::Controller;
+use crate::decode::decode_needed;
 use crate::learned::LearnedPolicy;
 use crate::residual::ResidualEnv;
 use crate::spec::ControllerSpec;
@@ -103,7 +104,8 @@ impl Trace {
 }
 
 /// One control decision: the controller's torque τ_cmd for the environment's current observation
-/// and the normalized action that commands it with the nominal τ_max.
+/// (decoded as far as the controller reads it, [`decode_needed`]) and the normalized action that
+/// commands it with the nominal τ_max.
 #[inline]
 fn decide<C: Controller + ?Sized>(
     controller: &mut C,
@@ -111,7 +113,7 @@ fn decide<C: Controller + ?Sized>(
     scales: &ObservationScales,
     tau_max: &[f64; 3],
 ) -> (Vec3, Vec3) {
-    let tau = controller.act(&decode(env.observation(), scales));
+    let tau = controller.act(&decode_needed(env.observation(), scales, controller.needs()));
     (tau, action_to_vec(&torque_to_action(&tau, tau_max)))
 }
 

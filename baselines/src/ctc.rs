@@ -19,6 +19,7 @@ use env_core::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
+use crate::decode::ObservationNeeds;
 use crate::estimator::EstimatorSpec;
 use crate::gains::{axes, check_axes, check_model, check_rate_filter_hz};
 use crate::model::NominalModel;
@@ -127,6 +128,11 @@ impl Ctc {
 }
 
 impl Controller for Ctc {
+    /// The nominal model reads the measured angles q; the reference enters through e, ė, q̈_d.
+    fn needs(&self) -> ObservationNeeds {
+        ObservationNeeds::NO_REFERENCE_ANGLES
+    }
+
     fn reset(&mut self) {
         self.integral = Vec3::zeros();
     }

@@ -14,6 +14,7 @@ use env_core::observation::DecodedObservation;
 use env_core::Vec3;
 
 use crate::controller::Controller;
+use crate::decode::ObservationNeeds;
 
 /// A controller whose rate inputs ė and q̇ are low-pass filtered at `cutoff_hz`.
 #[derive(Clone, Debug)]
@@ -54,6 +55,11 @@ impl<C: Controller> Controller for RateFiltered<C> {
             self.primed = true;
         }
         self.inner.act(&DecodedObservation { ed: self.ed, qd: self.qd, ..*obs })
+    }
+
+    /// The filter reads the rates only: what the wrapped law reads.
+    fn needs(&self) -> ObservationNeeds {
+        self.inner.needs()
     }
 }
 

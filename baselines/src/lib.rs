@@ -2,7 +2,8 @@
 //!
 //! Layered, each module importing only the ones above it:
 //!
-//! * [`controller`]: the [`Controller`] trait alone;
+//! * [`controller`]: the [`Controller`] trait alone, with [`decode`] (the observation decoder of
+//!   the closed loops, which leaves out the angles a law does not read);
 //! * [`smc`], [`aflsmc`] (with [`approximator`] and [`supervisor`]), [`pid`], [`ctc`]: the laws
 //!   (equations in `docs/controllers.md`), with [`model`] (the nominal model they use),
 //!   [`gains`] (their validation helpers), [`filter`] (the optional rate filter in front of
@@ -29,6 +30,7 @@ pub mod batch;
 pub mod closed_loop;
 pub mod controller;
 pub mod ctc;
+pub mod decode;
 pub mod estimator;
 pub mod filter;
 pub mod fuzzy;

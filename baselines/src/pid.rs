@@ -20,6 +20,7 @@ use env_core::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
+use crate::decode::ObservationNeeds;
 use crate::estimator::EstimatorSpec;
 use crate::gains::{axes, check_axes, check_model, check_rate_filter_hz};
 
@@ -123,6 +124,11 @@ impl Pid {
 }
 
 impl Controller for Pid {
+    /// PID reads the errors e and ė only.
+    fn needs(&self) -> ObservationNeeds {
+        ObservationNeeds::NO_ANGLES
+    }
+
     fn reset(&mut self) {
         self.integral = Vec3::zeros();
     }

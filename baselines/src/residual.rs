@@ -21,13 +21,14 @@
 use env_core::batch::{AutoresetMode, BatchEnv, BatchError, StepBuffers};
 use env_core::env::{Env, EpisodeOver, StepOutcome};
 use env_core::error::ConfigError;
-use env_core::observation::{decode, OBS_DIM};
+use env_core::observation::OBS_DIM;
 use env_core::Vec3;
 
 use crate::action::{action_to_torque, torque_to_action};
 use crate::any_controller::AnyController;
 use crate::batch::ControllerBatch;
 use crate::controller::Controller;
+use crate::decode::decode_needed;
 use crate::spec::ControllerSpec;
 
 /// Checks an action scale s: finite, in (0, 1].
@@ -101,7 +102,8 @@ impl ResidualEnv {
             if self.env.step_index() == 0 {
                 controller.reset();
             }
-            let tau = controller.act(&decode(self.env.observation(), &config.observation));
+            let obs = decode_needed(self.env.observation(), &config.observation, controller.needs());
+            let tau = controller.act(&obs);
             let tau_max = &config.scenario.nominal.torque_limit_nm;
             offset += action_to_torque(&torque_to_action(&tau, tau_max), tau_max);
         }

@@ -25,6 +25,7 @@ use env_core::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
+use crate::decode::ObservationNeeds;
 use crate::estimator::EstimatorSpec;
 use crate::gains::{axes, check_model, check_sliding_gains};
 use crate::model::NominalModel;
@@ -146,6 +147,11 @@ impl Smc {
 }
 
 impl Controller for Smc {
+    /// The nominal model reads the measured angles q; the reference enters through e, ė, q̈_d.
+    fn needs(&self) -> ObservationNeeds {
+        ObservationNeeds::NO_REFERENCE_ANGLES
+    }
+
     fn reset(&mut self) {
         self.integral_e = Vec3::zeros();
         self.last_s = Vec3::zeros();

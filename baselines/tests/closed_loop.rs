@@ -317,3 +317,43 @@ fn lane_group_evaluation_equals_single_episodes() {
         }
     }
 }
+
+/// Every controller's [`Controller::needs`] is honest: acting on the observation decoded as far as
+/// it says it reads ([`baselines::decode::decode_needed`], the other angles NaN) gives the bits of
+/// acting on the full `decode`, step by step along closed-loop episodes, for every preset (the
+/// tuned ones behind their estimators included) and each kind behind the rate filter.
+#[test]
+fn decoding_only_the_needed_angles_changes_no_torque() {
+    use baselines::decode::{decode_needed, ObservationNeeds};
+    let steps = if cfg!(debug_assertions) { 300 } else { 1500 };
+    let mut specs: Vec<(String, ControllerSpec)> =
+        ControllerSpec::all_preset_names().into_iter().map(|n| (n.to_string(), spec(n))).collect();
+    for kind in ["smc", "aflsmc", "pid", "ctc"] {
+        let filtered = spec(kind).with_overrides(r#"{"rate_filter_hz": 40}"#).unwrap();
+        specs.push((format!("{kind}+filter"), filtered));
+    }
+    let mut kinds_without_angles = 0;
+    for scenario in ["noisy", "disturbed"] {
+        let config = config(scenario);
+        let tau_max = config.scenario.nominal.torque_limit_nm;
+        for (name, s) in &specs {
+            let mut full = s.build(&config.scenario.nominal, config.dt_s).unwrap();
+            let mut partial = full.clone();
+            let needs = partial.needs();
+            kinds_without_angles += usize::from(needs == ObservationNeeds::NO_ANGLES);
+            let mut env = Env::new(Arc::clone(&config), 3);
+            for k in 0..steps {
+                let tau = full.act(&decode(env.observation(), &config.observation));
+                let tau_partial = partial.act(&decode_needed(env.observation(), &config.observation, needs));
+                let (a, b) = (tau.map(f64::to_bits), tau_partial.map(f64::to_bits));
+                assert_eq!(a, b, "{name} on {scenario}, step {k}: {tau} vs {tau_partial} ({needs:?})");
+                let outcome =
+                    env.step(&action_to_vec(&torque_to_action(&tau, &tau_max)), &Vec3::zeros()).unwrap();
+                if outcome.terminated || outcome.truncated {
+                    break;
+                }
+            }
+        }
+    }
+    assert!(kinds_without_angles > 0, "PID decodes no angle (the case that saves both atan2)");
+}
