@@ -48,6 +48,39 @@ impl AnyController {
         }
     }
 
+    /// Whether [`act`](Controller::act) is [`commanded_acceleration`](Self::commanded_acceleration),
+    /// the nominal inverse dynamics Ĥ(q)·a + v̂(q, q̇) at it, then [`finish_act`](Self::finish_act):
+    /// plain SMC and CTC (not behind a filter or an estimator). The closed loop then evaluates
+    /// the inverse dynamics of a whole lane group at once
+    /// ([`inverse_dynamics_group`](crate::model::inverse_dynamics_group)).
+    pub fn splits_at_inverse_dynamics(&self) -> bool {
+        matches!(self, Self::Smc(_) | Self::Ctc(_))
+    }
+
+    /// The first half of `act` (see [`splits_at_inverse_dynamics`](Self::splits_at_inverse_dynamics)):
+    /// the acceleration whose nominal inverse dynamics the law starts from, rad/s². Panics for a
+    /// controller that does not split.
+    #[inline]
+    pub fn commanded_acceleration(&mut self, obs: &DecodedObservation) -> Vec3 {
+        match self {
+            Self::Smc(c) => c.commanded_acceleration(obs),
+            Self::Ctc(c) => c.commanded_acceleration(obs),
+            _ => panic!("commanded_acceleration: {} does not split at the inverse dynamics", self.kind()),
+        }
+    }
+
+    /// The second half of `act`: τ from `tau` = Ĥ(q)·a + v̂(q, q̇), N·m, at the acceleration the
+    /// preceding [`commanded_acceleration`](Self::commanded_acceleration) of the same `obs`
+    /// returned. Panics for a controller that does not split.
+    #[inline]
+    pub fn finish_act(&mut self, obs: &DecodedObservation, tau: Vec3) -> Vec3 {
+        match self {
+            Self::Smc(c) => c.finish_act(tau),
+            Self::Ctc(c) => c.finish_act(obs, tau),
+            _ => panic!("finish_act: {} does not split at the inverse dynamics", self.kind()),
+        }
+    }
+
     /// `self` behind `estimator` when there is one, else `self` unchanged.
     pub fn with_estimator(self, estimator: Option<Estimator>) -> Self {
         match estimator {

@@ -27,7 +27,7 @@ use env_core::env::{Env, Termination};
 use env_core::error::ConfigError;
 use env_core::lanes::WIDTH;
 use env_core::metrics::EpisodeMetrics;
-use env_core::observation::{angle_error, ObservationScales, OBS_DIM};
+use env_core::observation::{angle_error, DecodedObservation, ObservationScales, OBS_DIM};
 use env_core::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -35,9 +35,11 @@ use serde::Serialize;
 use policy::{Kernel, Scratch};
 
 use crate::action::{action_to_vec, torque_to_action};
+use crate::any_controller::AnyController;
 use crate::controller::Controller;
 use crate::decode::decode_needed;
 use crate::learned::LearnedPolicy;
+use crate::model::inverse_dynamics_group;
 use crate::residual::ResidualEnv;
 use crate::spec::ControllerSpec;
 
@@ -203,7 +205,9 @@ pub fn evaluate(
 
 /// The episodes of up to [`WIDTH`] seeds stepped together, their plants in the lanes of one group
 /// ([`step_lanes`]): each episode's result is what [`run_episode`] gives for its seed, bit for bit
-/// (the lanes compute what one environment computes; tested).
+/// (the lanes compute what one environment computes; tested). A law that starts from the nominal
+/// inverse dynamics ([`AnyController::splits_at_inverse_dynamics`]: SMC, CTC) has it evaluated for
+/// the group's lanes at once ([`inverse_dynamics_group`], the same bits as each lane's own).
 fn run_lane_group(
     config: &Arc<EnvConfig>,
     spec: &ControllerSpec,
@@ -220,10 +224,16 @@ fn run_lane_group(
     let (mut actions, offsets) = (vec![Vec3::zeros(); n], vec![Vec3::zeros(); n]);
     let mut outcomes = vec![None; n];
     let mut results: Vec<Option<EpisodeResult>> = vec![None; n];
+    let split = controllers.iter().all(AnyController::splits_at_inverse_dynamics);
+    let mut lanes = SplitLanes::new(n);
     while results.iter().any(Option::is_none) {
-        for (i, (env, controller)) in envs.iter().zip(controllers.iter_mut()).enumerate() {
-            if results[i].is_none() {
-                actions[i] = decide(controller, env, &config.observation, &tau_max).1;
+        if split {
+            lanes.decide(&mut controllers, &envs, &results, config, &mut actions);
+        } else {
+            for (i, (env, controller)) in envs.iter().zip(controllers.iter_mut()).enumerate() {
+                if results[i].is_none() {
+                    actions[i] = decide(controller, env, &config.observation, &tau_max).1;
+                }
             }
         }
         step_lanes(&mut envs, &actions, &offsets, &mut outcomes);
@@ -235,6 +245,59 @@ fn run_lane_group(
         }
     }
     Ok(results.into_iter().map(|r| r.expect("every episode ended")).collect())
+}
+
+/// The per-lane inputs of [`inverse_dynamics_group`] in a lane group of split controllers
+/// (allocated once per group, reused every step).
+struct SplitLanes {
+    obs: Vec<DecodedObservation>,
+    q: Vec<Vec3>,
+    qd: Vec<Vec3>,
+    accel: Vec<Vec3>,
+    tau: Vec<Vec3>,
+}
+
+impl SplitLanes {
+    fn new(n: usize) -> Self {
+        let zeros = vec![Vec3::zeros(); n];
+        Self {
+            obs: vec![DecodedObservation::default(); n],
+            q: zeros.clone(),
+            qd: zeros.clone(),
+            accel: zeros.clone(),
+            tau: zeros,
+        }
+    }
+
+    /// [`decide`] for every lane whose episode is running (`results[i]` is `None`), with the
+    /// inverse dynamics of the group evaluated at once: the actions into `actions`. Lanes whose
+    /// episode is over are computed on zeros and left alone.
+    fn decide(
+        &mut self,
+        controllers: &mut [AnyController],
+        envs: &[Env],
+        results: &[Option<EpisodeResult>],
+        config: &EnvConfig,
+        actions: &mut [Vec3],
+    ) {
+        let nominal = &config.scenario.nominal;
+        for (i, (env, controller)) in envs.iter().zip(controllers.iter_mut()).enumerate() {
+            if results[i].is_none() {
+                let obs = decode_needed(env.observation(), &config.observation, controller.needs());
+                self.accel[i] = controller.commanded_acceleration(&obs);
+                (self.q[i], self.qd[i], self.obs[i]) = (obs.q, obs.qd, obs);
+            } else {
+                (self.q[i], self.qd[i], self.accel[i]) = (Vec3::zeros(), Vec3::zeros(), Vec3::zeros());
+            }
+        }
+        inverse_dynamics_group(&nominal.inertia, &self.q, &self.qd, &self.accel, &mut self.tau);
+        for (i, controller) in controllers.iter_mut().enumerate() {
+            if results[i].is_none() {
+                let tau = controller.finish_act(&self.obs[i], self.tau[i]);
+                actions[i] = action_to_vec(&torque_to_action(&tau, &nominal.torque_limit_nm));
+            }
+        }
+    }
 }
 
 /// Runs one episode of the residual policy `policy` on top of the controller `spec`:

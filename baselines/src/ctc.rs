@@ -138,11 +138,29 @@ impl Controller for Ctc {
     }
 
     fn act(&mut self, obs: &DecodedObservation) -> Vec3 {
-        let accel = obs.qdd_ref
+        let accel = self.commanded_acceleration(obs);
+        let tau = self.model.inverse_dynamics(&obs.q, &obs.qd, &accel);
+        self.finish_act(obs, tau)
+    }
+}
+
+impl Ctc {
+    /// The first half of [`Controller::act`]: the acceleration a = q̈_d − Kd⊙ė − Kp⊙e − Ki⊙z,
+    /// rad/s², whose nominal inverse dynamics Ĥ(q)·a + v̂ [`finish_act`](Self::finish_act) takes
+    /// (the closed loop evaluates it for a lane group at once).
+    #[inline]
+    pub fn commanded_acceleration(&self, obs: &DecodedObservation) -> Vec3 {
+        obs.qdd_ref
             - self.kd.component_mul(&obs.ed)
             - self.kp.component_mul(&obs.e)
-            - self.ki.component_mul(&self.integral);
-        let mut tau = self.model.inverse_dynamics(&obs.q, &obs.qd, &accel);
+            - self.ki.component_mul(&self.integral)
+    }
+
+    /// The second half of [`Controller::act`]: τ from `tau` = Ĥ(q)·a + v̂(q, q̇) (N·m) at
+    /// [`commanded_acceleration`](Self::commanded_acceleration) of the same `obs`: adds the
+    /// nominal friction and advances the integral.
+    #[inline]
+    pub fn finish_act(&mut self, obs: &DecodedObservation, mut tau: Vec3) -> Vec3 {
         if self.gains.friction {
             tau += self.model.friction(&obs.qd);
         }

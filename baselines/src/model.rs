@@ -2,9 +2,13 @@
 //! Ĉ(q)·v_c with the nominal inertia, and the nominal friction f̂(q̇) = b̂·q̇ + τ̂c·tanh(q̇/v_s)
 //! (never the sampled true plant).
 
-use env_core::dynamics::{forward_dynamics, inverse_dynamics, Inertia};
+use env_core::dynamics::{
+    forward_dynamics, inverse_dynamics, velocity_term_lanes, Inertia, RotorLanes, Trig,
+};
+use env_core::lanes::{BatchLanes, Real, V3, WIDTH};
 use env_core::params::PlantParams;
 use env_core::Vec3;
+use multiversion::multiversion;
 
 /// The nominal rigid-rotor model with its nominal friction (gain errors, lag, unbalance and
 /// disturbances are the uncertainty the feedback must handle; which law uses the friction is
@@ -68,6 +72,60 @@ impl NominalModel {
     }
 }
 
+/// [`env_core::dynamics::inverse_dynamics`] per lane: Ĥ(q)·a + v̂(q, q̇), N·m, with the same
+/// operations in the same order (`Trig::of_lanes`, the mass matrix's entries as
+/// `dynamics::mass_matrix` forms them, nalgebra's matrix-vector product
+/// (H₂·a₂ + (H₁·a₁ + H₀·a₀) per row, the structural zeros of H multiplied too, so that a
+/// non-finite a gives the same NaN), then `velocity_term_lanes`), so every lane has the bits of
+/// the scalar function, NaN payloads included (tested).
+#[inline(always)]
+pub fn inverse_dynamics_lanes<L: Real>(q: &V3<L>, qd: &V3<L>, accel: &V3<L>, rotor: &RotorLanes<L>) -> V3<L> {
+    let t = Trig::of_lanes(q);
+    let (ixx, iyy, izz) = (rotor.ixx, rotor.iyy, rotor.izz);
+    let d = ixx - iyy;
+    let i1 = ixx * t.cg * t.cg + iyy * t.sg * t.sg;
+    let i2 = ixx * t.sg * t.sg + iyy * t.cg * t.cg;
+    let h00 = t.cb * t.cb * i1 + izz * t.sb * t.sb;
+    let h01 = d * t.cb * t.sg * t.cg;
+    let h02 = izz * t.sb;
+    let zero = L::splat(0.0);
+    let [a0, a1, a2] = *accel;
+    // nalgebra's gemv: y = H₀·a₀, then y = H_k·a_k + y (the new product the first operand, which
+    // decides the NaN an x86 addition of two NaNs returns).
+    let row = |h0: L, h1: L, h2: L| h2 * a2 + (h1 * a1 + h0 * a0);
+    let h_a = [row(h00, h01, h02), row(h01, i2, zero), row(h02, zero, izz)];
+    let v = velocity_term_lanes(&t, qd, rotor);
+    [h_a[0] + v[0], h_a[1] + v[1], h_a[2] + v[2]]
+}
+
+/// [`NominalModel::inverse_dynamics`] of up to [`WIDTH`] lanes at once (`q[j]`, `qd[j]`,
+/// `accel[j]` for lane j; lanes past the slices' length are computed on zeros and dropped): the
+/// closed loop's lane groups evaluate the model-based laws' nominal inverse dynamics this way
+/// (sin/cos and the products as vector operations). Bit for bit the scalar result per lane.
+///
+/// Compiled for AVX-512, AVX2 + FMA and SSE4.1 and selected at run time, like the batch's kernel
+/// (`env_core::batch`); every clone computes the same bits. Panics if the slices' lengths differ
+/// or exceed [`WIDTH`].
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
+pub fn inverse_dynamics_group(inertia: &Inertia, q: &[Vec3], qd: &[Vec3], accel: &[Vec3], out: &mut [Vec3]) {
+    let n = q.len();
+    assert!(
+        n <= WIDTH && qd.len() == n && accel.len() == n && out.len() == n,
+        "inverse_dynamics_group: at most {WIDTH} lanes, one q, q̇, a and output each"
+    );
+    let gather = |v: &[Vec3], i: usize| BatchLanes::from_fn(|j| if j < n { v[j][i] } else { 0.0 });
+    let lanes = |v: &[Vec3]| [gather(v, 0), gather(v, 1), gather(v, 2)];
+    let rotor = RotorLanes {
+        ixx: BatchLanes::splat(inertia.ixx),
+        iyy: BatchLanes::splat(inertia.iyy),
+        izz: BatchLanes::splat(inertia.izz),
+    };
+    let tau = inverse_dynamics_lanes(&lanes(q), &lanes(qd), &lanes(accel), &rotor);
+    for (j, o) in out.iter_mut().enumerate() {
+        *o = Vec3::new(tau[0].0[j], tau[1].0[j], tau[2].0[j]);
+    }
+}
+
 /// tanh(x) as 1 − 2/(exp(2|x|) + 1) with the sign of x (expm1(2|x|)/(expm1(2|x|) + 2) below
 /// |x| = 1, where that form would cancel), and ±1 for |x| ≥ 20 (where tanh rounds to ±1):
 /// within 2 ulp of `f64::tanh` (tested), exact at 0, cheaper.
@@ -105,6 +163,41 @@ mod tests {
         let a0 = m.acceleration(&q, &qd, &tau, false);
         assert!((m.inverse_dynamics(&q, &qd, &a0) - tau).amax() < 1e-12);
         assert_eq!(m.saturate(&Vec3::new(3.0, -2.0, 0.5)), Vec3::new(1.5, -1.5, 0.5));
+    }
+
+    /// The lanes inverse dynamics has the scalar function's bits in every lane, for the f64
+    /// instantiation and the dispatched group, on random and non-finite inputs.
+    #[test]
+    fn lanes_inverse_dynamics_is_the_scalar_bit_for_bit() {
+        let mut rng = env_core::fingerprint::XorShift(0x2545_f491_4f6c_dd1d);
+        let mut u = |scale: f64| scale * (2.0 * rng.next_f64() - 1.0);
+        let specials =
+            [f64::NAN, f64::INFINITY, -f64::INFINITY, -0.0, 0.0, 1e300, std::f64::consts::FRAC_PI_2];
+        let inertia = Inertia { ixx: 4.2e-3, iyy: 3.9e-3, izz: 2.6e-3 };
+        let bits = |v: &Vec3| v.map(f64::to_bits);
+        for k in 0..3000usize {
+            let n = 1 + k % WIDTH;
+            let mut q: Vec<Vec3> = (0..n).map(|_| Vec3::new(u(4.0), u(1.6), u(10.0))).collect();
+            let qd: Vec<Vec3> = (0..n).map(|_| Vec3::new(u(30.0), u(30.0), u(80.0))).collect();
+            let mut accel: Vec<Vec3> = (0..n).map(|_| Vec3::new(u(1e4), u(1e4), u(1e4))).collect();
+            if k % 7 == 0 {
+                q[k % n][k % 3] = specials[k % specials.len()];
+                accel[(k / 3) % n][(k + 1) % 3] = specials[(k / 7) % specials.len()];
+            }
+            let mut out = vec![Vec3::zeros(); n];
+            inverse_dynamics_group(&inertia, &q, &qd, &accel, &mut out);
+            for j in 0..n {
+                let want = inverse_dynamics(&q[j], &qd[j], &accel[j], &inertia);
+                assert_eq!(bits(&out[j]), bits(&want), "case {k} lane {j}: {} vs {want}", out[j]);
+                let one = inverse_dynamics_lanes(
+                    &[q[j].x, q[j].y, q[j].z],
+                    &[qd[j].x, qd[j].y, qd[j].z],
+                    &[accel[j].x, accel[j].y, accel[j].z],
+                    &RotorLanes::from(&inertia),
+                );
+                assert_eq!(bits(&Vec3::from(one)), bits(&want), "case {k} lane {j} (f64)");
+            }
+        }
     }
 
     #[test]

@@ -158,6 +158,19 @@ impl Controller for Smc {
     }
 
     fn act(&mut self, obs: &DecodedObservation) -> Vec3 {
+        let accel = self.commanded_acceleration(obs);
+        let tau = self.model.inverse_dynamics(&obs.q, &obs.qd, &accel);
+        self.finish_act(tau)
+    }
+}
+
+impl Smc {
+    /// The first half of [`Controller::act`]: the sliding variable s (kept, and the integral of e
+    /// advanced) and the returned acceleration a = q̈_d − Λė (…), rad/s², whose nominal inverse
+    /// dynamics Ĥ(q)·a + v̂ [`finish_act`](Self::finish_act) takes (the closed loop evaluates it
+    /// for a lane group at once).
+    #[inline]
+    pub fn commanded_acceleration(&mut self, obs: &DecodedObservation) -> Vec3 {
         let g = &self.gains;
         let lam = Vec3::from(g.lambda);
         let (e, ed) = (obs.e, obs.ed);
@@ -170,8 +183,18 @@ impl Controller for Smc {
             (ed + lam.component_mul(&e), obs.qdd_ref - lam.component_mul(&ed))
         };
         self.last_s = s;
+        accel
+    }
+
+    /// The second half of [`Controller::act`]: τ = `tau` − K⊙switch(s), with `tau` = Ĥ(q)·a + v̂
+    /// (N·m) at the acceleration the preceding
+    /// [`commanded_acceleration`](Self::commanded_acceleration) returned.
+    #[inline]
+    pub fn finish_act(&self, tau: Vec3) -> Vec3 {
+        let g = &self.gains;
+        let s = self.last_s;
         let corrective = Vec3::from_fn(|i, _| g.k[i] * g.switching.apply(s[i], g.phi[i]));
-        self.model.inverse_dynamics(&obs.q, &obs.qd, &accel) - corrective
+        tau - corrective
     }
 }
 

@@ -282,10 +282,11 @@ fn evaluate_residual_is_identical_for_any_thread_count() {
     assert_eq!(err.field, "action_scale");
 }
 
-/// `evaluate` steps its episodes in lane groups of four (`env_core::batch::step_lanes`); every
+/// `evaluate` steps its episodes in lane groups of eight (`env_core::batch::step_lanes`); every
 /// episode's metrics and termination are bit for bit those of the episode run alone, for every
 /// group remainder (1–9 seeds), thread count and scenario (stress fails episodes early, so lanes
-/// end at different steps).
+/// end at different steps). SMC and CTC take the split path (the group's nominal inverse dynamics
+/// at once, `baselines::model::inverse_dynamics_group`), AFLSMC the per-lane `act`.
 #[test]
 fn lane_group_evaluation_equals_single_episodes() {
     let bits = |m: &env_core::metrics::EpisodeMetrics| format!("{m:?}");
@@ -293,7 +294,7 @@ fn lane_group_evaluation_equals_single_episodes() {
         let mut config = EnvConfig::preset(name).unwrap();
         config.horizon_steps = 600;
         let config = Arc::new(config);
-        for preset in ["smc", "aflsmc", "ctc"] {
+        for preset in ["smc", "smc_integral", "aflsmc", "ctc"] {
             let spec = ControllerSpec::preset(preset).unwrap();
             let all: Vec<u64> = (0..9).map(|k| 500 + 7 * k).collect();
             for n in [1, 4, 5, 9] {
