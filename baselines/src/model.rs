@@ -103,10 +103,11 @@ pub fn inverse_dynamics_lanes<L: Real>(q: &V3<L>, qd: &V3<L>, accel: &V3<L>, rot
 /// closed loop's lane groups evaluate the model-based laws' nominal inverse dynamics this way
 /// (sin/cos and the products as vector operations). Bit for bit the scalar result per lane.
 ///
-/// Compiled for AVX-512, AVX2 + FMA and SSE4.1 and selected at run time, like the batch's kernel
-/// (`env_core::batch`); every clone computes the same bits. Panics if the slices' lengths differ
-/// or exceed [`WIDTH`].
-#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
+/// The lanes are gathered here and handed to a kernel compiled for AVX-512, AVX2 + FMA and SSE4.1
+/// and selected at run time, like the batch's (`env_core::batch`); every clone computes the same
+/// bits. (The kernel takes and writes whole lane vectors: with the strided gather and scatter
+/// inside it, LLVM leaves the arithmetic scalar.) Panics if the slices' lengths differ or exceed
+/// [`WIDTH`].
 pub fn inverse_dynamics_group(inertia: &Inertia, q: &[Vec3], qd: &[Vec3], accel: &[Vec3], out: &mut [Vec3]) {
     let n = q.len();
     assert!(
@@ -120,10 +121,23 @@ pub fn inverse_dynamics_group(inertia: &Inertia, q: &[Vec3], qd: &[Vec3], accel:
         iyy: BatchLanes::splat(inertia.iyy),
         izz: BatchLanes::splat(inertia.izz),
     };
-    let tau = inverse_dynamics_lanes(&lanes(q), &lanes(qd), &lanes(accel), &rotor);
+    let mut tau = [BatchLanes::splat(0.0); 3];
+    inverse_dynamics_kernel(&lanes(q), &lanes(qd), &lanes(accel), &rotor, &mut tau);
     for (j, o) in out.iter_mut().enumerate() {
         *o = Vec3::new(tau[0].0[j], tau[1].0[j], tau[2].0[j]);
     }
+}
+
+/// [`inverse_dynamics_lanes`] over one lane group, dispatched for the CPU.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
+fn inverse_dynamics_kernel(
+    q: &V3<BatchLanes>,
+    qd: &V3<BatchLanes>,
+    accel: &V3<BatchLanes>,
+    rotor: &RotorLanes<BatchLanes>,
+    out: &mut V3<BatchLanes>,
+) {
+    *out = inverse_dynamics_lanes(q, qd, accel, rotor);
 }
 
 /// tanh(x) as 1 − 2/(exp(2|x|) + 1) with the sign of x (expm1(2|x|)/(expm1(2|x|) + 2) below
