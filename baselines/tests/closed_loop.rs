@@ -185,7 +185,7 @@ fn batched_predict_path_matches_the_closed_loop_bit_for_bit() {
         let mut c = EnvConfig::preset(scenario).unwrap();
         c.horizon_steps = 1000;
         let config = Arc::new(c);
-        for name in ["smc", "aflsmc", "pid"] {
+        for name in ["smc", "aflsmc", "pid", "ctc"] {
             let n = 4;
             let mut envs = BatchEnv::new(Arc::clone(&config), n, 100, AutoresetMode::Disabled, 1).unwrap();
             let mut batch =
