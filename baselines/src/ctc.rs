@@ -19,6 +19,7 @@ use env_core::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::controller::Controller;
+use crate::decode::ObservationNeeds;
 use crate::estimator::EstimatorSpec;
 use crate::gains::{axes, check_axes, check_model, check_rate_filter_hz};
 use crate::model::NominalModel;
@@ -127,16 +128,39 @@ impl Ctc {
 }
 
 impl Controller for Ctc {
+    /// The nominal model reads the measured angles q; the reference enters through e, ė, q̈_d.
+    fn needs(&self) -> ObservationNeeds {
+        ObservationNeeds::NO_REFERENCE_ANGLES
+    }
+
     fn reset(&mut self) {
         self.integral = Vec3::zeros();
     }
 
     fn act(&mut self, obs: &DecodedObservation) -> Vec3 {
-        let accel = obs.qdd_ref
+        let accel = self.commanded_acceleration(obs);
+        let tau = self.model.inverse_dynamics(&obs.q, &obs.qd, &accel);
+        self.finish_act(obs, tau)
+    }
+}
+
+impl Ctc {
+    /// The first half of [`Controller::act`]: the acceleration a = q̈_d − Kd⊙ė − Kp⊙e − Ki⊙z,
+    /// rad/s², whose nominal inverse dynamics Ĥ(q)·a + v̂ [`finish_act`](Self::finish_act) takes
+    /// (the closed loop evaluates it for a lane group at once).
+    #[inline]
+    pub fn commanded_acceleration(&self, obs: &DecodedObservation) -> Vec3 {
+        obs.qdd_ref
             - self.kd.component_mul(&obs.ed)
             - self.kp.component_mul(&obs.e)
-            - self.ki.component_mul(&self.integral);
-        let mut tau = self.model.inverse_dynamics(&obs.q, &obs.qd, &accel);
+            - self.ki.component_mul(&self.integral)
+    }
+
+    /// The second half of [`Controller::act`]: τ from `tau` = Ĥ(q)·a + v̂(q, q̇) (N·m) at
+    /// [`commanded_acceleration`](Self::commanded_acceleration) of the same `obs`: adds the
+    /// nominal friction and advances the integral.
+    #[inline]
+    pub fn finish_act(&mut self, obs: &DecodedObservation, mut tau: Vec3) -> Vec3 {
         if self.gains.friction {
             tau += self.model.friction(&obs.qd);
         }
