@@ -181,7 +181,7 @@ def test_step_with_info_refuses_bad_actions_and_steps_nothing() -> None:
         env.native.step_with_info(np.zeros((3, 3), np.float32))
     assert env.native.step_indices().tolist() == before.tolist()
     out = env.native.step_with_info(np.zeros((4, 3), np.float32))
-    assert len(out) == 9 and out[6].dtype == np.bool_ and out[7] is None and out[8] == {}
+    assert len(out) == 10 and out[6].dtype == np.bool_ and out[7] is None and out[8] == {} and out[9] is None
 
 
 def test_next_step_was_reset_after_reset_one_reset_and_plain_steps() -> None:

@@ -9,7 +9,7 @@ use env_core::observation::OBS_DIM;
 use env_core::reward::RewardTerms;
 use env_core::scenario::SampledScenario;
 use env_core::sensor::VelocitySource;
-use numpy::{Element, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
+use numpy::{Element, PyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString, PyTuple};
 
@@ -17,6 +17,7 @@ use crate::arrays::{check_unit_range, read_f64, Spec};
 use crate::baselines::PyControllerSpec;
 use crate::config::{vec3_rows, PyEnvConfig};
 use crate::convert::{metrics_dict, sampled_json};
+use crate::env::termination_name;
 use crate::errors::{batch_error, config_error, invalid_argument};
 
 /// A boolean mask (N,) with a matching (N, k) array.
@@ -150,6 +151,45 @@ fn column<'py, T: Element + Copy>(
     Ok(col)
 }
 
+/// `numpy.empty` and the object dtype, looked up once.
+static EMPTY_OBJECTS: pyo3::sync::PyOnceLock<(Py<PyAny>, Py<PyAny>)> = pyo3::sync::PyOnceLock::new();
+
+/// A new object array (N,) of None, as `_add_info` starts a string column (`np.full(n, None)`).
+/// `numpy.empty` fills object arrays with None in NumPy's C loop (documented), about twice as fast
+/// as `np.full` and than a Rust `Vec` of `None` handed over (one reference count call each way).
+fn none_column(py: Python<'_>, n: usize) -> PyResult<Bound<'_, PyArray1<Py<PyAny>>>> {
+    let (empty, dtype) = EMPTY_OBJECTS.get_or_try_init(py, || -> PyResult<_> {
+        let np = py.import("numpy")?;
+        Ok((np.getattr("empty")?.unbind(), numpy::dtype::<Py<PyAny>>(py).into_any().unbind()))
+    })?;
+    Ok(empty.bind(py).call1((n, dtype.bind(py)))?.cast_into::<PyArray1<Py<PyAny>>>()?)
+}
+
+/// The keys of `TRUE_PARAMS` and of their masks (`_key`) as interned Python strings, made once
+/// (a `&str` key would be a new string, hashed anew, at every `set_item`).
+static PARAM_KEYS: pyo3::sync::PyOnceLock<ParamKeys> = pyo3::sync::PyOnceLock::new();
+
+/// Key name -> (key, mask key) as Python strings.
+type ParamKeys = std::collections::HashMap<&'static str, (Py<PyString>, Py<PyString>)>;
+
+fn param_keys(py: Python<'_>) -> &ParamKeys {
+    fn add(py: Python<'_>, nodes: &[Node], keys: &mut ParamKeys) {
+        for node in nodes {
+            keys.entry(node.name).or_insert_with(|| {
+                (PyString::intern(py, node.name).unbind(), PyString::intern(py, node.mask_key).unbind())
+            });
+            if let Kind::Dict(children) = &node.kind {
+                add(py, children, keys);
+            }
+        }
+    }
+    PARAM_KEYS.get_or_init(py, || {
+        let mut keys = std::collections::HashMap::new();
+        add(py, TRUE_PARAMS, &mut keys);
+        keys
+    })
+}
+
 /// One column (N,) or (N, 3) of `leaf` with the values of the environments in `rows`, zero (None
 /// for strings) elsewhere.
 fn leaf_column<'py>(
@@ -173,11 +213,14 @@ fn leaf_column<'py>(
         }
         Leaf::Int(get) => column(py, n, rows, |i| get(sampled(i)))?.into_any(),
         Leaf::Name(get) => {
-            let mut col: Vec<Py<PyAny>> = (0..n).map(|_| py.None()).collect();
+            let col = none_column(py, n)?;
+            // SAFETY: `col` was just created here; nothing else can view its data yet. Its
+            // elements are valid references (None); each assignment releases the one it replaces.
+            let values = unsafe { col.as_slice_mut()? };
             for &i in rows {
-                col[i] = PyString::intern(py, get(sampled(i))).into_any().unbind();
+                values[i] = PyString::intern(py, get(sampled(i))).into_any().unbind();
             }
-            PyArray1::from_vec(py, col).into_any()
+            col.into_any()
         }
     })
 }
@@ -192,13 +235,15 @@ fn params_dict<'py>(
     mask: &[bool],
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
+    let keys = param_keys(py);
     for node in nodes {
         let value = match &node.kind {
             Kind::Dict(children) => params_dict(py, children, envs, rows, mask)?.into_any(),
             Kind::Leaf(leaf) => leaf_column(py, leaf, envs, rows)?,
         };
-        d.set_item(node.name, value)?;
-        d.set_item(node.mask_key, PyArray1::from_slice(py, mask))?;
+        let (key, mask_key) = &keys[node.name];
+        d.set_item(key.bind(py), value)?;
+        d.set_item(mask_key.bind(py), PyArray1::from_slice(py, mask))?;
     }
     Ok(d)
 }
@@ -263,6 +308,72 @@ fn episode_metrics_info<'py>(
     Ok((PyArray1::from_slice(py, &mask), d))
 }
 
+/// A new C-ordered float32 array of `dims`, its data left as NumPy's allocator returned it (no
+/// memset). Every element must be written before Python code can see the array.
+fn uninit_f32<'py, D, ID>(py: Python<'py>, dims: ID) -> Bound<'py, PyArray<f32, D>>
+where
+    D: numpy::ndarray::Dimension,
+    ID: numpy::ndarray::IntoDimension<Dim = D>,
+{
+    // SAFETY: f32 is plain data (dropping the array reads nothing); the caller writes every
+    // element before the array reaches Python (see `step_arrays`).
+    unsafe { PyArray::<f32, D>::new(py, dims, false) }
+}
+
+/// Reads the normalized actions (N, 3) into `out` as float64, checking them as
+/// [`read_f64`] and [`check_unit_range`] do (or clipping them to [-1, 1] with `clip`).
+///
+/// A C-contiguous float32 or float64 array of the right shape (what the vector env gets) takes
+/// one pass: convert, and check range and finiteness together (clip: clamp and check
+/// finiteness). Anything else, and every input that fails the check, goes the general way, so
+/// that the error and its message are exactly those of `read_f64` then `check_unit_range`.
+fn read_actions(actions: &Bound<'_, PyAny>, n: usize, clip: bool, out: &mut Vec<f64>) -> PyResult<()> {
+    fn one_pass<T: Copy + Into<f64>>(values: &[T], clip: bool, out: &mut Vec<f64>) -> bool {
+        out.clear();
+        out.reserve(values.len());
+        let mut ok = true;
+        if clip {
+            out.extend(values.iter().map(|&v| {
+                let v: f64 = v.into();
+                ok &= v.is_finite();
+                v.clamp(-1.0, 1.0)
+            }));
+        } else {
+            // In [-1, 1] implies finite (NaN and ±inf fail the comparison).
+            out.extend(values.iter().map(|&v| {
+                let v: f64 = v.into();
+                ok &= (-1.0..=1.0).contains(&v);
+                v
+            }));
+        }
+        ok
+    }
+    fn fast<T: Element + Copy + Into<f64>>(
+        actions: &Bound<'_, PyAny>,
+        n: usize,
+        clip: bool,
+        out: &mut Vec<f64>,
+    ) -> Option<bool> {
+        let array = actions.cast::<PyArray2<T>>().ok()?;
+        if array.shape() != [n, 3] {
+            return None;
+        }
+        let view = array.try_readonly().ok()?;
+        // `as_slice` of a readonly array is `Ok` for C and Fortran order alike; only C order
+        // is the logical order (see `arrays::copy_typed`).
+        if !view.is_c_contiguous() {
+            return None;
+        }
+        Some(one_pass(view.as_slice().ok()?, clip, out))
+    }
+    let checked = fast::<f32>(actions, n, clip, out).or_else(|| fast::<f64>(actions, n, clip, out));
+    if checked == Some(true) {
+        return Ok(());
+    }
+    let shape = read_f64(actions, &Spec { name: "actions", shape: &[Some(n), Some(3)], labels: &[] }, out)?;
+    check_unit_range("actions", out, &shape, clip)
+}
+
 /// Most environments in one batch.
 const MAX_ENVS: usize = 1 << 20;
 
@@ -297,6 +408,8 @@ pub struct PyBatchEnv {
     /// Scratch of `step_with_info`: the rows whose episode ended in the step, the rows whose true
     /// parameters are reported, and the latter as a mask (N,).
     ended_rows: Vec<usize>,
+    /// The rows that terminated in the last step with their termination codes (ascending).
+    terminated_codes: Vec<(usize, u8)>,
     info_rows: Vec<usize>,
     info_mask: Vec<bool>,
     /// Whether `ended_rows` holds the rows that ended in the last successful step less those reset
@@ -360,12 +473,7 @@ impl PyBatchEnv {
         offsets: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<[Bound<'py, PyAny>; 6]> {
         let n = self.envs().len();
-        let shape = read_f64(
-            actions,
-            &Spec { name: "actions", shape: &[Some(n), Some(3)], labels: &[] },
-            &mut self.actions,
-        )?;
-        check_unit_range("actions", &mut self.actions, &shape, self.action_clip)?;
+        read_actions(actions, n, self.action_clip, &mut self.actions)?;
         let with_offsets = match offsets {
             Some(o) if !o.is_none() => {
                 read_f64(
@@ -378,38 +486,44 @@ impl PyBatchEnv {
             _ => false,
         };
         let terms = RewardTerms::NAMES.len();
-        let obs = PyArray2::<f32>::zeros(py, [n, OBS_DIM], false);
-        let rewards = PyArray1::<f32>::zeros(py, n, false);
+        // The float32 outputs are left unfilled (no memset of 124 bytes per environment on the
+        // calling thread): `step_into` writes every element of every row (`Slot::write_row`), on
+        // the stepping threads, and on an error the arrays are dropped unread. The flags are
+        // zeroed (2 bytes per environment) so that a bool never holds another bit pattern.
+        let obs = uninit_f32(py, [n, OBS_DIM]);
+        let rewards = uninit_f32(py, n);
+        let reward_terms = uninit_f32(py, [n, terms]);
         let terminated = PyArray1::<bool>::zeros(py, n, false);
         let truncated = PyArray1::<bool>::zeros(py, n, false);
-        let reward_terms = PyArray2::<f32>::zeros(py, [n, terms], false);
         let termination = PyArray1::<u8>::zeros(py, n, false);
         {
-            let (mut ob, mut r, mut te, mut tr, mut rt, mut tc) = (
-                obs.readwrite(),
-                rewards.readwrite(),
-                terminated.readwrite(),
-                truncated.readwrite(),
-                reward_terms.readwrite(),
-                termination.readwrite(),
-            );
-            // Each environment writes its rows on the thread that steps it, without the GIL.
-            let out = StepBuffers {
-                obs: ob.as_slice_mut()?,
-                rewards: r.as_slice_mut()?,
-                terminated: te.as_slice_mut()?,
-                truncated: tr.as_slice_mut()?,
-                reward_terms: rt.as_slice_mut()?,
-                termination: tc.as_slice_mut()?,
+            // SAFETY: the six arrays were just created here; nothing else can view their data
+            // while these slices live (the GIL is released only around `step_into`, and no
+            // Python code has seen the arrays yet). The float32 ones hold whatever NumPy's
+            // allocator returned (any bit pattern is a valid f32) until `step_into` writes them.
+            // `uninit_f32` arrays are C-contiguous and own their `len()` elements.
+            let out = unsafe {
+                StepBuffers {
+                    obs: std::slice::from_raw_parts_mut(obs.data(), obs.len()),
+                    rewards: std::slice::from_raw_parts_mut(rewards.data(), rewards.len()),
+                    terminated: terminated.as_slice_mut()?,
+                    truncated: truncated.as_slice_mut()?,
+                    reward_terms: std::slice::from_raw_parts_mut(reward_terms.data(), reward_terms.len()),
+                    termination: termination.as_slice_mut()?,
+                }
             };
             let (batch, a, o) = (&mut self.batch, &self.actions, &self.offsets);
             // A failed step may have stepped some environments: forget which are over.
             self.ended_known = false;
             py.detach(|| batch.step_into(a, with_offsets.then_some(o.as_slice()), out))
                 .map_err(batch_error)?;
-            let (te, tr) = (te.as_slice()?, tr.as_slice()?);
+            // SAFETY: as above (the step's slices are gone; these are the only views).
+            let (te, tr, tc) =
+                unsafe { (terminated.as_slice()?, truncated.as_slice()?, termination.as_slice()?) };
             self.ended_rows.clear();
             self.ended_rows.extend((0..n).filter(|&i| te[i] || tr[i]));
+            self.terminated_codes.clear();
+            self.terminated_codes.extend(self.ended_rows.iter().filter(|&&i| te[i]).map(|&i| (i, tc[i])));
             self.ended_known = true;
         }
         Ok([
@@ -461,6 +575,7 @@ impl PyBatchEnv {
             actions: vec![0.0; 3 * n],
             offsets: vec![0.0; 3 * n],
             ended_rows: Vec::with_capacity(n),
+            terminated_codes: Vec::with_capacity(n),
             info_rows: Vec::with_capacity(n),
             info_mask: vec![false; n],
             ended_known: false,
@@ -567,7 +682,10 @@ impl PyBatchEnv {
     ///   bool, `steps` int64, the rest float64);
     /// - `reset_info`: the true-parameter info (see `true_params_info`) of the environments whose
     ///   new episode started in the step (next-step: the reset ones; same-step: the ended ones;
-    ///   disabled: none, `{}`); None where the JSON path must build it.
+    ///   disabled: none, `{}`); None where the JSON path must build it;
+    /// - `reasons`: None if no environment terminated in the step, else an object array (N,) of
+    ///   the termination reasons (`TERMINATION_NAMES[code]`) of the terminated environments, None
+    ///   in the others' rows (the info's `termination`, as `_add_info` builds it).
     #[pyo3(signature = (actions, offsets = None))]
     fn step_with_info<'py>(
         &mut self,
@@ -584,7 +702,9 @@ impl PyBatchEnv {
         let over_known = self.ended_known;
         let arrays = self.step_arrays(py, actions, offsets)?;
         let n = self.envs().len();
-        let mut was_reset = vec![false; n];
+        let was_reset = PyArray1::<bool>::zeros(py, n, false);
+        // SAFETY: `was_reset` was just created here; nothing else can view its data yet.
+        let reset_flags = unsafe { was_reset.as_slice_mut()? };
         self.info_mask.fill(false);
         match mode {
             AutoresetMode::NextStep => {
@@ -596,7 +716,7 @@ impl PyBatchEnv {
                     self.info_rows.extend((0..n).filter(|&i| envs.was_reset(i)));
                 }
                 for &i in &self.info_rows {
-                    was_reset[i] = true;
+                    reset_flags[i] = true;
                 }
             }
             AutoresetMode::SameStep => {
@@ -615,6 +735,18 @@ impl PyBatchEnv {
             episode_metrics_info(py, envs, &self.ended_rows)?.into_pyobject(py)?.into_any()
         };
         let reset_info = true_params_info(py, envs, &self.info_rows, &self.info_mask)?;
+        let reasons = if self.terminated_codes.is_empty() {
+            py.None().into_bound(py)
+        } else {
+            let col = none_column(py, n)?;
+            // SAFETY: `col` was just created here; nothing else can view its data yet. Its
+            // elements are valid references (None); each assignment releases the one it replaces.
+            let values = unsafe { col.as_slice_mut()? };
+            for &(i, code) in &self.terminated_codes {
+                values[i] = PyString::intern(py, termination_name(code)).into_any().unbind();
+            }
+            col.into_any()
+        };
         let [obs, rewards, terminated, truncated, reward_terms, termination] = arrays;
         PyTuple::new(
             py,
@@ -625,9 +757,10 @@ impl PyBatchEnv {
                 truncated,
                 reward_terms,
                 termination,
-                PyArray1::from_slice(py, &was_reset).into_any(),
+                was_reset.into_any(),
                 metrics,
                 reset_info.map_or_else(|| py.None().into_bound(py), Bound::into_any),
+                reasons,
             ],
         )
     }

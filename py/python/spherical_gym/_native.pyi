@@ -148,10 +148,12 @@ class BatchEnv:
         _Bool,
         tuple[_Bool, dict[str, npt.NDArray[Any]]] | None,
         dict[str, Any] | None,
+        npt.NDArray[np.object_] | None,
     ]:
         """``step``'s arrays, then was_reset (N,), the ended episodes' ``(mask, metric columns)``
-        or None, and the started episodes' true-parameter info (``{}`` if none; None: use the
-        JSON path)."""
+        or None, the started episodes' true-parameter info (``{}`` if none; None: use the JSON
+        path), and the termination reasons (object (N,), None in the rows of environments that
+        did not terminate; None if none did)."""
         ...
     def true_params_info(self, mask: _Bool) -> dict[str, Any] | None:
         """``{"true_params": columns, "_true_params": mask}`` of the masked environments

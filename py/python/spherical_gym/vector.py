@@ -20,7 +20,7 @@ from spherical_gym._common import (
     observation_space,
     parse_true_params,
 )
-from spherical_gym._native import METRIC_NAMES, REWARD_TERM_NAMES, TERMINATION_NAMES
+from spherical_gym._native import METRIC_NAMES, REWARD_TERM_NAMES
 from spherical_gym.config import ConfigLike
 from spherical_gym.options import EnvOptions, native_batch
 
@@ -378,16 +378,16 @@ class SphericalVectorEnv(VectorEnv):
         """
         if self._needs_reset:
             raise ResetNeeded("call reset() before step()")
-        # One native call: the step's arrays, was_reset, the ended episodes' metrics and the
-        # started episodes' true parameters, already as info columns.
-        obs, rewards, terminated, truncated, terms, codes, was_reset, metrics, reset_info = (
+        # One native call: the step's arrays, was_reset, the ended episodes' metrics, the
+        # started episodes' true parameters and the termination reasons, already as info columns.
+        obs, rewards, terminated, truncated, terms, _codes, was_reset, metrics, reset_info, reasons = (
             self._batch.step_with_info(actions)
         )
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             ended = terminated | truncated
-            info = self._same_step_info(terminated, ended, terms, codes, metrics, reset_info)
+            info = self._same_step_info(terminated, ended, terms, reasons, metrics, reset_info)
         else:
-            info = self._step_info(~was_reset, terminated, terms, codes, metrics)
+            info = self._step_info(~was_reset, terminated, terms, reasons, metrics)
             if was_reset.any():
                 info.update(self._reset_info_json(was_reset) if reset_info is None else reset_info)
                 if self._renderer is not None:
@@ -401,20 +401,19 @@ class SphericalVectorEnv(VectorEnv):
         stepped: np.ndarray,
         terminated: np.ndarray,
         terms: np.ndarray,
-        codes: np.ndarray,
+        reasons: np.ndarray | None,
         metrics: tuple[np.ndarray, dict[str, np.ndarray]] | None,
     ) -> dict[str, Any]:
-        """The info of a step: ``reward_terms`` masked to ``stepped``, ``termination`` reasons of
-        the ``terminated`` environments, and ``metrics`` (``(mask, masked per-metric dict)`` from
-        ``step_with_info``, None: no episode ended) as ``episode_metrics``."""
+        """The info of a step: ``reward_terms`` masked to ``stepped``, ``reasons`` (the object
+        array of ``step_with_info``: the reasons of the environments that terminated, None: none
+        did) as ``termination`` masked to ``terminated``, and ``metrics`` (``(mask, masked
+        per-metric dict)`` from ``step_with_info``, None: no episode ended) as
+        ``episode_metrics``."""
         info: dict[str, Any] = {
             "reward_terms": _masked({name: terms[:, k] for k, name in enumerate(REWARD_TERM_NAMES)}, stepped),
             "_reward_terms": stepped.copy(),
         }
-        if terminated.any():
-            reasons = np.full(self.num_envs, None, dtype=object)
-            for i in np.flatnonzero(terminated):
-                reasons[i] = TERMINATION_NAMES[int(codes[i])]
+        if reasons is not None:
             info["termination"] = reasons
             info["_termination"] = terminated.copy()
         if metrics is not None:
@@ -428,13 +427,13 @@ class SphericalVectorEnv(VectorEnv):
         terminated: np.ndarray,
         ended: np.ndarray,
         terms: np.ndarray,
-        codes: np.ndarray,
+        reasons: np.ndarray | None,
         metrics: tuple[np.ndarray, dict[str, np.ndarray]] | None,
         reset_info: dict[str, Any] | None,
     ) -> dict[str, Any]:
-        info = self._step_info(~ended, np.zeros_like(terminated), terms, codes, None)
+        info = self._step_info(~ended, terminated, terms, None, None)
         if ended.any():
-            final = self._step_info(ended, terminated, terms, codes, metrics)
+            final = self._step_info(ended, terminated, terms, reasons, metrics)
             mask, final_obs = self._batch.final_observations()
             objs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(mask):
