@@ -155,8 +155,9 @@ fn column<'py, T: Element + Copy>(
 static EMPTY_OBJECTS: pyo3::sync::PyOnceLock<(Py<PyAny>, Py<PyAny>)> = pyo3::sync::PyOnceLock::new();
 
 /// A new object array (N,) of None, as `_add_info` starts a string column (`np.full(n, None)`).
-/// `numpy.empty` fills object arrays with None in NumPy's C loop (documented), about twice as fast
-/// as `np.full` and than a Rust `Vec` of `None` handed over (one reference count call each way).
+/// `numpy.empty` initializes object arrays to None (documented) in NumPy's C loop: half the time
+/// of `np.full` (4 vs 8 µs at N = 4096, allocation and release), and no Rust `Vec` of `None`
+/// handed over (a reference-count call per element each way under the stable ABI).
 fn none_column(py: Python<'_>, n: usize) -> PyResult<Bound<'_, PyArray1<Py<PyAny>>>> {
     let (empty, dtype) = EMPTY_OBJECTS.get_or_try_init(py, || -> PyResult<_> {
         let np = py.import("numpy")?;
