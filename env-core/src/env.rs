@@ -3,7 +3,6 @@
 use std::sync::Arc;
 
 use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::config::EnvConfig;
@@ -12,6 +11,7 @@ use crate::observation::{angle_error, encode, OBS_DIM};
 use crate::params::PlantParams;
 use crate::plant::{advance_substeps, saturate, substeps_for, PlantState};
 use crate::reward::RewardTerms;
+use crate::rng::EnvRng;
 use crate::scenario::SampledScenario;
 use crate::sensor::Sensor;
 use crate::trajectory::{Reference, Trajectory};
@@ -111,12 +111,13 @@ impl std::error::Error for EpisodeOver {}
 
 /// A single spherical-actuator environment.
 ///
-/// All randomness comes from one ChaCha8 generator: [`Env::reset`] with a seed reseeds it, so the
+/// All randomness comes from one ChaCha8 generator ([`EnvRng`], the stream of
+/// `rand_chacha::ChaCha8Rng`): [`Env::reset`] with a seed reseeds it, so the
 /// same seed gives the same episode bit for bit; without a seed the generator continues.
 #[derive(Clone, Debug)]
 pub struct Env {
     config: Arc<EnvConfig>,
-    rng: ChaCha8Rng,
+    rng: EnvRng,
     sampled: SampledScenario,
     sensor: Sensor,
     trajectory: Trajectory,
@@ -136,7 +137,7 @@ impl Env {
     /// A new environment, reset with `seed`. `config` must be valid ([`EnvConfig::preset`] and
     /// [`EnvConfig::from_json`] validate; a hand-built one should pass [`EnvConfig::validate`]).
     pub fn new(config: Arc<EnvConfig>, seed: u64) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut rng = EnvRng::seed_from_u64(seed);
         let sampled = config.scenario.sample(&mut rng);
         let trajectory = config.trajectory.instantiate(&mut rng, &config.trajectory_limits);
         let metrics = MetricsAccumulator::new(&config.metrics, config.dt_s);
@@ -165,7 +166,7 @@ impl Env {
     /// and the initial offset from the reference. Returns the first observation.
     pub fn reset(&mut self, seed: Option<u64>) -> &[f32; OBS_DIM] {
         if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
+            self.rng = EnvRng::seed_from_u64(seed);
         }
         self.episode_seed = seed;
         let config = Arc::clone(&self.config);

@@ -6,7 +6,7 @@
 //!   [`disturbance`], [`sensor`]: external torques and measurement imperfections;
 //! * [`trajectory`]: the reference generators and their validated bounds;
 //! * [`observation`], [`reward`], [`metrics`]: what a policy sees, is rewarded with and is scored
-//!   by;
+//!   by; [`rng`]: the per-environment ChaCha8 generator (rand_chacha's stream, a smaller buffer);
 //! * [`env`](mod@env), [`batch`]: one environment and N of them stepped together;
 //!   [`config`]: the validated configuration document; [`error`]: the validation error every
 //!   constructor reports;
@@ -28,6 +28,7 @@ pub mod observation;
 pub mod params;
 pub mod plant;
 pub mod reward;
+pub mod rng;
 pub mod scenario;
 pub mod sensor;
 pub mod simulate;
