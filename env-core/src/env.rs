@@ -13,7 +13,6 @@ use crate::plant::{advance_substeps, saturate, substeps_for, PlantState};
 use crate::reward::RewardTerms;
 use crate::rng::EnvRng;
 use crate::scenario::SampledScenario;
-use crate::sensor::Sensor;
 use crate::trajectory::{Reference, Trajectory};
 use crate::Vec3;
 
@@ -118,8 +117,9 @@ impl std::error::Error for EpisodeOver {}
 pub struct Env {
     config: Arc<EnvConfig>,
     rng: EnvRng,
+    /// The episode's true plant, disturbance and sensors; the disturbance noise and the sensor
+    /// memory (previous angles, delay line) run in place.
     sampled: SampledScenario,
-    sensor: Sensor,
     trajectory: Trajectory,
     state: PlantState,
     reference: Reference,
@@ -142,7 +142,6 @@ impl Env {
         let trajectory = config.trajectory.instantiate(&mut rng, &config.trajectory_limits);
         let metrics = MetricsAccumulator::new(&config.metrics, config.dt_s);
         let mut env = Env {
-            sensor: sampled.sensor,
             sampled,
             trajectory,
             state: PlantState::at(Vec3::zeros(), Vec3::zeros()),
@@ -171,7 +170,6 @@ impl Env {
         self.episode_seed = seed;
         let config = Arc::clone(&self.config);
         self.sampled = config.scenario.sample(&mut self.rng);
-        self.sensor = self.sampled.sensor;
         self.trajectory = config.trajectory.instantiate(&mut self.rng, &config.trajectory_limits);
         self.reference = self.trajectory.sample(0.0);
         let (da, dr) = (config.scenario.initial_angle_offset_rad, config.scenario.initial_rate_offset_rad_s);
@@ -184,7 +182,7 @@ impl Env {
         self.applied_torque = Vec3::zeros();
         self.metrics.reset();
         self.done = false;
-        let (qm, qdm) = self.sensor.reset(&q0, &qd0, config.dt_s, &mut self.rng);
+        let (qm, qdm) = self.sampled.sensor.reset(&q0, &qd0, config.dt_s, &mut self.rng);
         encode(&mut self.obs, &config.observation, &qm, &qdm, &self.reference, &self.prev_action);
         &self.obs
     }
@@ -255,7 +253,8 @@ impl Env {
             let e = angle_error(&self.state.q, &self.reference.q);
             let ed = self.state.qd - self.reference.qd;
             self.metrics.push(&e, &tau_sat, &self.state.qd, &plant.torque_limit_nm);
-            let (qm, qdm) = self.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
+            let (qm, qdm) =
+                self.sampled.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
             let terms =
                 config.reward.terms(&config.observation, &e, &ed, action, &self.prev_action, terminated);
             encode(&mut self.obs, &config.observation, &qm, &qdm, &self.reference, action);
@@ -282,7 +281,8 @@ impl Env {
         &self.config
     }
 
-    /// True plant, disturbance and sensors of the current episode (never in the observation).
+    /// True plant, disturbance and sensors of the current episode (never in the observation), the
+    /// disturbance noise and the sensors' memory at their current values.
     pub fn sampled(&self) -> &SampledScenario {
         &self.sampled
     }
