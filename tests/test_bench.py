@@ -242,12 +242,12 @@ def test_env_state_bytes_breakdown_is_consistent() -> None:
     parts = _native.env_state_breakdown()
     assert _native.env_state_bytes() == parts["total"] == parts["slot"] + parts["binding"]
     assert parts["env"] <= parts["slot"]
-    # Regression guard at the current layout: 1952 B (2160 B before the one-block generator,
-    # env-core/src/rng.rs; docs/performance.md).
-    assert _native.env_state_bytes() <= 1952
+    # Regression guard at the current layout: 1848 B (2160 B before the one-block generator,
+    # env-core/src/rng.rs, and without the sensor copy in Env; docs/performance.md).
+    assert _native.env_state_bytes() <= 1848
 
 
-@pytest.mark.xfail(strict=True, reason="target not met: about 1.9 KiB per env (docs/performance.md)")
+@pytest.mark.xfail(strict=True, reason="target not met: about 1.8 KiB per env (docs/performance.md)")
 def test_env_state_bytes_meets_the_one_kib_target() -> None:
     assert _native.env_state_bytes() < 1024
 
