@@ -43,6 +43,7 @@
 
 use std::fmt;
 
+use multiversion::multiversion;
 use rand::rand_core::{Infallible, SeedableRng, TryRng};
 use wide::u32x4;
 
@@ -88,7 +89,8 @@ fn quarter_rounds(a: &mut Row, b: &mut Row, c: &mut Row, d: &mut Row) {
 /// lane-wise operation on rows; the diagonal round is the same operation after rotating row 1 left
 /// by one lane, row 2 by two and row 3 by three, which moves diagonal i into column i
 /// (QR(0,5,10,15) into column 0, QR(1,6,11,12) into column 1, …), and the rotations back.
-/// One block is a chain of dependent operations (about 130 cycles on x86-64); rand_chacha computes
+/// One block is a chain of dependent operations (about 130 cycles with SSE2 alone, see
+/// [`chacha8_block`] for the faster builds); rand_chacha computes
 /// four at once in wider registers, about twice the throughput per block, for four times the
 /// buffer.
 #[inline(always)]
@@ -119,6 +121,15 @@ fn chacha_block(key: &[u32; 8], counter: u64, stream: u64, double_rounds: u32, o
     }
 }
 
+/// The ChaCha8 block `counter` of stream 0 for `key`, into `out`. Compiled also for AVX-512VL
+/// and AVX2 and picked at run time (`multiversion`, as the batch kernel), because the baseline
+/// x86-64 build has no vector rotation: with AVX-512VL a block takes about 40 % less time
+/// (drawing u64s: 2.7 instead of 4.5 ns each on the development machine).
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2", "x86_64+avx2"))]
+fn chacha8_block(key: &[u32; 8], counter: u64, out: &mut [u32; BLOCK_WORDS]) {
+    chacha_block(key, counter, 0, CHACHA8_DOUBLE_ROUNDS, out);
+}
+
 /// The random generator of one environment: ChaCha8 with a 64-bit block counter and stream 0,
 /// the same stream as `rand_chacha::ChaCha8Rng` for the same seed (see the module docs), with a
 /// buffer of one block.
@@ -140,7 +151,7 @@ impl EnvRng {
     /// Generates the next block into the buffer and rewinds the index to its first word.
     #[inline]
     fn refill(&mut self) {
-        chacha_block(&self.key, self.next_block, 0, CHACHA8_DOUBLE_ROUNDS, &mut self.buffer);
+        chacha8_block(&self.key, self.next_block, &mut self.buffer);
         self.next_block = self.next_block.wrapping_add(1);
         self.index = 0;
     }
