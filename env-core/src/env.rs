@@ -3,7 +3,6 @@
 use std::sync::Arc;
 
 use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::config::EnvConfig;
@@ -12,8 +11,8 @@ use crate::observation::{angle_error, encode, OBS_DIM};
 use crate::params::PlantParams;
 use crate::plant::{advance_substeps, saturate, substeps_for, PlantState};
 use crate::reward::RewardTerms;
+use crate::rng::EnvRng;
 use crate::scenario::SampledScenario;
-use crate::sensor::Sensor;
 use crate::trajectory::{Reference, Trajectory};
 use crate::Vec3;
 
@@ -109,14 +108,16 @@ impl std::error::Error for EpisodeOver {}
 
 /// A single spherical-actuator environment.
 ///
-/// All randomness comes from one ChaCha8 generator: [`Env::reset`] with a seed reseeds it, so the
+/// All randomness comes from one ChaCha8 generator ([`EnvRng`], the stream of
+/// `rand_chacha::ChaCha8Rng`): [`Env::reset`] with a seed reseeds it, so the
 /// same seed gives the same episode bit for bit; without a seed the generator continues.
 #[derive(Clone, Debug)]
 pub struct Env {
     config: Arc<EnvConfig>,
-    rng: ChaCha8Rng,
+    rng: EnvRng,
+    /// The episode's true plant, disturbance and sensors; the disturbance noise and the sensor
+    /// memory (previous angles, delay line) run in place.
     sampled: SampledScenario,
-    sensor: Sensor,
     trajectory: Trajectory,
     state: PlantState,
     reference: Reference,
@@ -134,12 +135,11 @@ impl Env {
     /// A new environment, reset with `seed`. `config` must be valid ([`EnvConfig::preset`] and
     /// [`EnvConfig::from_json`] validate; a hand-built one should pass [`EnvConfig::validate`]).
     pub fn new(config: Arc<EnvConfig>, seed: u64) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut rng = EnvRng::seed_from_u64(seed);
         let sampled = config.scenario.sample(&mut rng);
         let trajectory = config.trajectory.instantiate(&mut rng, &config.trajectory_limits);
         let metrics = MetricsAccumulator::new(&config.metrics, config.dt_s);
         let mut env = Env {
-            sensor: sampled.sensor,
             sampled,
             trajectory,
             state: PlantState::at(Vec3::zeros(), Vec3::zeros()),
@@ -163,12 +163,11 @@ impl Env {
     /// and the initial offset from the reference. Returns the first observation.
     pub fn reset(&mut self, seed: Option<u64>) -> &[f32; OBS_DIM] {
         if let Some(seed) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(seed);
+            self.rng = EnvRng::seed_from_u64(seed);
         }
         self.episode_seed = seed;
         let config = Arc::clone(&self.config);
         self.sampled = config.scenario.sample(&mut self.rng);
-        self.sensor = self.sampled.sensor;
         self.trajectory = config.trajectory.instantiate(&mut self.rng, &config.trajectory_limits);
         self.reference = self.trajectory.sample(0.0);
         let (da, dr) = (config.scenario.initial_angle_offset_rad, config.scenario.initial_rate_offset_rad_s);
@@ -181,7 +180,7 @@ impl Env {
         self.applied_torque = Vec3::zeros();
         self.metrics.reset();
         self.done = false;
-        let (qm, qdm) = self.sensor.reset(&q0, &qd0, config.dt_s, &mut self.rng);
+        let (qm, qdm) = self.sampled.sensor.reset(&q0, &qd0, config.dt_s, &mut self.rng);
         encode(&mut self.obs, &config.observation, &qm, &qdm, &self.reference, &self.prev_action);
         &self.obs
     }
@@ -254,7 +253,8 @@ impl Env {
             let e = angle_error(&self.state.q, &self.reference.q);
             let ed = self.state.qd - self.reference.qd;
             self.metrics.push(&e, &tau_sat, &self.state.qd, &plant.torque_limit_nm);
-            let (qm, qdm) = self.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
+            let (qm, qdm) =
+                self.sampled.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
             let terms =
                 config.reward.terms(&config.observation, &e, &ed, action, &self.prev_action, terminated);
             encode(&mut self.obs, &config.observation, &qm, &qdm, &self.reference, action);
@@ -286,7 +286,8 @@ impl Env {
         &self.config
     }
 
-    /// True plant, disturbance and sensors of the current episode (never in the observation).
+    /// True plant, disturbance and sensors of the current episode (never in the observation), the
+    /// disturbance noise and the sensors' memory at their current values.
     pub fn sampled(&self) -> &SampledScenario {
         &self.sampled
     }
