@@ -161,8 +161,9 @@ pub(crate) struct Slot {
     outcome: StepOutcome,
     /// The observation that ended the episode (same-step autoreset only).
     final_obs: Option<[f32; OBS_DIM]>,
-    /// Metrics of the episode that ended in this step.
-    final_metrics: Option<EpisodeMetrics>,
+    /// An episode ended in this step: its metrics are the environment's
+    /// [`Env::last_episode_metrics`] (kept through the same-step reset).
+    ended: bool,
     /// This step reset the environment instead of stepping it (next-step autoreset).
     was_reset: bool,
 }
@@ -177,14 +178,14 @@ const NO_OUTCOME: StepOutcome = StepOutcome {
 
 impl Slot {
     fn new(env: Env) -> Self {
-        Slot { env, outcome: NO_OUTCOME, final_obs: None, final_metrics: None, was_reset: false }
+        Slot { env, outcome: NO_OUTCOME, final_obs: None, ended: false, was_reset: false }
     }
 
     /// Forgets the results of the last step.
     fn clear(&mut self) {
         self.outcome = NO_OUTCOME;
         self.final_obs = None;
-        self.final_metrics = None;
+        self.ended = false;
         self.was_reset = false;
     }
 
@@ -200,7 +201,7 @@ impl Slot {
         mode: AutoresetMode,
     ) -> Result<Option<PlantInput>, EpisodeOver> {
         self.final_obs = None;
-        self.final_metrics = None;
+        self.ended = false;
         self.was_reset = false;
         if self.env.is_done() && mode == AutoresetMode::NextStep {
             self.env.reset(None);
@@ -222,7 +223,7 @@ impl Slot {
     ) {
         self.outcome = self.env.finish_step(action, input, reference);
         if self.outcome.terminated || self.outcome.truncated {
-            self.final_metrics = self.env.last_episode_metrics().copied();
+            self.ended = true;
             if mode == AutoresetMode::SameStep {
                 self.final_obs = Some(*self.env.observation());
                 self.env.reset(None);
@@ -651,7 +652,12 @@ impl BatchEnv {
     /// Metrics of the episode of environment `i` that ended in the last step. Panics if
     /// `i >= len()`.
     pub fn final_metrics(&self, i: usize) -> Option<&EpisodeMetrics> {
-        self.slots[i].final_metrics.as_ref()
+        let slot = &self.slots[i];
+        if slot.ended {
+            slot.env.last_episode_metrics()
+        } else {
+            None
+        }
     }
 
     /// Environment `i` was reset by the last step instead of stepped (next-step mode). Panics if
