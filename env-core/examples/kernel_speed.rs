@@ -1,6 +1,6 @@
 //! Env-steps per second of the batch kernel (`BatchEnv::step`, no Python), per scenario and
 //! batch size, on 1 and 2 threads: `cargo run --release -p env-core --example kernel_speed
-//! [--quick] [--scenario NAME] [--one-thread]`. Each figure is the median of 5 interleaved repeats
+//! [--quick] [--n N] [--scenario NAME] [--one-thread]` (`--n`: that batch size only). Each figure is the median of 5 interleaved repeats
 //! of about 0.2 s. (`--one-thread` skips the 2-thread runs: with `perf stat -e task-clock` it gives
 //! the CPU time of a fixed amount of 1-thread work, which background load disturbs less than the
 //! wall time.)
@@ -12,9 +12,15 @@ use env_core::config::EnvConfig;
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
-    let sizes: &[usize] = if quick { &[1024] } else { &[1, 16, 256, 1024, 4096, 16384] };
-    let repeats = if quick { 3 } else { 5 };
     let args: Vec<String> = std::env::args().collect();
+    let only_n: Option<usize> =
+        args.iter().position(|a| a == "--n").and_then(|i| args.get(i + 1)).map(|v| v.parse().expect("--n N"));
+    let sizes: Vec<usize> = match only_n {
+        Some(n) => vec![n],
+        None if quick => vec![1024],
+        None => vec![1, 16, 256, 1024, 4096, 16384],
+    };
+    let repeats = if quick { 3 } else { 5 };
     let one_thread = args.iter().any(|a| a == "--one-thread");
     let only = args.iter().position(|a| a == "--scenario").and_then(|i| args.get(i + 1)).cloned();
     let thread_counts: &[usize] = if one_thread { &[1] } else { &[1, 2] };
@@ -24,7 +30,7 @@ fn main() {
             continue;
         }
         let config = Arc::new(EnvConfig::preset(scenario).expect("a preset"));
-        for &n in sizes {
+        for &n in &sizes {
             let steps = (200_000 / n).clamp(20, 20_000);
             let mut samples = [Vec::new(), Vec::new()];
             for _ in 0..repeats {
