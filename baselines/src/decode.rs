@@ -4,12 +4,12 @@
 //! Recovering γ from its (sin, cos) pair takes an `atan2` for the measured angles q and another for
 //! the reference angles q_d; in a closed loop of PID (which reads neither) they are about 7 % of the
 //! step, and no reference law reads q_d (only the estimators do). [`decode_needed`] computes every
-//! other field exactly as `decode` does (the same operations, so the same bits: tested against it)
-//! and leaves an angle vector that is not needed NaN, so that a law reading a field it did not
-//! declare gives a NaN torque (and a `non_finite` episode) instead of a silently wrong one.
+//! other field as `decode` does (both are [`env_core::observation::decode_angles_if`]; the bits are
+//! tested against `decode`) and leaves an angle vector that is not needed NaN, so that a law
+//! reading a field it did not declare gives a NaN torque (and a `non_finite` episode) instead of a
+//! silently wrong one.
 
-use env_core::observation::{DecodedObservation, ObservationScales};
-use env_core::Vec3;
+use env_core::observation::{decode_angles_if, DecodedObservation, ObservationScales};
 
 /// Which angle vectors of the observation a law reads ([`crate::Controller::needs`]); the other
 /// fields of [`DecodedObservation`] are always decoded.
@@ -35,36 +35,14 @@ impl ObservationNeeds {
 /// [`OBS_DIM`](env_core::observation::OBS_DIM) values of `obs` and panics if there are fewer.
 #[inline]
 pub fn decode_needed(obs: &[f32], scales: &ObservationScales, needs: ObservationNeeds) -> DecodedObservation {
-    let obs = &obs[..env_core::observation::OBS_DIM];
-    let v = |at: usize, scale: f64| {
-        Vec3::new(f64::from(obs[at]) * scale, f64::from(obs[at + 1]) * scale, f64::from(obs[at + 2]) * scale)
-    };
-    let angles = |at: usize, needed: bool| {
-        if !needed {
-            return Vec3::repeat(f64::NAN);
-        }
-        Vec3::new(
-            f64::from(obs[at]) * scales.angle_rad,
-            f64::from(obs[at + 1]) * scales.angle_rad,
-            f64::from(obs[at + 2]).atan2(f64::from(obs[at + 3])),
-        )
-    };
-    DecodedObservation {
-        e: v(0, scales.angle_error_rad),
-        ed: v(3, scales.rate_error_rad_s),
-        q: angles(6, needs.q),
-        qd: v(10, scales.rate_rad_s),
-        q_ref: angles(13, needs.q_ref),
-        qd_ref: v(17, scales.rate_rad_s),
-        qdd_ref: v(20, scales.accel_rad_s2),
-        prev_action: v(23, 1.0),
-    }
+    decode_angles_if(obs, scales, needs.q, needs.q_ref)
 }
 
 #[cfg(test)]
 mod tests {
     use env_core::fingerprint::XorShift;
     use env_core::observation::{decode, OBS_DIM};
+    use env_core::Vec3;
 
     use super::*;
 

@@ -184,10 +184,28 @@ pub fn encode(
 /// Recovers the physical quantities from an observation: the documented de-scaling. Reads the
 /// first [`OBS_DIM`] values of `obs` and panics if there are fewer.
 pub fn decode(obs: &[f32], scales: &ObservationScales) -> DecodedObservation {
+    decode_angles_if(obs, scales, true, true)
+}
+
+/// [`decode`], with the measured angles q (`measured`) and the reference angles q_d
+/// (`reference`) recovered only where asked (each γ is an `atan2`); an angle vector left out is
+/// NaN. Every recovered field has `decode`'s bits. Panics if `obs` has fewer than [`OBS_DIM`]
+/// values.
+#[inline]
+pub fn decode_angles_if(
+    obs: &[f32],
+    scales: &ObservationScales,
+    measured: bool,
+    reference: bool,
+) -> DecodedObservation {
+    let obs = &obs[..OBS_DIM];
     let v = |at: usize, scale: f64| {
         Vec3::new(f64::from(obs[at]) * scale, f64::from(obs[at + 1]) * scale, f64::from(obs[at + 2]) * scale)
     };
-    let angles = |at: usize| {
+    let angles = |at: usize, needed: bool| {
+        if !needed {
+            return Vec3::repeat(f64::NAN);
+        }
         Vec3::new(
             f64::from(obs[at]) * scales.angle_rad,
             f64::from(obs[at + 1]) * scales.angle_rad,
@@ -197,9 +215,9 @@ pub fn decode(obs: &[f32], scales: &ObservationScales) -> DecodedObservation {
     DecodedObservation {
         e: v(0, scales.angle_error_rad),
         ed: v(3, scales.rate_error_rad_s),
-        q: angles(6),
+        q: angles(6, measured),
         qd: v(10, scales.rate_rad_s),
-        q_ref: angles(13),
+        q_ref: angles(13, reference),
         qd_ref: v(17, scales.rate_rad_s),
         qdd_ref: v(20, scales.accel_rad_s2),
         prev_action: v(23, 1.0),
