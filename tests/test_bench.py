@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from typing import Any
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from spherical_gym import _native, plant
-from spherical_gym.bench import evaluate_targets, run_benchmarks
+from spherical_gym.bench import evaluate_targets, format_report, run_benchmarks
 from spherical_gym.numpy_plant import (
     NOMINAL_PARAMS,
     NumpyPlant,
@@ -306,3 +307,14 @@ def test_stack_infos_matches_add_info_on_irregular_infos() -> None:
     for i, info in zip(rows, infos, strict=True):
         reference = env._add_info(reference, info, i)
     _same_info(reference, env._stack_infos(infos, rows))
+
+
+def test_a_layer_below_the_noise_is_printed_as_such(quick_report: Any) -> None:
+    # A layer of the step profile is a difference of two medians measured apart: a negative one
+    # is printed as under the noise, not as a negative time (the JSON keeps the raw figure).
+    _, written = quick_report
+    report = copy.deepcopy(written)
+    report["profile"]["per_step_ns"]["PyO3 binding"] = -55.0
+    text = format_report(report)
+    assert "| PyO3 binding | < noise (-55) |" in text
+    assert "| PyO3 binding | -55 |" not in text

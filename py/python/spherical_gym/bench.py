@@ -924,7 +924,9 @@ def format_report(report: dict[str, Any]) -> str:
         "|---|---:|",
     ]
     for k, v in report["profile"]["per_step_ns"].items():
-        lines.append(f"| {k} | {v:.0f} |")
+        # A layer is the difference of two medians measured apart; below zero, its cost is under
+        # their noise (the JSON keeps the raw difference).
+        lines.append(f"| {k} | {v:.0f} |" if v >= 0 else f"| {k} | < noise ({v:.0f}) |")
     lines += [
         "",
         "### Targets",
