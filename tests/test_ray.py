@@ -184,7 +184,11 @@ def test_sweep_trains_two_trials_and_exports_their_best_models(cluster, tmp_path
             "--quiet",
         ]
     )
-    assert status == 0, capsys.readouterr().err
+    captured = capsys.readouterr()
+    assert status == 0, captured.err
+    # --quiet: none of Tune's terminal output (its configuration box, its progress tables).
+    assert "Configuration for experiment" not in captured.out + captured.err
+    assert "Trial status" not in captured.out + captured.err
     rows = list(csv.DictReader((out / "sweep.csv").open()))
     assert sorted(int(r["seed"]) for r in rows) == [1, 2]
     assert all(r["status"] == "ok" for r in rows)

@@ -25,12 +25,16 @@ algorithm (``learning_rate``). The seed is ``--seeds``; the validation suite is 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import dataclasses
 import io
 import json
+import logging
 import math
+import os
 import shutil
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -361,6 +365,26 @@ def prepare_sweep(
     return cfg
 
 
+@contextlib.contextmanager
+def _silent_tune() -> Iterator[None]:
+    """Tune without its terminal output: the legacy output engine at verbosity 0 (the new engine
+    prints its configuration box at every verbosity) and its driver-side warnings at ERROR only.
+    Restores both afterwards."""
+    previous = os.environ.get("RAY_AIR_NEW_OUTPUT")
+    os.environ["RAY_AIR_NEW_OUTPUT"] = "0"
+    tune_logger = logging.getLogger("ray.tune")
+    level = tune_logger.level
+    tune_logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        tune_logger.setLevel(level)
+        if previous is None:
+            os.environ.pop("RAY_AIR_NEW_OUTPUT", None)
+        else:
+            os.environ["RAY_AIR_NEW_OUTPUT"] = previous
+
+
 def run_sweep(
     recipe: str | Path | TrainConfig,
     out: Path,
@@ -413,7 +437,8 @@ def run_sweep(
             verbose=1 if progress else 0,
         ),
     )
-    results = tuner.fit()
+    with contextlib.nullcontext() if progress else _silent_tune():
+        results = tuner.fit()
     names = [*grid, *search]
     rows = _rows(results, out, names)
     _write_summary(rows, names, out, cfg)
