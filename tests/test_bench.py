@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from conftest import same_info
 from spherical_gym import _native, plant
 from spherical_gym.bench import evaluate_targets, format_report, run_benchmarks
 from spherical_gym.numpy_plant import (
@@ -254,22 +255,6 @@ def test_env_state_bytes_meets_the_one_kib_target() -> None:
     assert _native.env_state_bytes() < 1024
 
 
-def _same_info(a: Any, b: Any, path: str = "") -> None:
-    assert type(a) is type(b), path
-    if isinstance(a, dict):
-        assert list(a) == list(b), path
-        for key in a:
-            _same_info(a[key], b[key], f"{path}/{key}")
-    elif isinstance(a, np.ndarray):
-        assert a.dtype == b.dtype and a.shape == b.shape, path
-        if a.dtype == object:
-            assert list(a) == list(b), path
-        else:
-            assert a.tobytes() == b.tobytes(), path
-    else:
-        assert a == b, path
-
-
 @pytest.mark.parametrize("scenario", ["nominal", "uncertain", "noisy", "stress"])
 def test_vector_reset_info_is_what_add_info_builds(scenario: str, rng: np.random.Generator) -> None:
     # The vector env builds the true_params reset info column-wise (natively); it must equal
@@ -285,12 +270,12 @@ def test_vector_reset_info_is_what_add_info_builds(scenario: str, rng: np.random
         for i in np.flatnonzero(mask):
             info = {"true_params": parse_true_params(env.native.true_params_json(int(i)))}
             reference = env._add_info(reference, info, int(i))
-        _same_info(reference, env._reset_info(mask))
+        same_info(reference, env._reset_info(mask))
         texts = [json.loads(env.native.true_params_json(int(i))) for i in np.flatnonzero(mask)]
         generic = env._stack_infos(
             [{"true_params": t} for t in texts], [int(i) for i in np.flatnonzero(mask)], lists_as_arrays=True
         )
-        _same_info(reference, generic)
+        same_info(reference, generic)
 
 
 def test_stack_infos_matches_add_info_on_irregular_infos() -> None:
@@ -306,7 +291,7 @@ def test_stack_infos_matches_add_info_on_irregular_infos() -> None:
     reference: dict[str, Any] = {}
     for i, info in zip(rows, infos, strict=True):
         reference = env._add_info(reference, info, i)
-    _same_info(reference, env._stack_infos(infos, rows))
+    same_info(reference, env._stack_infos(infos, rows))
 
 
 def test_a_layer_below_the_noise_is_printed_as_such(quick_report: Any) -> None:

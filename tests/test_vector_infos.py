@@ -11,38 +11,13 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
+from conftest import same_info
 from spherical_gym import _native
 from spherical_gym._common import parse_true_params
 from spherical_gym._native import REWARD_TERM_NAMES, TERMINATION_NAMES
 from spherical_gym.vector import SphericalVectorEnv, _masked, metrics_arrays
 
 N = 24
-
-
-def _same_info(a: Any, b: Any, path: str = "") -> None:
-    """``a`` and ``b`` are the same info: types, key order, dtypes, shapes and bytes."""
-    assert type(a) is type(b), path
-    if isinstance(a, tuple):
-        assert len(a) == len(b), path
-        for k, (x, y) in enumerate(zip(a, b, strict=True)):
-            _same_info(x, y, f"{path}[{k}]")
-    elif isinstance(a, dict):
-        assert list(a) == list(b), path
-        for key in a:
-            _same_info(a[key], b[key], f"{path}/{key}")
-    elif isinstance(a, np.ndarray):
-        assert a.dtype == b.dtype and a.shape == b.shape, path
-        if a.dtype == object:
-            assert len(a) == len(b), path
-            for x, y in zip(a, b, strict=True):
-                if isinstance(x, np.ndarray):
-                    _same_info(x, y, path)
-                else:
-                    assert type(x) is type(y) and x == y, path
-        else:
-            assert a.tobytes() == b.tobytes(), path
-    else:
-        assert a == b, path
 
 
 def _true_params_reference(env: SphericalVectorEnv, mask: np.ndarray) -> dict[str, Any]:
@@ -106,7 +81,7 @@ def test_step_infos_equal_the_per_environment_path(scenario: str, mode: str) -> 
     # Short episodes and large random actions: every step has ended, reset, terminated rows.
     kwargs: dict[str, Any] = {"num_envs": N, "scenario": scenario, "horizon": 9, "autoreset_mode": mode}
     fast, ref = SphericalVectorEnv(**kwargs), SphericalVectorEnv(**kwargs)
-    _same_info(fast.reset(seed=3), (ref.reset(seed=3)[0], _true_params_reference(ref, np.ones(N, bool))))
+    same_info(fast.reset(seed=3), (ref.reset(seed=3)[0], _true_params_reference(ref, np.ones(N, bool))))
     rng = np.random.default_rng(0)
     seen = {"terminated": 0, "truncated": 0, "metrics": 0, "reset": 0}
     for k in range(40):
@@ -114,9 +89,9 @@ def test_step_infos_equal_the_per_environment_path(scenario: str, mode: str) -> 
         if mode == "disabled":
             done = fast.native.done()
             if done.any():
-                _same_info(fast.reset(options={"reset_mask": done}), ref.reset(options={"reset_mask": done}))
+                same_info(fast.reset(options={"reset_mask": done}), ref.reset(options={"reset_mask": done}))
         got, want = fast.step(actions), _reference_step(ref, actions)
-        _same_info(got, want)
+        same_info(got, want)
         seen["terminated"] += int(got[2].sum())
         seen["truncated"] += int(got[3].sum())
         seen["metrics"] += "episode_metrics" in got[4] or "episode_metrics" in got[4].get("final_info", {})
@@ -138,7 +113,7 @@ def test_step_infos_cover_terminations() -> None:
     terminated = 0
     for _ in range(400):
         got, want = fast.step(actions), _reference_step(ref, actions)
-        _same_info(got, want)
+        same_info(got, want)
         terminated += int(got[2].sum())
     assert terminated > 0
 
@@ -151,12 +126,12 @@ def test_true_params_info_is_what_add_info_builds(scenario: str) -> None:
     for p in (0.0, 0.1, 0.5, 1.0):
         mask = rng.random(N) < p
         reference = _true_params_reference(env, mask)
-        _same_info(env.native.true_params_info(mask), reference)
-        _same_info(env._reset_info(mask), reference)
-        _same_info(env._reset_info_json(mask), reference)
+        same_info(env.native.true_params_info(mask), reference)
+        same_info(env._reset_info(mask), reference)
+        same_info(env._reset_info_json(mask), reference)
         # A strided (non-contiguous) mask reads the same.
         strided = np.repeat(mask, 2)[::2]
-        _same_info(env.native.true_params_info(strided), reference)
+        same_info(env.native.true_params_info(strided), reference)
     # Every key has its own mask array (as _add_info allocates), not one shared object.
     info = env.native.true_params_info(np.ones(N, bool))
     assert info["_true_params"] is not info["true_params"]["_plant"]
@@ -210,5 +185,5 @@ def test_next_step_was_reset_after_reset_one_reset_and_plain_steps() -> None:
             fast.reset()
             ref.reset()
         got, want = fast.step(actions), _reference_step(ref, actions)
-        _same_info(got, want)
+        same_info(got, want)
         assert got[4]["_reward_terms"].tolist() == (~ref.native.was_reset()).tolist()
