@@ -5,9 +5,9 @@
 //! written into per-environment slots, and [`BatchEnv::write_step`] gathers them into the
 //! caller's contiguous buffers.
 
-use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::config::EnvConfig;
@@ -109,9 +109,10 @@ pub enum BatchError {
         /// Actual length.
         got: usize,
     },
-    /// Environment `index` was stepped after its episode ended with autoreset disabled.
+    /// Environment `index` was stepped after its episode ended with autoreset disabled. The step
+    /// is refused before any environment moves: the batch is left as it was.
     EpisodeOver {
-        /// Environment index.
+        /// Environment index (the first such).
         index: usize,
     },
     /// The `threads` argument is above [`MAX_THREADS`] (a bad value: Python's `ValueError`).
@@ -432,6 +433,72 @@ fn step_run<'a>(
     Ok(())
 }
 
+/// Steps the runs `runs` hands out, on the calling thread and on the other threads of `pool`
+/// (rayon's global pool for `None`) together: each thread takes the next run from one shared
+/// queue until none is left, so the runs balance over the threads however long each takes.
+/// Returns the smallest environment index a run reported (an environment stepped after its
+/// episode ended); every run is stepped either way.
+///
+/// The calling thread works instead of sleeping until the pool is done (`ThreadPool::install`
+/// parks it on a condition variable and wakes it at the end, two thread hand-offs per step that
+/// cost tens of microseconds on a virtual machine). When its queue is empty it spins, yielding
+/// the core, for the runs still in progress elsewhere: a helper that has not started yet finds
+/// the queue empty and returns at once.
+fn share_runs<I, F>(pool: Option<&rayon::ThreadPool>, runs: I, step: F) -> Result<(), usize>
+where
+    I: Iterator + Send,
+    I::Item: Send,
+    F: Fn(I::Item) -> Result<(), usize> + Sync,
+{
+    let threads = pool.map_or_else(rayon::current_num_threads, rayon::ThreadPool::current_num_threads);
+    let helpers = threads.saturating_sub(1).max(1);
+    let queue = Mutex::new(runs);
+    let failed = AtomicUsize::new(usize::MAX);
+    let running = AtomicUsize::new(helpers);
+    let drain = || loop {
+        // A poisoned lock means a step panicked on another thread; that panic is re-raised
+        // when the scope ends, so the queue is simply taken over here.
+        let next = queue.lock().unwrap_or_else(std::sync::PoisonError::into_inner).next();
+        let Some(run) = next else { break };
+        if let Err(index) = step(run) {
+            failed.fetch_min(index, Ordering::Relaxed);
+        }
+    };
+    match pool {
+        Some(pool) => pool.in_place_scope(|s| drain_with_helpers(s, helpers, &drain, &running)),
+        None => rayon::in_place_scope(|s| drain_with_helpers(s, helpers, &drain, &running)),
+    }
+    match failed.into_inner() {
+        usize::MAX => Ok(()),
+        index => Err(index),
+    }
+}
+
+/// The body of [`share_runs`]' scope: `helpers` jobs and the calling thread `drain` the queue;
+/// then the calling thread waits, yielding, until every job has returned (`running` counts
+/// them down; a rayon worker waits in the scope's end instead).
+fn drain_with_helpers<'scope>(
+    s: &rayon::Scope<'scope>,
+    helpers: usize,
+    drain: &'scope (impl Fn() + Sync),
+    running: &'scope AtomicUsize,
+) {
+    for _ in 0..helpers {
+        s.spawn(move |_| {
+            drain();
+            running.fetch_sub(1, Ordering::Release);
+        });
+    }
+    drain();
+    // A rayon worker (a batch stepped from inside a parallel task) must not spin: the jobs may sit
+    // in its own queue, which it runs only while it waits in the scope's end.
+    if rayon::current_thread_index().is_none() {
+        while running.load(Ordering::Acquire) != 0 {
+            std::thread::yield_now();
+        }
+    }
+}
+
 /// Contiguous output buffers of one batched step (row i belongs to environment i).
 pub struct StepBuffers<'a> {
     /// Observations, N×[`OBS_DIM`].
@@ -578,29 +645,41 @@ impl BatchEnv {
         out: Option<StepBuffers<'_>>,
     ) -> Result<(), BatchError> {
         let mode = self.mode;
+        if mode == AutoresetMode::Disabled {
+            // Refuse the whole step before anything moves (one flag per environment), so that an
+            // error never leaves the batch half stepped, whatever the thread count.
+            if let Some(index) = self.slots.iter().position(|slot| slot.env.is_done()) {
+                return Err(BatchError::EpisodeOver { index });
+            }
+        }
         let serial = self.threads == 1 || self.slots.len() <= PAR_MIN_LEN;
         let slots = &mut self.slots;
         let result = if serial {
             step_run(slots, 0, actions, offsets, mode, out)
         } else {
-            let parallel = move || match out {
-                None => slots
-                    .par_chunks_mut(PAR_MIN_LEN)
-                    .enumerate()
-                    .try_for_each(|(c, run)| step_run(run, c * PAR_MIN_LEN, actions, offsets, mode, None)),
-                Some(out) => (
-                    slots.par_chunks_mut(PAR_MIN_LEN),
-                    out.obs.par_chunks_mut(PAR_MIN_LEN * OBS_DIM),
-                    out.rewards.par_chunks_mut(PAR_MIN_LEN),
-                    out.terminated.par_chunks_mut(PAR_MIN_LEN),
-                    out.truncated.par_chunks_mut(PAR_MIN_LEN),
-                    out.reward_terms.par_chunks_mut(PAR_MIN_LEN * 5),
-                    out.termination.par_chunks_mut(PAR_MIN_LEN),
-                )
-                    .into_par_iter()
-                    .enumerate()
-                    .try_for_each(
-                        |(c, (run, obs, rewards, terminated, truncated, reward_terms, termination))| {
+            let pool = self.pool.as_deref();
+            let step = |(c, run): (usize, &mut [Slot]), rows: Option<StepBuffers<'_>>| {
+                step_run(run, c * PAR_MIN_LEN, actions, offsets, mode, rows)
+            };
+            match out {
+                None => share_runs(pool, slots.chunks_mut(PAR_MIN_LEN).enumerate(), |run| step(run, None)),
+                Some(out) => {
+                    let runs = slots
+                        .chunks_mut(PAR_MIN_LEN)
+                        .zip(out.obs.chunks_mut(PAR_MIN_LEN * OBS_DIM))
+                        .zip(out.rewards.chunks_mut(PAR_MIN_LEN))
+                        .zip(out.terminated.chunks_mut(PAR_MIN_LEN))
+                        .zip(out.truncated.chunks_mut(PAR_MIN_LEN))
+                        .zip(out.reward_terms.chunks_mut(PAR_MIN_LEN * 5))
+                        .zip(out.termination.chunks_mut(PAR_MIN_LEN))
+                        .enumerate();
+                    share_runs(
+                        pool,
+                        runs,
+                        |(
+                            c,
+                            ((((((run, obs), rewards), terminated), truncated), reward_terms), termination),
+                        )| {
                             let rows = StepBuffers {
                                 obs,
                                 rewards,
@@ -609,13 +688,10 @@ impl BatchEnv {
                                 reward_terms,
                                 termination,
                             };
-                            step_run(run, c * PAR_MIN_LEN, actions, offsets, mode, Some(rows))
+                            step((c, run), Some(rows))
                         },
-                    ),
-            };
-            match &self.pool {
-                Some(pool) => pool.install(parallel),
-                None => parallel(),
+                    )
+                }
             }
         };
         result.map_err(|index| BatchError::EpisodeOver { index })

@@ -94,6 +94,106 @@ fn batch_equals_sequential_for_any_thread_count() {
     }
 }
 
+/// Environment i of `n`, stepped alone as the next-step batch steps it: a finished episode is
+/// reset by the next step (its action ignored). The observation and reward after each step.
+fn next_step_reference(
+    cfg: &Arc<EnvConfig>,
+    n: usize,
+    seed: u64,
+    steps: u32,
+) -> Vec<Vec<([f32; OBS_DIM], f32)>> {
+    (0..n)
+        .map(|i| {
+            let mut env = Env::new(Arc::clone(cfg), seed + i as u64);
+            (0..steps)
+                .map(|k| {
+                    if env.is_done() {
+                        env.reset(None);
+                        (*env.observation(), 0.0)
+                    } else {
+                        let out = env.step(&action(k, i), &Vec3::zeros()).unwrap();
+                        (*env.observation(), out.reward as f32)
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Batches large enough for the parallel path (runs of 64 handed to the threads, a short last run
+/// and a short last lane group), through `step` and `step_into`, with episodes ending and
+/// resetting on the way: every thread count gives each environment's lone trajectory.
+#[test]
+fn parallel_batch_equals_sequential_for_any_thread_count() {
+    let mut cfg = EnvConfig::preset("stress").unwrap();
+    cfg.horizon_steps = 40;
+    let cfg = Arc::new(cfg);
+    let (n, steps, seed) = (203, 90, 7);
+    let reference = next_step_reference(&cfg, n, seed, steps);
+    for threads in [2, 3, 0, 1] {
+        for into in [false, true] {
+            let mut batch =
+                BatchEnv::new(Arc::clone(&cfg), n, seed, AutoresetMode::NextStep, threads).unwrap();
+            let mut obs = vec![f32::NAN; n * OBS_DIM];
+            let (mut rew, mut term, mut trunc, mut terms, mut codes) =
+                (vec![f32::NAN; n], vec![false; n], vec![false; n], vec![0.0f32; 5 * n], vec![0u8; n]);
+            for k in 0..steps {
+                let actions: Vec<f64> =
+                    (0..n).flat_map(|i| action(k, i).iter().copied().collect::<Vec<_>>()).collect();
+                let out = StepBuffers {
+                    obs: &mut obs,
+                    rewards: &mut rew,
+                    terminated: &mut term,
+                    truncated: &mut trunc,
+                    reward_terms: &mut terms,
+                    termination: &mut codes,
+                };
+                if into {
+                    batch.step_into(&actions, None, out).unwrap();
+                } else {
+                    batch.step(&actions, None).unwrap();
+                    batch.write_step(out).unwrap();
+                }
+                for i in 0..n {
+                    let (want_obs, want_reward) = &reference[i][k as usize];
+                    let at = format!("threads {threads}, step_into {into}, env {i}, step {k}");
+                    assert_eq!(&obs[i * OBS_DIM..(i + 1) * OBS_DIM], &want_obs[..], "{at}");
+                    assert_eq!(rew[i].to_bits(), want_reward.to_bits(), "{at}");
+                }
+            }
+        }
+    }
+}
+
+/// With autoreset disabled, stepping ended environments is an error naming the first of them
+/// that leaves every environment as it was, for every thread count.
+#[test]
+fn stepping_ended_environments_names_the_first_for_any_thread_count() {
+    let mut cfg = EnvConfig::preset("uncertain").unwrap();
+    cfg.horizon_steps = 5;
+    let cfg = Arc::new(cfg);
+    let n = 300;
+    let zeros = vec![0.0; 3 * n];
+    for threads in [1, 2, 3, 0] {
+        let mut batch = BatchEnv::new(Arc::clone(&cfg), n, 1, AutoresetMode::Disabled, threads).unwrap();
+        for _ in 0..5 {
+            batch.step(&zeros, None).unwrap();
+        }
+        for i in [0, 150, 299] {
+            batch.reset_one(i, Some(3));
+        }
+        match batch.step(&zeros, None) {
+            Err(env_core::batch::BatchError::EpisodeOver { index }) => {
+                assert_eq!(index, 1, "threads {threads}")
+            }
+            other => panic!("threads {threads}: expected EpisodeOver, got {other:?}"),
+        }
+        for (i, steps) in [(0, 0), (1, 5), (150, 0), (298, 5)] {
+            assert_eq!(batch.env(i).step_index(), steps, "threads {threads}: environment {i} moved");
+        }
+    }
+}
+
 #[test]
 fn truncation_at_horizon_and_autoreset_modes() {
     let mut cfg = EnvConfig::preset("uncertain").unwrap();
@@ -217,6 +317,39 @@ fn observations_stay_inside_their_bounds_under_random_actions() {
                     high[k]
                 );
             }
+        }
+    }
+}
+
+/// Batches stepped from inside parallel tasks (rayon workers of the global pool, the pool the
+/// batches with `threads` = 0 share) neither deadlock nor change their results.
+#[test]
+fn batches_stepped_inside_parallel_tasks_finish_with_the_same_results() {
+    use rayon::prelude::*;
+    let cfg = config("uncertain");
+    let (n, steps) = (150, 30);
+    let reference = next_step_reference(&cfg, n, 11, steps);
+    let observations: Vec<Vec<f32>> = [0usize, 2, 0, 3]
+        .par_iter()
+        .map(|&threads| {
+            let mut batch = BatchEnv::new(Arc::clone(&cfg), n, 11, AutoresetMode::NextStep, threads).unwrap();
+            for k in 0..steps {
+                let actions: Vec<f64> =
+                    (0..n).flat_map(|i| action(k, i).iter().copied().collect::<Vec<_>>()).collect();
+                batch.step(&actions, None).unwrap();
+            }
+            let mut obs = vec![0.0f32; n * OBS_DIM];
+            batch.write_observations(&mut obs).unwrap();
+            obs
+        })
+        .collect();
+    for obs in &observations {
+        for i in 0..n {
+            assert_eq!(
+                &obs[i * OBS_DIM..(i + 1) * OBS_DIM],
+                &reference[i][steps as usize - 1].0[..],
+                "env {i}"
+            );
         }
     }
 }

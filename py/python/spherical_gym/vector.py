@@ -374,7 +374,7 @@ class SphericalVectorEnv(VectorEnv):
         Raises:
             ValueError / TypeError: invalid actions (nothing is stepped).
             spherical_gym.EpisodeOverError: with ``DISABLED`` autoreset, an ended environment was
-                stepped before being reset.
+                stepped before being reset (the message names the first; nothing is stepped).
         """
         if self._needs_reset:
             raise ResetNeeded("call reset() before step()")
