@@ -10,7 +10,8 @@ Outputs under ``out`` (each written atomically):
 - ``index.html`` and ``policies/*.html`` — the leaderboard page (:mod:`.page`), static, sortable.
 
 A run (policy, suite) already in ``results.json`` with the same policy identity and suite digest
-is reused, so adding a policy ranks it without re-running the others.
+is reused, so adding a policy ranks it without re-running the others; a ``module:callable``
+policy, whose identity cannot cover the files it reads, is evaluated again every time.
 
 Several runs may share one ``out``: each evaluates what it does not find cached, then, holding a
 lock on ``out`` (the file ``.leaderboard.lock``), re-reads ``results.json`` and writes the union of
@@ -358,7 +359,11 @@ def run_leaderboard(
     suites = _unique(suites, key=lambda s: s.name)
     with locked(out, lock_timeout_s):
         cached = {(r["policy"], r["suite"], r["suite_digest"]) for r in load_results(out)["runs"]}
-    todo = [(p, s) for p in policies for s in suites if (p.id, s.name, s.digest) not in cached]
+    # A policy whose id does not cover everything it computes with (a module:callable that may
+    # read weights from a file) is evaluated every time: a cached row could be a stale one.
+    todo = [
+        (p, s) for p in policies for s in suites if not p.cacheable or (p.id, s.name, s.digest) not in cached
+    ]
     if evaluate is None:
         new_runs, new_traces = _evaluate_local(todo, threads, figures, progress)
     elif todo:

@@ -143,6 +143,10 @@ class Policy(ABC):
     label: str
     #: Environment options the policy needs (e.g. residual action mode).
     env_options: dict[str, Any]
+    #: Whether :attr:`id` covers everything the actions depend on, so that a cached row of the
+    #: same id may be reused. False for ``module:callable`` policies: their id covers only the
+    #: module's source, not the weights or other files the callable may read.
+    cacheable: bool = True
 
     @abstractmethod
     def describe(self) -> dict[str, Any]:
@@ -495,7 +499,14 @@ def _refuse_pickle(spec: str, path: Path) -> PickleRefused:
 
 
 class CallablePolicy(Policy):
-    """``module:callable`` — a function of the observations or an object with ``predict``."""
+    """``module:callable`` — a function of the observations or an object with ``predict``.
+
+    Its id holds a hash of the module's source, but what the callable computes may also depend on
+    files it reads (weights), other modules or the environment: its rows are never reused from a
+    results file (:attr:`Policy.cacheable` is False); every run evaluates it again.
+    """
+
+    cacheable = False
 
     def __init__(self, target: str) -> None:
         module_name, _, attr = target.partition(":")

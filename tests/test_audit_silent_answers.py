@@ -1,0 +1,69 @@
+"""Regression tests of the fourth audit for silent wrong answers: inputs that were accepted and
+reinterpreted, and results that could be stale."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from spherical_gym.evaluation.leaderboard import run_leaderboard
+from spherical_gym.evaluation.policies import resolve_policy
+from spherical_gym.evaluation.suites import get_suite
+
+# A callable policy whose gain lives in a file beside it: its module's source never changes.
+_GAIN_POLICY = """
+import json
+import pathlib
+
+import numpy as np
+
+
+def act(obs):
+    gain = json.loads((pathlib.Path(__file__).parent / "gain.json").read_text())["gain"]
+    return np.clip(-gain * obs[:, 0:3], -1.0, 1.0).astype(np.float32)
+"""
+
+
+def _gain_policy(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, gain: float) -> None:
+    (tmp_path / "gain.json").write_text(json.dumps({"gain": gain}))
+    if not (tmp_path / "sg_gain_policy.py").exists():
+        (tmp_path / "sg_gain_policy.py").write_text(_GAIN_POLICY)
+        monkeypatch.syspath_prepend(str(tmp_path))
+        importlib.invalidate_caches()
+        monkeypatch.delitem(sys.modules, "sg_gain_policy", raising=False)
+
+
+def _episodes(doc: dict, label: str) -> list[dict]:
+    (run,) = [r for r in doc["runs"] if doc["policies"][r["policy"]]["label"] == label]
+    return run["episodes"]
+
+
+def test_a_callable_policy_is_evaluated_again_not_served_a_stale_cached_row(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    suite = get_suite("smoke-v3")
+    out = tmp_path / "board"
+    _gain_policy(tmp_path, monkeypatch, 0.5)
+    before = resolve_policy("sg_gain_policy:act")
+    first_doc, _, first = run_leaderboard(
+        [before, resolve_policy("pid")], [suite], out, progress=False, figures=False
+    )
+    assert len(first) == 2
+    # New weights, same module source (hence the same policy id).
+    _gain_policy(tmp_path, monkeypatch, 0.0)
+    policy = resolve_policy("sg_gain_policy:act")
+    assert policy.id == before.id
+    doc, _, evaluated = run_leaderboard(
+        [policy, resolve_policy("pid")], [suite], out, progress=False, figures=False
+    )
+    assert evaluated == [(policy.id, suite.name)], "the callable is evaluated again, pid is cached"
+    fresh_doc, _, _ = run_leaderboard([policy], [suite], tmp_path / "fresh", progress=False, figures=False)
+    assert _episodes(doc, "act") == _episodes(fresh_doc, "act")
+    assert _episodes(doc, "act") != _episodes(first_doc, "act")
+    on_disk = json.loads((out / "results.json").read_text())
+    assert _episodes(on_disk, "act") == _episodes(fresh_doc, "act")
+    assert _episodes(on_disk, "pid") == _episodes(first_doc, "pid")
