@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from spherical_gym.evaluation.leaderboard import run_leaderboard
@@ -67,3 +68,65 @@ def test_a_callable_policy_is_evaluated_again_not_served_a_stale_cached_row(
     on_disk = json.loads((out / "results.json").read_text())
     assert _episodes(on_disk, "act") == _episodes(fresh_doc, "act")
     assert _episodes(on_disk, "pid") == _episodes(first_doc, "pid")
+
+
+# Seeds: a float or bool was truncated by int(), a seed >= 2**64 aliased a smaller one.
+
+
+def test_a_seed_of_2_to_the_64_is_refused_not_aliased_to_seed_0():
+    import gymnasium as gym
+
+    import spherical_gym  # noqa: F401
+
+    env = gym.make("SphericalActuator-v0").unwrapped
+    for seed in (2**64, 2**64 + 5):
+        with pytest.raises(
+            ValueError, match=r"^invalid `seed` = \d+: allowed an integer in \[0, 2\*\*64 - 1\]$"
+        ):
+            env.reset(seed=seed)
+    top, _ = env.reset(seed=2**64 - 1)
+    zero, _ = env.reset(seed=0)
+    assert not np.array_equal(top, zero)
+
+
+def test_sb3_seed_refuses_floats_bools_and_overflow_instead_of_truncating():
+    from spherical_gym.sb3 import SphericalVecEnv
+
+    venv = SphericalVecEnv(num_envs=2)
+    with pytest.raises(TypeError, match=r"^`seed` must be an int, got float$"):
+        venv.seed(2.7)
+    with pytest.raises(TypeError, match=r"^`seed` must be an int, got bool$"):
+        venv.seed(True)
+    with pytest.raises(ValueError, match=r"^invalid `seed` = -3: allowed an integer in \[0, 2\*\*64 - 1\]$"):
+        venv.seed(-3)
+    with pytest.raises(ValueError, match=r"allowed an integer in \[0, 2\*\*64 - num_envs\]"):
+        venv.seed(2**64 - 1)
+    assert venv.seed(np.int64(7)) == [7, 8]
+    assert venv.seed(2**64 - 2) == [2**64 - 2, 2**64 - 1]
+
+
+def test_baselines_evaluate_refuses_non_integer_seeds_and_names_threads():
+    from spherical_gym import baselines
+
+    with pytest.raises(TypeError, match=r"^`seeds\[1\]` must be an int, got float \(1\.7\)$"):
+        baselines.evaluate("smc", "uncertain", [1, 1.7], threads=1)
+    with pytest.raises(TypeError, match=r"^`seeds\[0\]` must be an int, got bool \(True\)$"):
+        baselines.evaluate("smc", "uncertain", [True], threads=1)
+    with pytest.raises(
+        ValueError, match=r"^invalid `seeds\[0\]` = -1: allowed an integer in \[0, 2\*\*64 - 1\]$"
+    ):
+        baselines.evaluate("smc", "uncertain", [-1], threads=1)
+    with pytest.raises(
+        ValueError, match=r"^invalid `seeds\[0\]` = \d+: allowed an integer in \[0, 2\*\*64 - 1\]$"
+    ):
+        baselines.evaluate("smc", "uncertain", [2**64], threads=1)
+    with pytest.raises(ValueError, match=r"^invalid `threads` = -1: allowed an integer in \[0, 1024\]"):
+        baselines.evaluate("smc", "uncertain", [1], threads=-1)
+    with pytest.raises(TypeError, match=r"^`threads` must be an int, got float \(2\.5\)$"):
+        baselines.evaluate("smc", "uncertain", [1], threads=2.5)
+    with pytest.raises(ValueError, match=r"^invalid `seed` = -1: allowed an integer in \[0, 2\*\*64 - 1\]$"):
+        baselines.evaluate_trace("smc", "uncertain", -1)
+    with pytest.raises(TypeError, match=r"^`seed` must be an int, got float \(3\.0\)$"):
+        baselines.evaluate_trace("smc", "uncertain", 3.0)
+    (one,) = baselines.evaluate("smc", "uncertain", [np.int64(3)], threads=1)
+    assert one["seed"] == 3

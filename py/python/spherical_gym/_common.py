@@ -101,13 +101,19 @@ def action_space(shape: tuple[int, ...] = (3,)) -> spaces.Box:
 
 
 def native_seed(seed: int) -> int:
-    """A Gymnasium seed (any int >= 0) as the native generator's 64-bit seed (reduced mod 2**64)."""
+    """A Gymnasium seed as the native generator's 64-bit seed.
+
+    Raises:
+        TypeError: not an integer (a bool or a float is refused, not truncated).
+        ValueError: outside [0, 2**64 - 1]: a larger seed would alias a smaller one (2**64 and 0
+            would give the same episode).
+    """
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
         raise TypeError(f"`seed` must be an int, got {type(seed).__name__}")
     seed = int(seed)
-    if seed < 0:
-        raise ValueError(f"invalid `seed` = {seed}: allowed an integer >= 0")
-    return seed % _U64
+    if not 0 <= seed < _U64:
+        raise ValueError(f"invalid `seed` = {seed}: allowed an integer in [0, 2**64 - 1]")
+    return seed
 
 
 def _arrays(value: Any) -> Any:

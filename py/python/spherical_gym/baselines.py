@@ -22,6 +22,7 @@ metrics for the same seed::
 from __future__ import annotations
 
 import json
+import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -41,6 +42,9 @@ __all__ = [
     "names",
     "resolve_spec",
 ]
+
+#: Most worker threads of the native pools (``env_core::batch::MAX_THREADS``).
+_MAX_THREADS = 1024
 
 
 def names() -> tuple[str, ...]:
@@ -254,11 +258,13 @@ def evaluate(
     Returns:
         One dict per seed, in order: ``seed``, ``metrics`` (the docs/design.md#metrics dict) and
         ``termination`` (reason or None).
+
+    Raises:
+        TypeError: a seed or ``threads`` that is not an int (a float or bool is not truncated).
+        ValueError: a seed outside [0, 2**64 - 1] or ``threads`` outside [0, 1024] (named).
     """
-    seeds = [int(s) for s in seeds]
-    if any(s < 0 for s in seeds):
-        raise ValueError("seeds must be non-negative integers")
-    return _native.evaluate(config_of(config), resolve_spec(name, **gains), seeds, int(threads))
+    checked = [_episode_seed(s, f"seeds[{i}]") for i, s in enumerate(seeds)]
+    return _native.evaluate(config_of(config), resolve_spec(name, **gains), checked, _threads(threads))
 
 
 def evaluate_trace(
@@ -267,4 +273,25 @@ def evaluate_trace(
     """One closed-loop episode in Rust with its trace: ``(result, trace)``, the trace holding ``t``
     (s), true angles ``q``, reference ``q_d`` (rad), commands ``tau_cmd`` and applied torques
     ``tau`` (N·m) per step."""
-    return _native.evaluate_trace(config_of(config), resolve_spec(name, **gains), int(seed))
+    return _native.evaluate_trace(config_of(config), resolve_spec(name, **gains), _episode_seed(seed, "seed"))
+
+
+def _episode_seed(seed: Any, name: str) -> int:
+    """``seed`` checked to be an integer in [0, 2**64 - 1] (a float or bool is refused, not truncated)."""
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"`{name}` must be an int, got {type(seed).__name__} ({seed!r})")
+    if not 0 <= int(seed) < 2**64:
+        raise ValueError(f"invalid `{name}` = {int(seed)}: allowed an integer in [0, 2**64 - 1]")
+    return int(seed)
+
+
+def _threads(threads: Any) -> int:
+    """``threads`` checked to be an integer in [0, 1024] (0 = every core, as the native pools)."""
+    if isinstance(threads, bool) or not isinstance(threads, numbers.Integral):
+        raise TypeError(f"`threads` must be an int, got {type(threads).__name__} ({threads!r})")
+    if not 0 <= int(threads) <= _MAX_THREADS:
+        raise ValueError(
+            f"invalid `threads` = {int(threads)}: allowed an integer in [0, {_MAX_THREADS}] "
+            "(0 = every core, 1 = the calling thread)"
+        )
+    return int(threads)

@@ -238,7 +238,14 @@ class SphericalVecEnv(VecEnv):
         """Sets the seeds of the next ``reset()``: environment i gets ``seed + i``."""
         if seed is None:
             seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
-        self._seeds = [int(seed) + i for i in range(self.num_envs)]
+        # Checked here, not at reset(): a float or a bool would be truncated by int().
+        base = native_seed(seed)
+        if base + self.num_envs - 1 >= 2**64:
+            raise ValueError(
+                f"invalid `seed` = {base}: allowed an integer in [0, 2**64 - num_envs] "
+                f"(environment i gets seed + i; num_envs = {self.num_envs})"
+            )
+        self._seeds = [base + i for i in range(self.num_envs)]
         return self._seeds
 
     def close(self) -> None:
