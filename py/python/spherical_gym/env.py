@@ -145,7 +145,8 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``action_mode``, ``residual_controller``, ``residual_scale``, ``action_clip``: see Action Space.
     - ``render_mode``: ``"rgb_array"`` (an (H, W, 3) uint8 frame: 3D rotor, shaft and reference
       shaft, error and torque traces) or ``"human"`` (a matplotlib window). ``render_width``,
-      ``render_height`` and ``render_window`` (steps shown in the traces) size it.
+      ``render_height`` (pixels, integers in [16, 8192]) and ``render_window`` (steps shown in the
+      traces, an integer in [1, 10⁷]) size it.
     - ``options``: an :class:`~spherical_gym.options.EnvOptions` holding every argument above
       but the render settings, instead of passing them one by one (not both).
 
@@ -208,7 +209,9 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"unknown render_mode {render_mode!r}; valid: {', '.join(self.metadata['render_modes'])}"
             )
         self.render_mode = render_mode
-        self._render_size = (int(render_width), int(render_height), int(render_window))
+        from spherical_gym.render import check_render_size
+
+        self._render_size = check_render_size(render_width, render_height, render_window, prefix="render_")
         self.observation_space = observation_space(self.config)
         self.action_space = action_space()
         self.torque_limit_nm = np.asarray(self.config.torque_limit_nm, dtype=np.float64)

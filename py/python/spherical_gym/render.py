@@ -11,12 +11,13 @@ R(q_d)·e_z, dashed.
 
 from __future__ import annotations
 
+import numbers
 from collections import deque
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Renderer", "rotation_matrix"]
+__all__ = ["RENDER_SIZE_RANGE", "RENDER_WINDOW_RANGE", "Renderer", "check_render_size", "rotation_matrix"]
 
 AXES = ("α", "β", "γ")
 COLORS = ("tab:blue", "tab:orange", "tab:green")
@@ -32,6 +33,39 @@ def rotation_matrix(q: np.ndarray) -> np.ndarray:
     return rx @ ry @ rz
 
 
+#: Allowed frame sizes (pixels) and trace windows (control steps) of the renderers.
+RENDER_SIZE_RANGE = (16, 8192)
+RENDER_WINDOW_RANGE = (1, 10_000_000)
+
+
+def check_render_size(width: Any, height: Any, window: Any, prefix: str = "") -> tuple[int, int, int]:
+    """``(width, height, window)`` checked to be integers in their ranges (not truncated floats).
+
+    Args:
+        width, height: the frame size in pixels, each in :data:`RENDER_SIZE_RANGE`.
+        window: the control steps shown in the traces, in :data:`RENDER_WINDOW_RANGE`.
+        prefix: put before the argument names in messages (``"render_"`` for the environments).
+
+    Raises:
+        TypeError: a value that is not an int (a float, a bool or a string).
+        ValueError: a value out of its range; the message names the argument and the range.
+    """
+    out = []
+    for name, value, (low, high) in (
+        ("width", width, RENDER_SIZE_RANGE),
+        ("height", height, RENDER_SIZE_RANGE),
+        ("window", window, RENDER_WINDOW_RANGE),
+    ):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise TypeError(f"`{prefix}{name}` must be an int, got {type(value).__name__} ({value!r})")
+        if not low <= int(value) <= high:
+            raise ValueError(
+                f"invalid `{prefix}{name}` = {int(value)}: allowed an integer in [{low}, {high}]"
+            )
+        out.append(int(value))
+    return out[0], out[1], out[2]
+
+
 class Renderer:
     """Draws frames of one environment; keeps the last ``window`` steps of error and torque.
 
@@ -44,8 +78,9 @@ class Renderer:
     def __init__(self, mode: str, width: int = 720, height: int = 480, window: int = 1000) -> None:
         if mode not in ("rgb_array", "human"):
             raise ValueError(f"unknown render mode {mode!r}; valid: rgb_array, human")
+        width, height, window = check_render_size(width, height, window)
         self.mode = mode
-        self.width, self.height = int(width), int(height)
+        self.width, self.height = width, height
         self.t: deque[float] = deque(maxlen=window)
         self.err_deg: deque[np.ndarray] = deque(maxlen=window)
         self.tau: deque[np.ndarray] = deque(maxlen=window)
