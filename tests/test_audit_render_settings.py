@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-
 # Render settings: a negative, float or string size was truncated or passed on unchecked.
 
 
