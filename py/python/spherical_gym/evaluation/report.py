@@ -115,15 +115,26 @@ def aggregate(policy: str, suite: str, episodes: list[dict]) -> LeaderboardRow:
 
 
 def rank_rows(rows: list[LeaderboardRow]) -> list[LeaderboardRow]:
-    """Ranks rows within each suite by score (ties share the better rank); sorted by suite, rank."""
+    """Ranks rows within each suite by score (ties share the better rank); sorted by suite, rank.
+
+    A row whose score is NaN (no episodes, or a NaN metric in a results file) ranks after every
+    scored row: NaN compares false with everything, so sorting on it would put it anywhere,
+    first included.
+    """
     by_suite: dict[str, list[LeaderboardRow]] = {}
     for r in rows:
         by_suite.setdefault(r.suite, []).append(r)
     out = []
     for suite in by_suite:
-        ordered = sorted(by_suite[suite], key=lambda r: (r.score, r.policy))
+        ordered = sorted(
+            by_suite[suite],
+            key=lambda r: (math.isnan(r.score), 0.0 if math.isnan(r.score) else r.score, r.policy),
+        )
         for i, r in enumerate(ordered):
-            r.rank = ordered[i - 1].rank if i and r.score == ordered[i - 1].score else i + 1
+            tied = i and (
+                r.score == ordered[i - 1].score or (math.isnan(r.score) and math.isnan(ordered[i - 1].score))
+            )
+            r.rank = ordered[i - 1].rank if tied else i + 1
         out += ordered
     return out
 
