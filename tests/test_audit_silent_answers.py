@@ -130,3 +130,18 @@ def test_baselines_evaluate_refuses_non_integer_seeds_and_names_threads():
         baselines.evaluate_trace("smc", "uncertain", 3.0)
     (one,) = baselines.evaluate("smc", "uncertain", [np.int64(3)], threads=1)
     assert one["seed"] == 3
+
+
+def test_controller_policy_episode_start_of_another_shape_is_refused_not_flattened():
+    from spherical_gym import baselines
+
+    policy = baselines.make("smc", "uncertain")
+    obs = np.zeros((6, 26), np.float32)
+    with pytest.raises(
+        ValueError, match=r"^`episode_start` must have shape \(6,\) or be one flag, got \(2, 3\)$"
+    ):
+        policy.predict(obs, episode_start=np.ones((2, 3), bool))
+    with pytest.raises(ValueError, match=r"got \(6, 1\)$"):
+        policy.predict(obs, episode_start=np.ones((6, 1), bool))
+    assert policy.predict(obs, episode_start=np.ones(6, bool))[0].shape == (6, 3)
+    assert policy.predict(obs, episode_start=True)[0].shape == (6, 3)

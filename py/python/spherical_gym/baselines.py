@@ -166,12 +166,14 @@ class ControllerPolicy:
         starts = np.asarray(episode_start)
         if starts.dtype.kind not in "biu":
             raise TypeError(f"`episode_start` must be a bool array, got dtype {starts.dtype}")
-        starts = starts.astype(bool).reshape(-1)
-        if starts.size == 1 and n > 1:
-            starts = np.repeat(starts, n)
+        if starts.size == 1:  # one flag for every environment
+            return np.repeat(starts.astype(bool).reshape(-1), n)
+        # Only (N,): a (2, 3) array for 6 environments is a caller's mistake, not a layout to flatten.
         if starts.shape != (n,):
-            raise ValueError(f"`episode_start` must have shape ({n},), got {np.shape(episode_start)}")
-        return starts
+            raise ValueError(
+                f"`episode_start` must have shape ({n},) or be one flag, got {np.shape(episode_start)}"
+            )
+        return starts.astype(bool)
 
     def act(self, observation: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
         """Normalized actions a = clamp(τ/τ_max, −1, 1), float32, (3,) or (N, 3) like the input."""
