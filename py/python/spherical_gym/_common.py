@@ -17,6 +17,7 @@ __all__ = [
     "RESIDUAL_CONTROLLERS",
     "ActionOptions",
     "action_space",
+    "batch_seed",
     "metrics_from_row",
     "native_seed",
     "observation_space",
@@ -113,6 +114,25 @@ def native_seed(seed: int) -> int:
     seed = int(seed)
     if not 0 <= seed < _U64:
         raise ValueError(f"invalid `seed` = {seed}: allowed an integer in [0, 2**64 - 1]")
+    return seed
+
+
+def batch_seed(seed: int, num_envs: int) -> int:
+    """A base seed of ``num_envs`` environments seeded ``seed + i``, as the native 64-bit seed.
+
+    Raises:
+        TypeError: not an integer (a bool or a float is refused, not truncated).
+        ValueError: outside [0, 2**64 - num_envs]: environment i's seed ``seed + i`` would wrap
+            modulo 2**64 and repeat another seed's episode (2**64 - 1 and 0 for environment 1).
+    """
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"`seed` must be an int, got {type(seed).__name__}")
+    seed, n = int(seed), int(num_envs)
+    if not 0 <= seed <= _U64 - n:
+        raise ValueError(
+            f"invalid `seed` = {seed}: allowed an integer in [0, 2**64 - num_envs] "
+            f"(environment i gets seed + i; num_envs = {n})"
+        )
     return seed
 
 

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from spherical_gym import _native
-from spherical_gym._common import ActionOptions
+from spherical_gym._common import ActionOptions, batch_seed
 from spherical_gym.config import ConfigLike, parse_config, resolve_config
 from spherical_gym.registration import RegisteredScenario, scenario_for
 
@@ -205,13 +205,15 @@ class EnvOptions:
 
         Args:
             num_envs: number of environments, an integer >= 1.
-            seed: base seed of the native generators.
+            seed: base seed of the native generators (environment i gets ``seed + i``), an integer
+                in [0, 2**64 - num_envs].
             autoreset_mode: ``"next_step"``, ``"same_step"`` or ``"disabled"``.
             threads: 1 (calling thread), 0 (every core) or k > 1 worker threads.
 
         Raises:
-            TypeError: ``num_envs`` or ``threads`` is not an int.
-            ValueError: ``num_envs`` < 1 or ``threads`` < 0.
+            TypeError: ``num_envs``, ``threads`` or ``seed`` is not an int.
+            ValueError: ``num_envs`` < 1, ``threads`` < 0 or ``seed`` outside
+                [0, 2**64 - num_envs] (it would wrap).
         """
         return native_batch(self.env_config, num_envs, seed, autoreset_mode, threads, self.action)
 
@@ -295,8 +297,9 @@ def native_batch(
     """The native batch of ``config`` and ``action`` (residual mode adds the built-in controller).
 
     Raises:
-        TypeError: ``num_envs`` or ``threads`` is not an int.
-        ValueError: ``num_envs`` < 1 or ``threads`` < 0.
+        TypeError: ``num_envs``, ``threads`` or ``seed`` is not an int.
+        ValueError: ``num_envs`` < 1, ``threads`` < 0 or ``seed`` outside [0, 2**64 - num_envs]
+            (environment i gets ``seed + i``; a larger base would wrap).
     """
     if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer):
         raise TypeError(f"`num_envs` must be an int, got {type(num_envs).__name__}")
@@ -306,6 +309,8 @@ def native_batch(
         raise ValueError(f"invalid `num_envs` = {num_envs}: allowed an integer >= 1")
     if threads < 0:
         raise ValueError(f"invalid `threads` = {threads}: allowed an integer >= 0 (0 = every core)")
+    # The native batch seeds environment i with seed.wrapping_add(i): refuse what would wrap.
+    seed = batch_seed(seed, int(num_envs))
     if action.action_mode == "residual":
         from spherical_gym import _residual
 

@@ -13,6 +13,7 @@ from spherical_gym import _native
 from spherical_gym._common import (
     ActionOptions,
     action_space,
+    batch_seed,
     metrics_from_row,
     native_seed,
     observation_space,
@@ -239,12 +240,7 @@ class SphericalVecEnv(VecEnv):
         if seed is None:
             seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
         # Checked here, not at reset(): a float or a bool would be truncated by int().
-        base = native_seed(seed)
-        if base + self.num_envs - 1 >= 2**64:
-            raise ValueError(
-                f"invalid `seed` = {base}: allowed an integer in [0, 2**64 - num_envs] "
-                f"(environment i gets seed + i; num_envs = {self.num_envs})"
-            )
+        base = batch_seed(seed, self.num_envs)
         self._seeds = [base + i for i in range(self.num_envs)]
         return self._seeds
 

@@ -15,6 +15,7 @@ from spherical_gym import _native
 from spherical_gym._common import (
     ActionOptions,
     action_space,
+    batch_seed,
     metrics_from_row,
     native_seed,
     observation_space,
@@ -109,7 +110,8 @@ class SphericalVectorEnv(VectorEnv):
             one by one (not both; ``max_episode_steps`` then sets its horizon).
         other arguments: as :class:`~spherical_gym.env.SphericalActuatorEnv`.
 
-    Seeding (as ``SyncVectorEnv``): ``reset(seed=s)`` seeds environment i with s + i; a list gives
+    Seeding (as ``SyncVectorEnv``): ``reset(seed=s)`` seeds environment i with s + i (s an integer
+    in [0, 2**64 - num_envs]: a larger one would wrap and repeat other seeds); a list gives
     one seed per environment (None entries continue their generator); ``reset()`` continues every
     generator; the first ``reset()`` without a seed draws the base seed from ``np_random``.
     Same seeds give the same observations and rewards as single environments.
@@ -235,9 +237,10 @@ class SphericalVectorEnv(VectorEnv):
             reset_mask = np.asarray(reset_mask)
             if reset_mask.shape != (n,) or reset_mask.dtype != np.bool_:
                 raise ValueError(f"`options['reset_mask']` must be a bool array of shape ({n},)")
+        # Checked before anything is seeded: a refused seed leaves the environments as they were.
+        seeds = self._seeds(seed)
         if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
             super().reset(seed=int(seed))
-        seeds = self._seeds(seed)
         if reset_mask is None and seeds is not None and isinstance(seeds, int):
             self._batch.reset(seeds)
         elif reset_mask is None and seeds is None:
@@ -267,7 +270,8 @@ class SphericalVectorEnv(VectorEnv):
         if seed is None:
             return derive()
         if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-            return native_seed(int(seed))
+            # Environment i gets seed + i: a base above 2**64 - n would wrap (2**64 - 1 + 1 -> 0).
+            return batch_seed(int(seed), n)
         if isinstance(seed, Sequence) and not isinstance(seed, str):
             if len(seed) != n:
                 raise ValueError(f"`seed` as a list must have num_envs = {n} entries, got {len(seed)}")
