@@ -1,5 +1,5 @@
-"""Regression tests of the fifth audit: wrapped vector seeds, masked actions, policy ids of
-files replaced between reads, and truthy flags."""
+"""Regression tests of the fifth audit, item 1: vector and batch base seeds that would wrap
+modulo 2**64 (environment i gets seed + i) are refused, not wrapped onto other seeds."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import spherical_gym  # noqa: F401  (registers the ids)
-from spherical_gym import SphericalActuatorEnv, SphericalVectorEnv
+from spherical_gym import SphericalActuatorEnv, SphericalVectorEnv, _native
 from spherical_gym.options import EnvOptions
 from spherical_gym.sb3 import SphericalVecEnv
 from spherical_gym.vector import make_native_batch
@@ -65,3 +65,21 @@ def test_sb3_vec_env_refuses_a_wrapping_seed():
     venv = SphericalVecEnv(num_envs=3)
     with pytest.raises(ValueError, match="`seed`"):
         venv.seed(U64 - 2)
+
+
+def test_native_kernel_benchmarks_refuse_a_wrapping_base_seed():
+    config = EnvOptions().env_config
+    with pytest.raises(ValueError, match=r"`seed`.*\[0, 2\*\*64 - n\]"):
+        _native.KernelBench(config, 3, seed=U64 - 2)
+    with pytest.raises(ValueError, match=r"`seed`.*\[0, 2\*\*64 - n\]"):
+        _native.kernel_throughput(config, 2, 1, seed=U64 - 1, warmup=0)
+    assert _native.KernelBench(config, 3, seed=U64 - 3).num_envs == 3
+
+
+@pytest.mark.xfail(strict=True, reason="native BatchEnv (py/src/batch.rs) still wraps; its callers check")
+def test_native_batch_env_refuses_a_wrapping_base_seed():
+    config = EnvOptions().env_config
+    with pytest.raises(ValueError, match="`seed`"):
+        _native.BatchEnv(config, 3, seed=U64 - 1)
+    with pytest.raises(ValueError, match="`seed`"):
+        _native.BatchEnv(config, 3).reset(U64 - 1)

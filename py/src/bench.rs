@@ -11,7 +11,7 @@ use pyo3::types::PyDict;
 
 use crate::batch::BUFFER_BYTES_PER_ENV;
 use crate::config::PyEnvConfig;
-use crate::errors::{batch_error, config_error};
+use crate::errors::{batch_error, check_batch_seed, config_error};
 
 fn bench_error(e: BenchError) -> PyErr {
     match e {
@@ -22,7 +22,8 @@ fn bench_error(e: BenchError) -> PyErr {
 
 /// Throughput of the Rust batch kernel alone, env-steps/s (`env_core::bench::kernel_throughput`).
 ///
-/// Builds a `BatchEnv` of `n` environments of `config` (seeded `seed + i`, `autoreset_mode`,
+/// Builds a `BatchEnv` of `n` environments of `config` (seeded `seed + i`, `seed` in
+/// [0, 2**64 − n], else `ValueError`; `autoreset_mode`,
 /// `threads` as in `BatchEnv`) and steps it `steps` times in Rust with the GIL released, cycling
 /// through 16 pre-generated batches of uniform actions in [-1, 1] (scaled by `action_scale`).
 /// `warmup` untimed steps come first. Episodes that end are reset as the mode says (the resets
@@ -43,6 +44,7 @@ pub fn kernel_throughput(
     warmup: usize,
     action_scale: f64,
 ) -> PyResult<f64> {
+    check_batch_seed(seed, n, "n")?;
     let mode = AutoresetMode::parse(autoreset_mode).map_err(config_error)?;
     let shared = Arc::clone(&config.inner);
     py.detach(|| bench::kernel_throughput(shared, n, steps, threads, seed, mode, warmup, action_scale))
@@ -60,7 +62,8 @@ pub struct PyKernelBench {
 
 #[pymethods]
 impl PyKernelBench {
-    /// `n` environments of `config` (seeded `seed + i`), `threads` and `autoreset_mode` as in
+    /// `n` environments of `config` (seeded `seed + i`, `seed` in [0, 2**64 − n], else
+    /// `ValueError`), `threads` and `autoreset_mode` as in
     /// `BatchEnv`; actions cycle through 16 pre-generated uniform batches (seeded by `seed`).
     #[new]
     #[pyo3(signature = (config, n, threads = 1, seed = 0, autoreset_mode = "next_step"))]
@@ -72,6 +75,7 @@ impl PyKernelBench {
         seed: u64,
         autoreset_mode: &str,
     ) -> PyResult<Self> {
+        check_batch_seed(seed, n, "n")?;
         let mode = AutoresetMode::parse(autoreset_mode).map_err(config_error)?;
         let shared = Arc::clone(&config.inner);
         let bench =

@@ -48,3 +48,17 @@ pub fn episode_over(e: EpisodeOver) -> PyErr {
 pub fn invalid_argument(name: &str, value: impl std::fmt::Display, allowed: &str) -> PyErr {
     config_error(ConfigError::new(name, value, allowed))
 }
+
+/// Checks the base `seed` of `n` environments seeded `seed + i` (argument `count` names `n`): a
+/// `ValueError` where the last seed would pass 2**64 − 1 and wrap to a smaller one (repeating
+/// another seed's episodes), allowed `[0, 2**64 - n]`.
+pub fn check_batch_seed(seed: u64, n: usize, count: &str) -> pyo3::PyResult<()> {
+    let last = (n as u64).saturating_sub(1);
+    if seed > u64::MAX - last {
+        return Err(PyValueError::new_err(format!(
+            "invalid `seed` = {seed}: allowed an integer in [0, 2**64 - {count}] (environment i \
+             gets seed + i; {count} = {n})"
+        )));
+    }
+    Ok(())
+}
