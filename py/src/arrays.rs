@@ -2,7 +2,8 @@
 //!
 //! Inputs may be NumPy arrays of any real dtype (float32 and float64 take a copy-free fast path;
 //! integer dtypes are converted), or anything `numpy.asarray` turns into one (lists, tuples,
-//! scalars). Strings, objects, booleans and complex numbers are rejected with a `TypeError`;
+//! scalars). Strings, objects, booleans, complex numbers and NumPy masked arrays (whose mask
+//! would be dropped) are rejected with a `TypeError`;
 //! a wrong shape, a NaN/inf or an out-of-range value with a `ValueError`. Every message names the
 //! argument.
 
@@ -10,7 +11,8 @@ use numpy::prelude::*;
 use numpy::{PyArrayDyn, PyUntypedArray};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyList;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyList, PyType};
 
 /// Formats a shape as Python does, e.g. `(8, 3)` or `(3,)`; `None` dimensions print as their label.
 fn format_shape(dims: &[Option<usize>], labels: &[&str]) -> String {
@@ -99,9 +101,34 @@ fn copy_typed<T: numpy::Element + Copy + Into<f64>>(
     Ok(shape)
 }
 
+static MASKED_ARRAY: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+
+/// Refuses a NumPy masked array (`TypeError` naming the argument and what to pass instead): it is
+/// an `ndarray` subclass whose data alone would be read, its masked values used as if valid and
+/// its mask silently dropped. An exact `ndarray` (the usual argument) or a non-array costs one or
+/// two type comparisons; only another `ndarray` subclass is checked against
+/// `numpy.ma.MaskedArray` (imported once, on the first such argument). Nothing is copied.
+pub fn refuse_masked(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<()> {
+    if obj.is_exact_instance_of::<PyUntypedArray>() || !obj.is_instance_of::<PyUntypedArray>() {
+        return Ok(());
+    }
+    let masked = MASKED_ARRAY.import(obj.py(), "numpy.ma", "MaskedArray")?;
+    if obj.is_instance(masked)? {
+        return Err(PyTypeError::new_err(format!(
+            "`{name}` must not be a numpy masked array ({}): its mask would be ignored and the \
+             masked values used; pass np.ma.filled(a, value) to choose the masked entries' values, \
+             or a.data for the raw values",
+            type_name(obj)
+        )));
+    }
+    Ok(())
+}
+
 /// Reads `obj` as a real-valued array of the expected shape into `out` (as f64, C order) and
-/// checks every value is finite. Returns the actual shape.
+/// checks every value is finite. Returns the actual shape. A NumPy masked array is refused
+/// ([`refuse_masked`]).
 pub fn read_f64(obj: &Bound<'_, PyAny>, spec: &Spec<'_>, out: &mut Vec<f64>) -> PyResult<Vec<usize>> {
+    refuse_masked(obj, spec.name)?;
     let shape = if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
         copy_typed(a, spec, out)?
     } else if let Ok(a) = obj.cast::<PyArrayDyn<f32>>() {

@@ -22,6 +22,7 @@ __all__ = [
     "native_seed",
     "observation_space",
     "parse_true_params",
+    "refuse_masked",
 ]
 
 #: Action modes: the action is the (normalized) torque, or a correction on a built-in controller.
@@ -134,6 +135,27 @@ def batch_seed(seed: int, num_envs: int) -> int:
             f"(environment i gets seed + i; num_envs = {n})"
         )
     return seed
+
+
+def refuse_masked(value: Any, name: str) -> None:
+    """Refuses a NumPy masked array as argument ``name``.
+
+    A masked array is an ``ndarray`` subclass: read as an array, its masked entries' values are
+    used as if valid and the mask is silently dropped. Cheap (no copy, no import on the usual
+    path): an exact ``ndarray`` or a non-array costs one or two type checks; only another
+    ``ndarray`` subclass is checked against ``numpy.ma.MaskedArray``.
+
+    Raises:
+        TypeError: ``value`` is a ``numpy.ma.MaskedArray``; the message says what to pass instead.
+    """
+    if type(value) is np.ndarray or not isinstance(value, np.ndarray):
+        return
+    if isinstance(value, np.ma.MaskedArray):
+        raise TypeError(
+            f"`{name}` must not be a numpy masked array ({type(value).__name__}): its mask would be "
+            "ignored and the masked values used; pass np.ma.filled(a, value) to choose the masked "
+            "entries' values, or a.data for the raw values"
+        )
 
 
 def _arrays(value: Any) -> Any:

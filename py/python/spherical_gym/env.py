@@ -61,8 +61,9 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Actions must be finite and lie in [-1, 1]: out-of-range values raise ``ValueError`` unless
     ``action_clip=True`` (then they are clipped); NaN/inf always raise ``ValueError``, a wrong
-    shape ``ValueError``, a non-numeric dtype ``TypeError``. A rejected action leaves the
-    environment unchanged.
+    shape ``ValueError``, a non-numeric dtype or a NumPy masked array (whose mask would be
+    ignored: pass ``np.ma.filled(a, value)`` or ``a.data``) ``TypeError``. A rejected action
+    leaves the environment unchanged.
 
     ## Observation Space
 
@@ -271,7 +272,8 @@ class SphericalActuatorEnv(gym.Env[np.ndarray, np.ndarray]):
 
         Raises:
             ValueError: wrong shape, NaN/inf, or out of [-1, 1] without ``action_clip``.
-            TypeError: a non-numeric action.
+            TypeError: a non-numeric action, or a numpy masked array (refused by the native
+                reader: its mask would be ignored).
             gymnasium.error.ResetNeeded: before the first ``reset()``.
             spherical_gym.EpisodeOverError: after the episode ended, until ``reset()``.
         """

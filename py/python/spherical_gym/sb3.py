@@ -18,6 +18,7 @@ from spherical_gym._common import (
     native_seed,
     observation_space,
     parse_true_params,
+    refuse_masked,
 )
 from spherical_gym._native import REWARD_TERM_NAMES, TERMINATION_NAMES
 from spherical_gym.config import ConfigLike
@@ -201,7 +202,13 @@ class SphericalVecEnv(VecEnv):
     _batch_seeded = False
 
     def step_async(self, actions: np.ndarray) -> None:
-        """Stores the actions (N, 3) of the next ``step_wait``."""
+        """Stores the actions (N, 3) of the next ``step_wait``.
+
+        Raises:
+            TypeError: ``actions`` is a numpy masked array (its mask would be ignored); pass
+                ``np.ma.filled(a, value)`` or ``a.data``.
+        """
+        refuse_masked(actions, "actions")
         self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:

@@ -20,6 +20,7 @@ from spherical_gym._common import (
     native_seed,
     observation_space,
     parse_true_params,
+    refuse_masked,
 )
 from spherical_gym._native import METRIC_NAMES, REWARD_TERM_NAMES
 from spherical_gym.config import ConfigLike
@@ -376,12 +377,15 @@ class SphericalVectorEnv(VectorEnv):
         truncations, info)``.
 
         Raises:
-            ValueError / TypeError: invalid actions (nothing is stepped).
+            ValueError / TypeError: invalid actions (nothing is stepped); a numpy masked array is
+                refused (``TypeError``: pass ``np.ma.filled(a, value)`` or ``a.data``).
             spherical_gym.EpisodeOverError: with ``DISABLED`` autoreset, an ended environment was
                 stepped before being reset (the message names the first; nothing is stepped).
         """
         if self._needs_reset:
             raise ResetNeeded("call reset() before step()")
+        # The native batch reads an ndarray subclass's data: a masked array's mask would be lost.
+        refuse_masked(actions, "actions")
         # One native call: the step's arrays, was_reset, the ended episodes' metrics, the
         # started episodes' true parameters and the termination reasons, already as info columns.
         obs, rewards, terminated, truncated, terms, _codes, was_reset, metrics, reset_info, reasons = (
