@@ -45,12 +45,14 @@ impl PyPolicyFile {
         Ok(Self { inner: Arc::new(policy) })
     }
 
-    /// Validates the bytes of a policy file.
+    /// Validates the bytes of a policy file (`ValueError` naming the key or tensor, prefixed
+    /// with `source`, what the bytes are: e.g. the file they were read from).
     #[staticmethod]
-    fn from_bytes(data: &[u8]) -> PyResult<Self> {
-        let policy = policy::PolicyFile::from_bytes(data)
-            .and_then(LearnedPolicy::new)
-            .map_err(|e| policy_error("policy file", e))?;
+    #[pyo3(signature = (data, source = "policy file"))]
+    fn from_bytes(py: Python<'_>, data: &[u8], source: &str) -> PyResult<Self> {
+        let policy = py
+            .detach(|| policy::PolicyFile::from_bytes(data).and_then(LearnedPolicy::new))
+            .map_err(|e| policy_error(source, e))?;
         Ok(Self { inner: Arc::new(policy) })
     }
 

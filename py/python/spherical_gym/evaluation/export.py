@@ -22,7 +22,6 @@ around the VecNormalize statistics: an export that would not act as the model do
 
 from __future__ import annotations
 
-import hashlib
 import json
 import zipfile
 from pathlib import Path
@@ -39,14 +38,6 @@ __all__ = ["EXPORT_TOLERANCE", "SUPPORTED_ALGORITHMS", "export_policy", "policy_
 SUPPORTED_ALGORITHMS = ("ppo", "a2c", "sac", "td3", "ddpg")
 #: Largest |action difference| between the exported file and ``predict`` accepted at export.
 EXPORT_TOLERANCE = 1e-5
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _modules(module: Any) -> list[tuple[str, Any]]:
@@ -197,10 +188,11 @@ def policy_bytes(sb3: SB3Policy) -> bytes:
         normalization = {"epsilon": float(vn.epsilon), "clip_obs": float(vn.clip_obs)}
         tensors["obs_norm.mean"] = np.ascontiguousarray(vn.obs_rms.mean)
         tensors["obs_norm.var"] = np.ascontiguousarray(vn.obs_rms.var)
-    source: dict[str, str] = {"model": sb3.path.name, "model_sha256": _sha256(sb3.path)}
+    # The hashes of the bytes SB3Policy loaded (not of the files read again: they may have changed).
+    source: dict[str, str] = {"model": sb3.path.name, "model_sha256": sb3.sha256["model"]}
     for kind, path in (("vecnormalize", sb3.stats_path), ("sidecar", sb3.sidecar_path)):
-        if path is not None and path.is_file():
-            source[kind], source[f"{kind}_sha256"] = path.name, _sha256(path)
+        if path is not None and kind in sb3.sha256:
+            source[kind], source[f"{kind}_sha256"] = path.name, sb3.sha256[kind]
     metadata = {
         "format": POLICY_FORMAT,
         "format_version": str(POLICY_FORMAT_VERSION),

@@ -33,6 +33,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import inspect
+import io
 import json
 import pickle
 import zipfile
@@ -183,24 +184,34 @@ class BuiltinPolicy(Policy):
         raise RuntimeError("built-in controllers run in the Rust closed loop (evaluation.runner)")
 
 
-def _file_digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:16]
+def _read_bytes(path: Path) -> bytes:
+    """The whole content of ``path``, read once: a policy is loaded from, and its id hashed
+    over, these same bytes (a file replaced between two reads would give an id describing
+    another file than the one evaluated)."""
+    return path.read_bytes()
 
 
-def detect_algorithm(path: Path) -> str:
+def _digest(data: bytes) -> str:
+    """The full SHA-256 hex digest of ``data``."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def detect_algorithm(path: Path, data: bytes | None = None) -> str:
     """Reads the algorithm of a stable-baselines3 model file from its stored policy class.
+
+    Args:
+        path: the model file (named in messages).
+        data: the file's content when already read (then ``path`` is not read again).
 
     Raises:
         ValueError: the file is missing, not a zip archive, or not a stable-baselines3 model.
     """
-    if not path.is_file():
-        raise ValueError(f"model file {str(path)!r} does not exist")
+    if data is None:
+        if not path.is_file():
+            raise ValueError(f"model file {str(path)!r} does not exist")
+        data = _read_bytes(path)
     try:
-        with zipfile.ZipFile(path) as zf:
+        with zipfile.ZipFile(io.BytesIO(data)) as zf:
             data = json.loads(zf.read("data"))
     except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"{str(path)!r} is not a readable stable-baselines3 model file ({err})") from None
@@ -234,12 +245,13 @@ def _algorithm_class(algo: str) -> type:
     return classes[algo]
 
 
-def _read_sidecar(path: Path) -> dict[str, Any]:
-    """The validated sidecar of a model (``{}`` when there is none)."""
-    if not path.is_file():
+def _read_sidecar(path: Path, data: bytes | None) -> dict[str, Any]:
+    """The validated sidecar ``path`` of a model from its content ``data`` (``{}`` when there is
+    none: ``data`` None)."""
+    if data is None:
         return {}
     try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
+        meta = json.loads(data.decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"{str(path)!r} is not valid JSON: {err}") from None
     if not isinstance(meta, dict):
@@ -257,21 +269,19 @@ def _read_sidecar(path: Path) -> dict[str, Any]:
     return meta
 
 
-def _load_vecnormalize(path: Path) -> Any:
-    """VecNormalize statistics from ``path``, checked to be VecNormalize for 26 observations.
+def _load_vecnormalize(path: Path, data: bytes) -> Any:
+    """VecNormalize statistics from ``data``, the content of ``path``, checked to be VecNormalize
+    for 26 observations.
 
     Raises:
-        ValueError: unreadable, corrupt or of another type (one line naming the file).
+        ValueError: corrupt or of another type (one line naming the file).
     """
     from stable_baselines3.common.vec_env import VecNormalize
 
     from spherical_gym._native import OBS_DIM
 
     try:
-        with open(path, "rb") as fh:
-            stats = pickle.load(fh)
-    except OSError:
-        raise
+        stats = pickle.loads(data)
     except Exception as err:  # unpickling corrupt data fails with arbitrary exception types
         reason = " ".join(f"{type(err).__name__}: {err}".split())
         raise ValueError(f"{str(path)!r} is not readable VecNormalize statistics ({reason})") from None
@@ -314,11 +324,15 @@ class SB3Policy(Policy):
             raise ValueError(f"model file {str(self.path)!r} is a directory, not a model file (PATH.zip)")
         if not self.path.is_file():
             raise ValueError(f"model file {str(self.path)!r} does not exist")
-        self.algo = (algo or detect_algorithm(self.path)).lower()
+        # Every file is read once: what is loaded and what the id (and ``sha256``) hashes are
+        # the same bytes, even if a file is replaced meanwhile.
+        model_bytes = _read_bytes(self.path)
+        self.algo = (algo or detect_algorithm(self.path, model_bytes)).lower()
         if self.algo not in SB3_ALGORITHMS:
             raise ValueError(f"unknown algorithm {self.algo!r}; one of {', '.join(SB3_ALGORITHMS)}")
         sidecar = self.path.with_suffix(".json")
-        meta = _read_sidecar(sidecar)
+        sidecar_bytes = _read_bytes(sidecar) if sidecar.is_file() else None
+        meta = _read_sidecar(sidecar, sidecar_bytes)
         self.env_options = check_env_options(meta.get("env_options", {}), repr(str(sidecar)))
         self.action_repeat = _check_action_repeat(meta.get("action_repeat", 1), repr(str(sidecar)))
         # Without the key (or without a sidecar) the model is taken to be trained with
@@ -329,7 +343,7 @@ class SB3Policy(Policy):
             self.path.with_name("vecnormalize.pkl"),
         )
         stats_path = next((c for c in candidates if c.is_file()), None)
-        self.sidecar_path = sidecar if sidecar.is_file() else None
+        self.sidecar_path = sidecar if sidecar_bytes is not None else None
         self.stats_path: Path | None = None
         self.vecnormalize_skipped = not normalization and trained_normalized
         if normalization and trained_normalized and stats_path is None:
@@ -344,11 +358,12 @@ class SB3Policy(Policy):
                 "restore the statistics, or pass --no-normalization "
                 "(normalization=False) to evaluate on raw observations"
             )
-        digest = _file_digest(self.path)
+        #: Full SHA-256 of the bytes loaded, per file: ``model``, ``vecnormalize``, ``sidecar``.
+        self.sha256: dict[str, str] = {"model": _digest(model_bytes)}
         if on_unpickle is not None:
             on_unpickle(self.path)
         try:
-            self.model = _algorithm_class(self.algo).load(self.path, device="cpu")
+            self.model = _algorithm_class(self.algo).load(io.BytesIO(model_bytes), device="cpu")
         except Exception as err:
             reason = " ".join(str(err).split())
             raise ValueError(
@@ -358,11 +373,13 @@ class SB3Policy(Policy):
         if normalization and trained_normalized and stats_path is not None:
             if on_unpickle is not None:
                 on_unpickle(stats_path)
-            self.vecnormalize = _load_vecnormalize(stats_path)
+            stats_bytes = _read_bytes(stats_path)
+            self.vecnormalize = _load_vecnormalize(stats_path, stats_bytes)
             self.stats_path = stats_path
-            digest += "+" + _file_digest(stats_path)
-        if sidecar.is_file():
-            digest += "+" + _file_digest(sidecar)
+            self.sha256["vecnormalize"] = _digest(stats_bytes)
+        if sidecar_bytes is not None:
+            self.sha256["sidecar"] = _digest(sidecar_bytes)
+        digest = "+".join(value[:16] for value in self.sha256.values())  # model+stats+sidecar
         self._hold = None
         if self.action_repeat > 1:
             from spherical_gym.wrappers import ActionHold
@@ -424,11 +441,16 @@ class SafetensorsPolicy(Policy):
             raise ValueError(f"policy file {str(self.path)!r} is a directory, not a PATH.safetensors file")
         if not self.path.is_file():
             raise ValueError(f"policy file {str(self.path)!r} does not exist")
-        self.native = PolicyFile.load(str(self.path))
+        # Read once: the id hashes the very bytes that are loaded (a file replaced between two
+        # reads would give an id describing another file than the one evaluated).
+        data = _read_bytes(self.path)
+        self.native = PolicyFile.from_bytes(data, source=json.dumps(str(self.path)))
         self.metadata: dict[str, str] = dict(self.native.metadata)
         self.env_options = check_env_options(json.loads(self.native.env_options_json), repr(str(self.path)))
         self.action_repeat = int(self.native.action_repeat)
-        self.digest = _file_digest(self.path)
+        #: Full SHA-256 of the bytes loaded.
+        self.sha256 = _digest(data)
+        self.digest = self.sha256[:16]
         self.id = f"safetensors:{self.path.name}:{self.digest}"
         self.label = self.path.stem
         self._hold: Any = None  # made by the first act(): the closed loop in Rust needs none
