@@ -94,7 +94,8 @@ class SphericalVecEnv(VecEnv):
             random. ``seed(s)`` sets the seeds of the next ``reset()`` the same way.
         threads: 1 (calling thread), 0 (every core) or k threads; results do not depend on it.
         render_mode: ``"rgb_array"`` enables ``render()`` / ``get_images()``.
-        info_reward_terms: put the per-step ``reward_terms`` in ``infos`` (default True).
+        info_reward_terms: put the per-step ``reward_terms`` in ``infos`` (default True); a bool
+            (or a NumPy bool), else ``TypeError``.
         options: an :class:`~spherical_gym.options.EnvOptions` instead of the option keywords
             one by one (not both).
         other arguments: as :class:`~spherical_gym.env.SphericalActuatorEnv`.
@@ -128,6 +129,11 @@ class SphericalVecEnv(VecEnv):
         info_reward_terms: bool = True,
         options: EnvOptions | None = None,
     ) -> None:
+        # A bool, not any truthy value: "no" or 0.0 read through bool() would mean the opposite.
+        if not isinstance(info_reward_terms, bool | np.bool_):
+            raise TypeError(
+                f"`info_reward_terms` must be a bool (True or False), got {type(info_reward_terms).__name__}"
+            )
         #: The validated options (configuration and action settings) of every environment.
         self.options: EnvOptions = EnvOptions.from_keywords(
             options,
