@@ -17,10 +17,12 @@ __all__ = [
     "RESIDUAL_CONTROLLERS",
     "ActionOptions",
     "action_space",
+    "batch_seed",
     "metrics_from_row",
     "native_seed",
     "observation_space",
     "parse_true_params",
+    "refuse_masked",
 ]
 
 #: Action modes: the action is the (normalized) torque, or a correction on a built-in controller.
@@ -114,6 +116,46 @@ def native_seed(seed: int) -> int:
     if not 0 <= seed < _U64:
         raise ValueError(f"invalid `seed` = {seed}: allowed an integer in [0, 2**64 - 1]")
     return seed
+
+
+def batch_seed(seed: int, num_envs: int) -> int:
+    """A base seed of ``num_envs`` environments seeded ``seed + i``, as the native 64-bit seed.
+
+    Raises:
+        TypeError: not an integer (a bool or a float is refused, not truncated).
+        ValueError: outside [0, 2**64 - num_envs]: environment i's seed ``seed + i`` would wrap
+            modulo 2**64 and repeat another seed's episode (2**64 - 1 and 0 for environment 1).
+    """
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"`seed` must be an int, got {type(seed).__name__}")
+    seed, n = int(seed), int(num_envs)
+    if not 0 <= seed <= _U64 - n:
+        raise ValueError(
+            f"invalid `seed` = {seed}: allowed an integer in [0, 2**64 - num_envs] "
+            f"(environment i gets seed + i; num_envs = {n})"
+        )
+    return seed
+
+
+def refuse_masked(value: Any, name: str) -> None:
+    """Refuses a NumPy masked array as argument ``name``.
+
+    A masked array is an ``ndarray`` subclass: read as an array, its masked entries' values are
+    used as if valid and the mask is silently dropped. Cheap (no copy, no import on the usual
+    path): an exact ``ndarray`` or a non-array costs one or two type checks; only another
+    ``ndarray`` subclass is checked against ``numpy.ma.MaskedArray``.
+
+    Raises:
+        TypeError: ``value`` is a ``numpy.ma.MaskedArray``; the message says what to pass instead.
+    """
+    if type(value) is np.ndarray or not isinstance(value, np.ndarray):
+        return
+    if isinstance(value, np.ma.MaskedArray):
+        raise TypeError(
+            f"`{name}` must not be a numpy masked array ({type(value).__name__}): its mask would be "
+            "ignored and the masked values used; pass np.ma.filled(a, value) to choose the masked "
+            "entries' values, or a.data for the raw values"
+        )
 
 
 def _arrays(value: Any) -> Any:

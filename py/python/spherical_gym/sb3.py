@@ -13,10 +13,12 @@ from spherical_gym import _native
 from spherical_gym._common import (
     ActionOptions,
     action_space,
+    batch_seed,
     metrics_from_row,
     native_seed,
     observation_space,
     parse_true_params,
+    refuse_masked,
 )
 from spherical_gym._native import REWARD_TERM_NAMES, TERMINATION_NAMES
 from spherical_gym.config import ConfigLike
@@ -92,7 +94,8 @@ class SphericalVecEnv(VecEnv):
             random. ``seed(s)`` sets the seeds of the next ``reset()`` the same way.
         threads: 1 (calling thread), 0 (every core) or k threads; results do not depend on it.
         render_mode: ``"rgb_array"`` enables ``render()`` / ``get_images()``.
-        info_reward_terms: put the per-step ``reward_terms`` in ``infos`` (default True).
+        info_reward_terms: put the per-step ``reward_terms`` in ``infos`` (default True); a bool
+            (or a NumPy bool), else ``TypeError``.
         options: an :class:`~spherical_gym.options.EnvOptions` instead of the option keywords
             one by one (not both).
         other arguments: as :class:`~spherical_gym.env.SphericalActuatorEnv`.
@@ -126,6 +129,11 @@ class SphericalVecEnv(VecEnv):
         info_reward_terms: bool = True,
         options: EnvOptions | None = None,
     ) -> None:
+        # A bool, not any truthy value: "no" or 0.0 read through bool() would mean the opposite.
+        if not isinstance(info_reward_terms, bool | np.bool_):
+            raise TypeError(
+                f"`info_reward_terms` must be a bool (True or False), got {type(info_reward_terms).__name__}"
+            )
         #: The validated options (configuration and action settings) of every environment.
         self.options: EnvOptions = EnvOptions.from_keywords(
             options,
@@ -200,7 +208,13 @@ class SphericalVecEnv(VecEnv):
     _batch_seeded = False
 
     def step_async(self, actions: np.ndarray) -> None:
-        """Stores the actions (N, 3) of the next ``step_wait``."""
+        """Stores the actions (N, 3) of the next ``step_wait``.
+
+        Raises:
+            TypeError: ``actions`` is a numpy masked array (its mask would be ignored); pass
+                ``np.ma.filled(a, value)`` or ``a.data``.
+        """
+        refuse_masked(actions, "actions")
         self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
@@ -239,12 +253,7 @@ class SphericalVecEnv(VecEnv):
         if seed is None:
             seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
         # Checked here, not at reset(): a float or a bool would be truncated by int().
-        base = native_seed(seed)
-        if base + self.num_envs - 1 >= 2**64:
-            raise ValueError(
-                f"invalid `seed` = {base}: allowed an integer in [0, 2**64 - num_envs] "
-                f"(environment i gets seed + i; num_envs = {self.num_envs})"
-            )
+        base = batch_seed(seed, self.num_envs)
         self._seeds = [base + i for i in range(self.num_envs)]
         return self._seeds
 
