@@ -133,22 +133,132 @@ fn all_finite(nodes: &[Node], s: &SampledScenario) -> bool {
     })
 }
 
-/// A NumPy-allocated (N,) array, zero except `value(i)` in the rows `rows`. (NumPy's own
-/// allocation, not a Rust `Vec` handed over: the latter page-faulted afresh on every step here,
-/// about 150 faults for the reset info of a step at N = 4096.)
-fn column<'py, T: Element + Copy>(
-    py: Python<'py>,
-    n: usize,
+/// `col` (zero, from [`ZeroedArrays`]) with `value(i)` in the rows `rows`.
+fn fill_rows<'py, T: Element + Copy>(
+    col: Bound<'py, PyArray1<T>>,
     rows: &[usize],
     value: impl Fn(usize) -> T,
 ) -> PyResult<Bound<'py, PyArray1<T>>> {
-    let col = PyArray1::<T>::zeros(py, n, false);
-    // SAFETY: `col` was just created here; nothing else can view its data yet.
+    // SAFETY: `col` was just created (`ZeroedArrays`); nothing else can view its data yet.
     let values = unsafe { col.as_slice_mut()? };
     for &i in rows {
         values[i] = value(i);
     }
     Ok(col)
+}
+
+/// Rows per task of the parallel zero-fill of [`ZeroedArrays`]: 1024 rows of every array at once
+/// (about 350 KiB for a step's reset and metrics infos), many times the cost of a task's hand-off,
+/// and still a task per thread of two at N = 2048.
+const ZERO_ROWS_PER_TASK: usize = 1024;
+
+/// How many zeroed (N,) or (N, 3) arrays of each kind an info takes from [`ZeroedArrays`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Counts {
+    f64s: usize,
+    axes: usize,
+    i64s: usize,
+    bools: usize,
+}
+
+impl std::ops::Add for Counts {
+    type Output = Counts;
+    fn add(self, o: Counts) -> Counts {
+        Counts {
+            f64s: self.f64s + o.f64s,
+            axes: self.axes + o.axes,
+            i64s: self.i64s + o.i64s,
+            bools: self.bools + o.bools,
+        }
+    }
+}
+
+/// The data of a C-contiguous array of N rows of `row_bytes` bytes each, for the zero-fill.
+#[derive(Clone, Copy)]
+struct RawRows {
+    data: *mut u8,
+    row_bytes: usize,
+}
+
+// SAFETY: `RawRows` only crosses threads in `ZeroedArrays::new`, whose tasks write disjoint row
+// ranges of arrays that nothing else can view until every task has finished.
+unsafe impl Send for RawRows {}
+unsafe impl Sync for RawRows {}
+
+/// Zero-filled NumPy arrays (N,) float64, int64, bool and (N, 3) float64 for one step's info,
+/// handed out one by one. They are allocated uninitialized together and zeroed in one pass on
+/// the batch's threads with the GIL released (`BatchEnv::for_each_row_range`), rather than each
+/// by `numpy.zeros` (a `calloc` memset) on the calling thread: 5.5 MB of reset info alone at
+/// N = 16384, about half of the vector env's serial part per step with two threads. Once the
+/// planned ones of a kind are used up, further ones are allocated zeroed on the spot.
+struct ZeroedArrays<'py> {
+    n: usize,
+    f64s: Vec<Bound<'py, PyArray1<f64>>>,
+    axes: Vec<Bound<'py, PyArray2<f64>>>,
+    i64s: Vec<Bound<'py, PyArray1<i64>>>,
+    bools: Vec<Bound<'py, PyArray1<bool>>>,
+}
+
+impl<'py> ZeroedArrays<'py> {
+    /// `counts` arrays of `envs.len()` rows, zeroed on `envs`' threads.
+    fn new(py: Python<'py>, envs: &BatchEnv, counts: Counts) -> Self {
+        let n = envs.len();
+        // SAFETY (the four `new`): plain data, uninitialized until the zero-fill below writes every
+        // byte of every row; no element is read or shown to Python before.
+        let f64s: Vec<_> = (0..counts.f64s).map(|_| unsafe { PyArray1::<f64>::new(py, n, false) }).collect();
+        let axes: Vec<_> =
+            (0..counts.axes).map(|_| unsafe { PyArray2::<f64>::new(py, [n, 3], false) }).collect();
+        let i64s: Vec<_> = (0..counts.i64s).map(|_| unsafe { PyArray1::<i64>::new(py, n, false) }).collect();
+        let bools: Vec<_> =
+            (0..counts.bools).map(|_| unsafe { PyArray1::<bool>::new(py, n, false) }).collect();
+        let mut raw = Vec::with_capacity(counts.f64s + counts.axes + counts.i64s + counts.bools);
+        raw.extend(f64s.iter().map(|a| RawRows { data: a.data().cast(), row_bytes: 8 }));
+        raw.extend(axes.iter().map(|a| RawRows { data: a.data().cast(), row_bytes: 24 }));
+        raw.extend(i64s.iter().map(|a| RawRows { data: a.data().cast(), row_bytes: 8 }));
+        raw.extend(bools.iter().map(|a| RawRows { data: a.data().cast(), row_bytes: 1 }));
+        if !raw.is_empty() {
+            let raw = &raw;
+            py.detach(|| {
+                envs.for_each_row_range(ZERO_ROWS_PER_TASK, |rows| {
+                    for r in raw {
+                        // SAFETY: every array holds `n` C-contiguous rows of `row_bytes` bytes
+                        // (made just above) and `rows` lies in 0..n; the ranges of the tasks
+                        // are disjoint, so no two threads write the same byte.
+                        unsafe {
+                            r.data.add(rows.start * r.row_bytes).write_bytes(0, rows.len() * r.row_bytes)
+                        };
+                    }
+                });
+            });
+        }
+        Self { n, f64s, axes, i64s, bools }
+    }
+
+    fn f64(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.f64s.pop().unwrap_or_else(|| PyArray1::zeros(py, self.n, false))
+    }
+
+    fn axes(&mut self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        self.axes.pop().unwrap_or_else(|| PyArray2::zeros(py, [self.n, 3], false))
+    }
+
+    fn i64(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        self.i64s.pop().unwrap_or_else(|| PyArray1::zeros(py, self.n, false))
+    }
+
+    fn bool(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        self.bools.pop().unwrap_or_else(|| PyArray1::zeros(py, self.n, false))
+    }
+
+    /// A mask (N,) bool, true in the rows `rows`.
+    fn mask(&mut self, py: Python<'py>, rows: &[usize]) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        fill_rows(self.bool(py), rows, |_| true)
+    }
+
+    /// Whether every planned array was handed out (what the plans promise; checked in debug builds).
+    fn used_up(&self) -> bool {
+        self.f64s.is_empty() && self.axes.is_empty() && self.i64s.is_empty() && self.bools.is_empty()
+    }
 }
 
 /// `numpy.empty` and the object dtype, looked up once.
@@ -198,21 +308,22 @@ fn leaf_column<'py>(
     leaf: &Leaf,
     envs: &BatchEnv,
     rows: &[usize],
+    zeroed: &mut ZeroedArrays<'py>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let n = envs.len();
     let sampled = |i: usize| envs.env(i).sampled();
     Ok(match leaf {
-        Leaf::F64(get) => column(py, n, rows, |i| get(sampled(i)))?.into_any(),
+        Leaf::F64(get) => fill_rows(zeroed.f64(py), rows, |i| get(sampled(i)))?.into_any(),
         Leaf::Axes(get) => {
-            let col = PyArray2::<f64>::zeros(py, [n, 3], false);
-            // SAFETY: `col` was just created here; nothing else can view its data yet.
+            let col = zeroed.axes(py);
+            // SAFETY: `col` was just created (`ZeroedArrays`); nothing else can view its data yet.
             let values = unsafe { col.as_slice_mut()? };
             for &i in rows {
                 values[3 * i..3 * i + 3].copy_from_slice(&get(sampled(i)));
             }
             col.into_any()
         }
-        Leaf::Int(get) => column(py, n, rows, |i| get(sampled(i)))?.into_any(),
+        Leaf::Int(get) => fill_rows(zeroed.i64(py), rows, |i| get(sampled(i)))?.into_any(),
         Leaf::Name(get) => {
             let col = none_column(py, n)?;
             // SAFETY: `col` was just created here; nothing else can view its data yet. Its
@@ -226,65 +337,103 @@ fn leaf_column<'py>(
     })
 }
 
+/// The zeroed arrays the dict of `nodes` takes (see `params_dict`): a mask per key, a column per
+/// numeric leaf.
+fn params_counts(nodes: &[Node]) -> Counts {
+    nodes.iter().fold(Counts::default(), |c, node| {
+        let own = match &node.kind {
+            Kind::Dict(children) => params_counts(children),
+            Kind::Leaf(Leaf::F64(_)) => Counts { f64s: 1, ..Counts::default() },
+            Kind::Leaf(Leaf::Axes(_)) => Counts { axes: 1, ..Counts::default() },
+            Kind::Leaf(Leaf::Int(_)) => Counts { i64s: 1, ..Counts::default() },
+            Kind::Leaf(Leaf::Name(_)) => Counts::default(),
+        };
+        c + own + Counts { bools: 1, ..Counts::default() }
+    })
+}
+
 /// The dict of `nodes` for the environments in `rows` (ascending), each key followed by its mask
-/// (a fresh copy of `mask` per key, as `_add_info` allocates one per key).
+/// (a mask array of its own per key, as `_add_info` allocates one per key).
 fn params_dict<'py>(
     py: Python<'py>,
     nodes: &[Node],
     envs: &BatchEnv,
     rows: &[usize],
-    mask: &[bool],
+    zeroed: &mut ZeroedArrays<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let keys = param_keys(py);
     for node in nodes {
         let value = match &node.kind {
-            Kind::Dict(children) => params_dict(py, children, envs, rows, mask)?.into_any(),
-            Kind::Leaf(leaf) => leaf_column(py, leaf, envs, rows)?,
+            Kind::Dict(children) => params_dict(py, children, envs, rows, zeroed)?.into_any(),
+            Kind::Leaf(leaf) => leaf_column(py, leaf, envs, rows, zeroed)?,
         };
         let (key, mask_key) = &keys[node.name];
         d.set_item(key.bind(py), value)?;
-        d.set_item(mask_key.bind(py), PyArray1::from_slice(py, mask))?;
+        d.set_item(mask_key.bind(py), zeroed.mask(py, rows)?)?;
     }
     Ok(d)
 }
 
-/// The reset info of the environments in `rows` (ascending; `mask` the same as (N,) bools):
-/// `{}` when `rows` is empty, None when a parameter is not finite (the caller then takes the
-/// JSON path), else `{"true_params": {...}, "_true_params": mask}`, exactly what Gymnasium's
-/// `_add_info` builds from `parse_true_params` of each environment.
+/// Whether the reset info of the environments in `rows` takes the native path (every parameter
+/// finite; see `true_params_info`).
+fn params_native(envs: &BatchEnv, rows: &[usize]) -> bool {
+    rows.iter().all(|&i| all_finite(TRUE_PARAMS, envs.env(i).sampled()))
+}
+
+/// The zeroed arrays `true_params_info` takes for the environments in `rows`.
+fn true_params_counts(envs: &BatchEnv, rows: &[usize]) -> Counts {
+    if rows.is_empty() || !params_native(envs, rows) {
+        Counts::default()
+    } else {
+        params_counts(TRUE_PARAMS)
+    }
+}
+
+/// The reset info of the environments in `rows` (ascending): `{}` when `rows` is empty, None when
+/// a parameter is not finite (the caller then takes the JSON path), else `{"true_params": {...},
+/// "_true_params": mask}`, exactly what Gymnasium's `_add_info` builds from `parse_true_params`
+/// of each environment.
 fn true_params_info<'py>(
     py: Python<'py>,
     envs: &BatchEnv,
     rows: &[usize],
-    mask: &[bool],
+    zeroed: &mut ZeroedArrays<'py>,
 ) -> PyResult<Option<Bound<'py, PyDict>>> {
-    if !rows.iter().all(|&i| all_finite(TRUE_PARAMS, envs.env(i).sampled())) {
+    if !params_native(envs, rows) {
         return Ok(None);
     }
     if rows.is_empty() {
         return Ok(Some(PyDict::new(py)));
     }
-    params_dict(py, TRUE_PARAMS, envs, rows, mask).map(Some)
+    params_dict(py, TRUE_PARAMS, envs, rows, zeroed).map(Some)
 }
 
 /// The metric names and their mask keys (`_name`) as Python strings, made once.
 static METRIC_KEYS: pyo3::sync::PyOnceLock<Vec<(Py<PyString>, Py<PyString>)>> = pyo3::sync::PyOnceLock::new();
 
+/// The zeroed arrays `episode_metrics_info` takes: a column per metric (`failed` bool, `steps`
+/// int64, the rest float64), a mask per metric and the `_episode_metrics` mask.
+fn metrics_counts() -> Counts {
+    let names = EpisodeMetrics::NAMES;
+    let ints = names.iter().filter(|&&name| name == "steps").count();
+    let flags = names.iter().filter(|&&name| name == "failed").count();
+    Counts { f64s: names.len() - ints - flags, axes: 0, i64s: ints, bools: flags + names.len() + 1 }
+}
+
 /// The `episode_metrics` info of the environments whose episode ended in the last step, looked up
-/// only among the rows `ended` (the others have no final metrics): `(mask (N,) bool, {name:
-/// column, "_name": mask, ...})` in the order of `METRIC_NAMES`, `failed` bool, `steps` int64,
-/// the rest float64, zero in the rows of other environments.
+/// only among the rows `ended` (the others have no final metrics; `with_metrics` is scratch):
+/// `(mask (N,) bool, {name: column, "_name": mask, ...})` in the order of `METRIC_NAMES`, `failed`
+/// bool, `steps` int64, the rest float64, zero in the rows of other environments.
 fn episode_metrics_info<'py>(
     py: Python<'py>,
     envs: &BatchEnv,
     ended: &[usize],
+    with_metrics: &mut Vec<usize>,
+    zeroed: &mut ZeroedArrays<'py>,
 ) -> PyResult<(Bound<'py, PyArray1<bool>>, Bound<'py, PyDict>)> {
-    let n = envs.len();
-    let mut mask = vec![false; n];
-    for &i in ended {
-        mask[i] = envs.final_metrics(i).is_some();
-    }
+    with_metrics.clear();
+    with_metrics.extend(ended.iter().copied().filter(|&i| envs.final_metrics(i).is_some()));
     let keys = METRIC_KEYS.get_or_init(py, || {
         EpisodeMetrics::NAMES
             .iter()
@@ -297,16 +446,16 @@ fn episode_metrics_info<'py>(
     for (k, name) in EpisodeMetrics::NAMES.iter().enumerate() {
         let value = |i: usize| envs.final_metrics(i).map(|m| m.to_array()[k]);
         let col = match *name {
-            "failed" => column(py, n, ended, |i| value(i).is_some_and(|v| v != 0.0))?.into_any(),
+            "failed" => fill_rows(zeroed.bool(py), ended, |i| value(i).is_some_and(|v| v != 0.0))?.into_any(),
             // As NumPy's astype(int64) of the float64 metric: truncation.
-            "steps" => column(py, n, ended, |i| value(i).map_or(0, |v| v as i64))?.into_any(),
-            _ => column(py, n, ended, |i| value(i).unwrap_or(0.0))?.into_any(),
+            "steps" => fill_rows(zeroed.i64(py), ended, |i| value(i).map_or(0, |v| v as i64))?.into_any(),
+            _ => fill_rows(zeroed.f64(py), ended, |i| value(i).unwrap_or(0.0))?.into_any(),
         };
         let (key, mask_key) = &keys[k];
         d.set_item(key.bind(py), col)?;
-        d.set_item(mask_key.bind(py), PyArray1::from_slice(py, &mask))?;
+        d.set_item(mask_key.bind(py), zeroed.mask(py, with_metrics)?)?;
     }
-    Ok((PyArray1::from_slice(py, &mask), d))
+    Ok((zeroed.mask(py, with_metrics)?, d))
 }
 
 /// A new C-ordered float32 array of `dims`, its data left as NumPy's allocator returned it (no
@@ -407,12 +556,12 @@ pub struct PyBatchEnv {
     actions: Vec<f64>,
     offsets: Vec<f64>,
     /// Scratch of `step_with_info`: the rows whose episode ended in the step, the rows whose true
-    /// parameters are reported, and the latter as a mask (N,).
+    /// parameters are reported, and the ended rows with final metrics.
     ended_rows: Vec<usize>,
     /// The rows that terminated in the last step with their termination codes (ascending).
     terminated_codes: Vec<(usize, u8)>,
     info_rows: Vec<usize>,
-    info_mask: Vec<bool>,
+    metric_rows: Vec<usize>,
     /// Whether `ended_rows` holds the rows that ended in the last successful step less those reset
     /// since (in next-step mode exactly the environments whose episode is over; an episode ends
     /// only in a step). Then `step_with_info` finds the environments that next-step autoreset
@@ -578,7 +727,7 @@ impl PyBatchEnv {
             ended_rows: Vec::with_capacity(n),
             terminated_codes: Vec::with_capacity(n),
             info_rows: Vec::with_capacity(n),
-            info_mask: vec![false; n],
+            metric_rows: Vec::with_capacity(n),
             ended_known: false,
         })
     }
@@ -703,10 +852,6 @@ impl PyBatchEnv {
         let over_known = self.ended_known;
         let arrays = self.step_arrays(py, actions, offsets)?;
         let n = self.envs().len();
-        let was_reset = PyArray1::<bool>::zeros(py, n, false);
-        // SAFETY: `was_reset` was just created here; nothing else can view its data yet.
-        let reset_flags = unsafe { was_reset.as_slice_mut()? };
-        self.info_mask.fill(false);
         match mode {
             AutoresetMode::NextStep => {
                 let envs = self.batch.batch();
@@ -716,9 +861,6 @@ impl PyBatchEnv {
                     self.info_rows.clear();
                     self.info_rows.extend((0..n).filter(|&i| envs.was_reset(i)));
                 }
-                for &i in &self.info_rows {
-                    reset_flags[i] = true;
-                }
             }
             AutoresetMode::SameStep => {
                 self.info_rows.clear();
@@ -726,16 +868,24 @@ impl PyBatchEnv {
             }
             AutoresetMode::Disabled => self.info_rows.clear(),
         }
-        for &i in &self.info_rows {
-            self.info_mask[i] = true;
-        }
         let envs = self.batch.batch();
+        // Every zeroed array of the info at once, zeroed on the stepping threads.
+        let metrics_planned = if self.ended_rows.is_empty() { Counts::default() } else { metrics_counts() };
+        let planned = Counts { bools: 1, ..Counts::default() }
+            + metrics_planned
+            + true_params_counts(envs, &self.info_rows);
+        let mut zeroed = ZeroedArrays::new(py, envs, planned);
+        let was_reset =
+            if mode == AutoresetMode::NextStep { zeroed.mask(py, &self.info_rows)? } else { zeroed.bool(py) };
         let metrics = if self.ended_rows.is_empty() {
             py.None().into_bound(py)
         } else {
-            episode_metrics_info(py, envs, &self.ended_rows)?.into_pyobject(py)?.into_any()
+            episode_metrics_info(py, envs, &self.ended_rows, &mut self.metric_rows, &mut zeroed)?
+                .into_pyobject(py)?
+                .into_any()
         };
-        let reset_info = true_params_info(py, envs, &self.info_rows, &self.info_mask)?;
+        let reset_info = true_params_info(py, envs, &self.info_rows, &mut zeroed)?;
+        debug_assert!(zeroed.used_up(), "step_with_info planned more arrays than it used");
         let reasons = if self.terminated_codes.is_empty() {
             py.None().into_bound(py)
         } else {
@@ -783,7 +933,8 @@ impl PyBatchEnv {
             return Err(invalid_argument("mask", mask.len(), &format!("a bool array of shape ({n},)")));
         }
         let rows: Vec<usize> = (0..n).filter(|&i| mask[i]).collect();
-        true_params_info(py, self.envs(), &rows, &mask)
+        let mut zeroed = ZeroedArrays::new(py, self.envs(), true_params_counts(self.envs(), &rows));
+        true_params_info(py, self.envs(), &rows, &mut zeroed)
     }
 
     /// Current observations (N, 26) float32.
