@@ -524,6 +524,18 @@ fn read_actions(actions: &Bound<'_, PyAny>, n: usize, clip: bool, out: &mut Vec<
     check_unit_range("actions", out, &shape, clip)
 }
 
+/// Appends to `out` the rows (ascending) where `a` or `b` is true, skipping each block of 64 rows
+/// where neither is after one branch-free OR over it (a step ends few of its episodes: at
+/// N = 16384 the row-by-row filter was about 20 µs of the calling thread's part of a step).
+fn rows_where_either(a: &[bool], b: &[bool], out: &mut Vec<usize>) {
+    const BLOCK: usize = 64;
+    for (k, (x, y)) in a.chunks(BLOCK).zip(b.chunks(BLOCK)).enumerate() {
+        if x.iter().zip(y).fold(false, |any, (&p, &q)| any | p | q) {
+            out.extend((0..x.len()).filter(|&j| x[j] || y[j]).map(|j| k * BLOCK + j));
+        }
+    }
+}
+
 /// Most environments in one batch.
 const MAX_ENVS: usize = 1 << 20;
 
@@ -671,7 +683,7 @@ impl PyBatchEnv {
             let (te, tr, tc) =
                 unsafe { (terminated.as_slice()?, truncated.as_slice()?, termination.as_slice()?) };
             self.ended_rows.clear();
-            self.ended_rows.extend((0..n).filter(|&i| te[i] || tr[i]));
+            rows_where_either(te, tr, &mut self.ended_rows);
             self.terminated_codes.clear();
             self.terminated_codes.extend(self.ended_rows.iter().filter(|&&i| te[i]).map(|&i| (i, tc[i])));
             self.ended_known = true;
