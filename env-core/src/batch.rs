@@ -698,14 +698,14 @@ impl BatchEnv {
     }
 
     /// Calls `f` on consecutive row ranges that cover `0..len()` once each, on the threads the
-    /// batch steps on: in tasks of `rows_per_task` rows (the last one shorter; 0 counts as 1) on
-    /// its pool (rayon's global pool for `threads` = 0), or once with `0..len()` on the calling
-    /// thread where the batch steps serially (`threads` = 1) or the rows make one task (no
-    /// hand-off to the pool for work it would not split).
+    /// batch steps on ([`share_runs`]: the calling thread and the pool's, rayon's global pool for
+    /// `threads` = 0) in ranges of `rows_per_task` rows (the last one shorter; 0 counts as 1), or
+    /// once with `0..len()` on the calling thread where the batch steps serially (`threads` = 1)
+    /// or the rows make one range (no hand-off to the pool for work it would not split).
     ///
     /// For per-environment side work of a step that should scale with the threads as the step
     /// does, such as zero-filling the rows of a caller's output buffers (the Python binding's
-    /// info columns), instead of doing it on the calling thread. A panic in `f` propagates.
+    /// info columns), instead of doing it on the calling thread alone. A panic in `f` propagates.
     pub fn for_each_row_range(&self, rows_per_task: usize, f: impl Fn(std::ops::Range<usize>) + Sync) {
         let n = self.slots.len();
         let per = rows_per_task.max(1);
@@ -713,11 +713,12 @@ impl BatchEnv {
             f(0..n);
             return;
         }
-        let run = || (0..n.div_ceil(per)).into_par_iter().for_each(|t| f(t * per..n.min((t + 1) * per)));
-        match &self.pool {
-            Some(pool) => pool.install(run),
-            None => run(),
-        }
+        let ranges = (0..n.div_ceil(per)).map(|t| t * per..n.min((t + 1) * per));
+        // `f` reports no error, so neither does `share_runs`.
+        let _ = share_runs(self.pool.as_deref(), ranges, |rows| {
+            f(rows);
+            Ok(())
+        });
     }
 
     /// Copies the current observations into `out` (N×[`OBS_DIM`]).
@@ -790,28 +791,27 @@ mod tests {
     }
 
     #[test]
-    fn row_ranges_cover_every_row_once_on_the_batch_threads() {
+    fn row_ranges_cover_every_row_once() {
         use std::sync::Mutex;
         let config = Arc::new(EnvConfig::preset("nominal").unwrap());
-        // (n, threads, rows per task, ranges expected, whether on pool threads)
-        for (n, threads, per, tasks, on_pool) in [
-            (10, 1, 3, 1, false),
-            (10, 2, 3, 4, true),
-            (10, 0, 3, 4, true),
-            (9, 2, 3, 3, true),
-            (10, 2, 10, 1, false),
-            (10, 2, 64, 1, false),
-            (3, 2, 0, 3, true),
+        // (n, threads, rows per task, ranges expected)
+        for (n, threads, per, tasks) in [
+            (10, 1, 3, 1),
+            (10, 2, 3, 4),
+            (10, 3, 3, 4),
+            (10, 0, 3, 4),
+            (9, 2, 3, 3),
+            (10, 2, 10, 1),
+            (10, 2, 64, 1),
+            (3, 2, 0, 3),
         ] {
             let batch = BatchEnv::new(Arc::clone(&config), n, 0, AutoresetMode::NextStep, threads).unwrap();
             let seen = Mutex::new(Vec::new());
-            batch.for_each_row_range(per, |rows| {
-                seen.lock().unwrap().push((rows, rayon::current_thread_index().is_some()));
-            });
+            batch.for_each_row_range(per, |rows| seen.lock().unwrap().push(rows));
             let mut seen = seen.into_inner().unwrap();
-            seen.sort_by_key(|(rows, _)| rows.start);
+            seen.sort_by_key(|rows| rows.start);
             let step = if tasks == 1 { n } else { per.max(1) };
-            let expected: Vec<_> = (0..tasks).map(|t| (t * step..n.min((t + 1) * step), on_pool)).collect();
+            let expected: Vec<_> = (0..tasks).map(|t| t * step..n.min((t + 1) * step)).collect();
             assert_eq!(seen, expected, "n = {n}, threads = {threads}, rows per task = {per}");
         }
     }
