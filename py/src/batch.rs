@@ -148,8 +148,8 @@ fn fill_rows<'py, T: Element + Copy>(
 }
 
 /// Rows per task of the parallel zero-fill of [`ZeroedArrays`]: 1024 rows of every array at once
-/// (about 350 KiB for a step's reset and metrics infos), many times the cost of a task's hand-off,
-/// and still a task per thread of two at N = 2048.
+/// (443 B per row for a step's reset and metrics infos and `was_reset`: about 450 KiB), many times
+/// the cost of a task's hand-off, and still a task per thread of two at N = 2048.
 const ZERO_ROWS_PER_TASK: usize = 1024;
 
 /// How many zeroed (N,) or (N, 3) arrays of each kind an info takes from [`ZeroedArrays`].
@@ -188,9 +188,10 @@ unsafe impl Sync for RawRows {}
 /// Zero-filled NumPy arrays (N,) float64, int64, bool and (N, 3) float64 for one step's info,
 /// handed out one by one. They are allocated uninitialized together and zeroed in one pass on
 /// the batch's threads with the GIL released (`BatchEnv::for_each_row_range`), rather than each
-/// by `numpy.zeros` (a `calloc` memset) on the calling thread: 5.5 MB of reset info alone at
-/// N = 16384, about half of the vector env's serial part per step with two threads. Once the
-/// planned ones of a kind are used up, further ones are allocated zeroed on the spot.
+/// by `numpy.zeros` (a `calloc` memset) on the calling thread: 6 MB of reset info alone at
+/// N = 16384 (336 B of columns and 30 B of masks per row), about half of the calling thread's
+/// samples in a profile of the vector env's step with two threads. Once the planned ones of a kind
+/// are used up, further ones are allocated zeroed on the spot (correct, only slower).
 struct ZeroedArrays<'py> {
     n: usize,
     f64s: Vec<Bound<'py, PyArray1<f64>>>,
@@ -525,8 +526,9 @@ fn read_actions(actions: &Bound<'_, PyAny>, n: usize, clip: bool, out: &mut Vec<
 }
 
 /// Appends to `out` the rows (ascending) where `a` or `b` is true, skipping each block of 64 rows
-/// where neither is after one branch-free OR over it (a step ends few of its episodes: at
-/// N = 16384 the row-by-row filter was about 20 µs of the calling thread's part of a step).
+/// where neither is after one branch-free OR over it (a step ends few of its episodes: the
+/// row-by-row filter was about 4 % of the calling thread's samples in a profile at N = 16384 with
+/// two threads).
 fn rows_where_either(a: &[bool], b: &[bool], out: &mut Vec<usize>) {
     const BLOCK: usize = 64;
     for (k, (x, y)) in a.chunks(BLOCK).zip(b.chunks(BLOCK)).enumerate() {
