@@ -697,6 +697,30 @@ impl BatchEnv {
         result.map_err(|index| BatchError::EpisodeOver { index })
     }
 
+    /// Calls `f` on consecutive row ranges that cover `0..len()` once each, on the threads the
+    /// batch steps on ([`share_runs`]: the calling thread and the pool's, rayon's global pool for
+    /// `threads` = 0) in ranges of `rows_per_task` rows (the last one shorter; 0 counts as 1), or
+    /// once with `0..len()` on the calling thread where the batch steps serially (`threads` = 1)
+    /// or the rows make one range (no hand-off to the pool for work it would not split).
+    ///
+    /// For per-environment side work of a step that should scale with the threads as the step
+    /// does, such as zero-filling the rows of a caller's output buffers (the Python binding's
+    /// info columns), instead of doing it on the calling thread alone. A panic in `f` propagates.
+    pub fn for_each_row_range(&self, rows_per_task: usize, f: impl Fn(std::ops::Range<usize>) + Sync) {
+        let n = self.slots.len();
+        let per = rows_per_task.max(1);
+        if self.threads == 1 || n <= per {
+            f(0..n);
+            return;
+        }
+        let ranges = (0..n.div_ceil(per)).map(|t| t * per..n.min((t + 1) * per));
+        // `f` reports no error, so neither does `share_runs`.
+        let _ = share_runs(self.pool.as_deref(), ranges, |rows| {
+            f(rows);
+            Ok(())
+        });
+    }
+
     /// Copies the current observations into `out` (N×[`OBS_DIM`]).
     pub fn write_observations(&self, out: &mut [f32]) -> Result<(), BatchError> {
         let expected = self.slots.len() * OBS_DIM;
@@ -764,6 +788,32 @@ mod tests {
         }
         assert!(thread_pool(1).unwrap().is_none());
         assert_eq!(thread_pool(3).unwrap().unwrap().current_num_threads(), 3);
+    }
+
+    #[test]
+    fn row_ranges_cover_every_row_once() {
+        use std::sync::Mutex;
+        let config = Arc::new(EnvConfig::preset("nominal").unwrap());
+        // (n, threads, rows per task, ranges expected)
+        for (n, threads, per, tasks) in [
+            (10, 1, 3, 1),
+            (10, 2, 3, 4),
+            (10, 3, 3, 4),
+            (10, 0, 3, 4),
+            (9, 2, 3, 3),
+            (10, 2, 10, 1),
+            (10, 2, 64, 1),
+            (3, 2, 0, 3),
+        ] {
+            let batch = BatchEnv::new(Arc::clone(&config), n, 0, AutoresetMode::NextStep, threads).unwrap();
+            let seen = Mutex::new(Vec::new());
+            batch.for_each_row_range(per, |rows| seen.lock().unwrap().push(rows));
+            let mut seen = seen.into_inner().unwrap();
+            seen.sort_by_key(|rows| rows.start);
+            let step = if tasks == 1 { n } else { per.max(1) };
+            let expected: Vec<_> = (0..tasks).map(|t| t * step..n.min((t + 1) * step)).collect();
+            assert_eq!(seen, expected, "n = {n}, threads = {threads}, rows per task = {per}");
+        }
     }
 
     #[test]
