@@ -76,7 +76,6 @@ def test_native_kernel_benchmarks_refuse_a_wrapping_base_seed():
     assert _native.KernelBench(config, 3, seed=U64 - 3).num_envs == 3
 
 
-@pytest.mark.xfail(strict=True, reason="native BatchEnv (py/src/batch.rs) still wraps; its callers check")
 def test_native_batch_env_refuses_a_wrapping_base_seed():
     config = EnvOptions().env_config
     with pytest.raises(ValueError, match="`seed`"):

@@ -73,7 +73,6 @@ def test_masked_arrays_are_refused_by_every_native_reader():
     native.step(np.array([0.1, 0.0, 0.0]).view(Sub))
 
 
-@pytest.mark.xfail(strict=True, reason="py/src/batch.rs's fast action path reads a masked array's data")
 def test_native_batch_env_refuses_masked_actions():
     batch = _native.BatchEnv(EnvOptions().env_config, 2)
     batch.reset(0)

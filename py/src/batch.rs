@@ -13,12 +13,12 @@ use numpy::{Element, PyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArra
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString, PyTuple};
 
-use crate::arrays::{check_unit_range, read_f64, Spec};
+use crate::arrays::{check_unit_range, read_f64, refuse_masked, Spec};
 use crate::baselines::PyControllerSpec;
 use crate::config::{vec3_rows, PyEnvConfig};
 use crate::convert::{metrics_dict, sampled_json};
 use crate::env::termination_name;
-use crate::errors::{batch_error, config_error, invalid_argument};
+use crate::errors::{batch_error, check_batch_seed, config_error, invalid_argument};
 
 /// A boolean mask (N,) with a matching (N, k) array.
 type Masked<'py, T> = (Bound<'py, PyArray1<bool>>, Bound<'py, PyArray2<T>>);
@@ -479,6 +479,8 @@ where
 /// finiteness). Anything else, and every input that fails the check, goes the general way, so
 /// that the error and its message are exactly those of `read_f64` then `check_unit_range`.
 fn read_actions(actions: &Bound<'_, PyAny>, n: usize, clip: bool, out: &mut Vec<f64>) -> PyResult<()> {
+    // The fast path below casts to an ndarray, which a masked array is: refuse it first.
+    refuse_masked(actions, "actions")?;
     fn one_pass<T: Copy + Into<f64>>(values: &[T], clip: bool, out: &mut Vec<f64>) -> bool {
         out.clear();
         out.reserve(values.len());
@@ -726,6 +728,7 @@ impl PyBatchEnv {
             return Err(invalid_argument("n", n, &format!("an integer in [1, {MAX_ENVS}]")));
         }
         env_core::batch::check_threads(threads).map_err(batch_error)?;
+        check_batch_seed(seed, n, "n")?;
         let mode = AutoresetMode::parse(autoreset_mode).map_err(config_error)?;
         let shared = Arc::clone(&config.inner);
         let batch = py.detach(|| BatchEnv::new(shared, n, seed, mode, threads)).map_err(batch_error)?;
@@ -802,6 +805,9 @@ impl PyBatchEnv {
     /// Returns the observations (N, 26) float32.
     #[pyo3(signature = (seed = None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        if let Some(seed) = seed {
+            check_batch_seed(seed, self.envs().len(), "n")?;
+        }
         let batch = self.batch.batch_mut();
         py.detach(|| batch.reset(seed));
         self.ended_rows.clear();
