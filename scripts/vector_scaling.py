@@ -7,13 +7,16 @@ medians:
 - wall clock, env-steps/s: ``SphericalVectorEnv.step`` on threads 1 and 2, the Rust kernel alone
   (``_native.KernelBench``) on threads 1 and 2, and the closed-form NumPy plant
   (``numpy_plant.ClosedFormPlant``, bench.py's ``numpy_closed_form`` case);
-- CPU time per step (robust to background load): the vector env on threads 1 (process CPU, all
-  of it on the calling thread), its serial part (the calling thread's CPU on threads 2: the
-  pool threads do the stepping), the kernel on threads 1 and the NumPy plant.
+- CPU time per step (robust to background load): the vector env and the kernel on threads 1, and
+  the NumPy plant; their difference is the vector env's overhead over the kernel (the binding and
+  Python side of a step: actions, output and info arrays, the info dict).
 
-From the CPU times it projects the 2-thread speedup the serial part allows: ``t1 / (serial +
-(t1 - serial) / s)`` with ``s`` the kernel's own 2-thread speedup (``--kernel-scaling``, default
-the wall-clock one measured here; on a loaded machine pass the one of an idle run).
+From the CPU times it projects the 2-thread speedup if all of that overhead stayed on the calling
+thread: ``t1 / (overhead + kernel / s)`` with ``s`` the kernel's own 2-thread speedup
+(``--kernel-scaling``, default the wall-clock one measured here; on a loaded machine pass the one
+of an idle run). Part of the overhead (the info arrays' zero-fill) runs on the batch's threads, so
+the projection is a lower bound. (The calling thread's own CPU time on threads 2 no longer
+separates the two: it steps runs of environments itself.)
 
 Usage: ``python scripts/vector_scaling.py [--sizes 1024,4096,16384] [--repeats 5] [--json]``.
 """
@@ -82,7 +85,6 @@ def measure(n: int, repeats: int) -> dict[str, float]:
     }
     cpu: dict[str, Callable[[int], float]] = {
         "vec_t1": _process_cpu(wall["vec_t1"]),
-        "vec_t2_serial": _vector_runner(envs[2], pool, time.thread_time),
         "kernel_t1": _process_cpu(kernels[1]),
         "numpy_cf": _process_cpu(numpy_run),
     }
@@ -91,7 +93,7 @@ def measure(n: int, repeats: int) -> dict[str, float]:
     for name, run in wall.items():
         run(3 if name == "numpy_cf" else warm)
         steps[name] = max(3, int(BUDGET_S / (run(4) / 4)))
-    cpu_steps = {"vec_t1": steps["vec_t1"], "vec_t2_serial": steps["vec_t2"]}
+    cpu_steps = {"vec_t1": steps["vec_t1"]}
     cpu_steps |= {"kernel_t1": steps["kernel_t1"], "numpy_cf": steps["numpy_cf"]}
     rates: dict[str, list[float]] = {k: [] for k in wall}
     cpus: dict[str, list[float]] = {k: [] for k in cpu}
@@ -108,16 +110,18 @@ def measure(n: int, repeats: int) -> dict[str, float]:
 def summary(n: int, m: dict[str, float], kernel_scaling: float | None) -> str:
     """One N's lines of the report."""
     s = m["kernel_t2_rate"] / m["kernel_t1_rate"] if kernel_scaling is None else kernel_scaling
-    t1, serial = m["vec_t1_cpu_us"], m["vec_t2_serial_cpu_us"]
-    projected = t1 / (serial + (t1 - serial) / s)
+    t1, kernel = m["vec_t1_cpu_us"], m["kernel_t1_cpu_us"]
+    overhead = t1 - kernel
+    projected = t1 / (overhead + kernel / s)
     return (
         f"N={n}: wall env-steps/s: vec t1 {m['vec_t1_rate']:.3g}, t2 {m['vec_t2_rate']:.3g} "
         f"({m['vec_t2_rate'] / m['vec_t1_rate']:.2f}x); kernel t1 {m['kernel_t1_rate']:.3g}, t2 "
         f"{m['kernel_t2_rate']:.3g} ({m['kernel_t2_rate'] / m['kernel_t1_rate']:.2f}x); NumPy-cf "
         f"{m['numpy_cf_rate']:.3g} (vec t1 {m['vec_t1_rate'] / m['numpy_cf_rate']:.2f}x)\n"
-        f"  CPU us/step: vec t1 {t1:.0f}, serial part {serial:.0f} ({serial / t1:.1%}), kernel t1 "
-        f"{m['kernel_t1_cpu_us']:.0f}, NumPy-cf {m['numpy_cf_cpu_us']:.0f} (vec t1 "
-        f"{m['numpy_cf_cpu_us'] / t1:.2f}x); projected t2/t1 at kernel scaling {s:.2f}: {projected:.2f}"
+        f"  CPU us/step: vec t1 {t1:.0f}, kernel t1 {kernel:.0f}, overhead {overhead:.0f} "
+        f"({overhead / t1:.1%}), NumPy-cf {m['numpy_cf_cpu_us']:.0f} (vec t1 "
+        f"{m['numpy_cf_cpu_us'] / t1:.2f}x); projected t2/t1 at kernel scaling {s:.2f}, overhead "
+        f"serial: {projected:.2f}"
     )
 
 

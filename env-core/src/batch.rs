@@ -1,16 +1,18 @@
 //! A batch of N environments stepped in one call, optionally on several threads.
 //!
 //! Environments are independent (each owns its generator), so the results are identical to
-//! stepping them one by one, for any thread count. Stepping allocates nothing: outcomes are
-//! written into per-environment slots, and [`BatchEnv::write_step`] gathers them into the
-//! caller's contiguous buffers.
+//! stepping them one by one, for any thread count. Stepping on the calling thread (`threads` = 1,
+//! or a batch of at most one run of 64) allocates nothing: outcomes are written into
+//! per-environment slots, and [`BatchEnv::write_step`] gathers them into the caller's contiguous
+//! buffers. A step on several threads makes one small allocation per helper thread and one for
+//! their shared record ([`crate::share`]), whatever N.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
 use crate::config::EnvConfig;
+use crate::share::share_runs;
 use multiversion::multiversion;
 
 use crate::env::{Env, EpisodeOver, PlantInput, StepOutcome, Termination};
@@ -431,72 +433,6 @@ fn step_run<'a>(
         }
     }
     Ok(())
-}
-
-/// Steps the runs `runs` hands out, on the calling thread and on the other threads of `pool`
-/// (rayon's global pool for `None`) together: each thread takes the next run from one shared
-/// queue until none is left, so the runs balance over the threads however long each takes.
-/// Returns the smallest environment index a run reported (an environment stepped after its
-/// episode ended); every run is stepped either way.
-///
-/// The calling thread works instead of sleeping until the pool is done (`ThreadPool::install`
-/// parks it on a condition variable and wakes it at the end, two thread hand-offs per step that
-/// cost tens of microseconds on a virtual machine). When its queue is empty it spins, yielding
-/// the core, for the runs still in progress elsewhere: a helper that has not started yet finds
-/// the queue empty and returns at once.
-fn share_runs<I, F>(pool: Option<&rayon::ThreadPool>, runs: I, step: F) -> Result<(), usize>
-where
-    I: Iterator + Send,
-    I::Item: Send,
-    F: Fn(I::Item) -> Result<(), usize> + Sync,
-{
-    let threads = pool.map_or_else(rayon::current_num_threads, rayon::ThreadPool::current_num_threads);
-    let helpers = threads.saturating_sub(1).max(1);
-    let queue = Mutex::new(runs);
-    let failed = AtomicUsize::new(usize::MAX);
-    let running = AtomicUsize::new(helpers);
-    let drain = || loop {
-        // A poisoned lock means a step panicked on another thread; that panic is re-raised
-        // when the scope ends, so the queue is simply taken over here.
-        let next = queue.lock().unwrap_or_else(std::sync::PoisonError::into_inner).next();
-        let Some(run) = next else { break };
-        if let Err(index) = step(run) {
-            failed.fetch_min(index, Ordering::Relaxed);
-        }
-    };
-    match pool {
-        Some(pool) => pool.in_place_scope(|s| drain_with_helpers(s, helpers, &drain, &running)),
-        None => rayon::in_place_scope(|s| drain_with_helpers(s, helpers, &drain, &running)),
-    }
-    match failed.into_inner() {
-        usize::MAX => Ok(()),
-        index => Err(index),
-    }
-}
-
-/// The body of [`share_runs`]' scope: `helpers` jobs and the calling thread `drain` the queue;
-/// then the calling thread waits, yielding, until every job has returned (`running` counts
-/// them down; a rayon worker waits in the scope's end instead).
-fn drain_with_helpers<'scope>(
-    s: &rayon::Scope<'scope>,
-    helpers: usize,
-    drain: &'scope (impl Fn() + Sync),
-    running: &'scope AtomicUsize,
-) {
-    for _ in 0..helpers {
-        s.spawn(move |_| {
-            drain();
-            running.fetch_sub(1, Ordering::Release);
-        });
-    }
-    drain();
-    // A rayon worker (a batch stepped from inside a parallel task) must not spin: the jobs may sit
-    // in its own queue, which it runs only while it waits in the scope's end.
-    if rayon::current_thread_index().is_none() {
-        while running.load(Ordering::Acquire) != 0 {
-            std::thread::yield_now();
-        }
-    }
 }
 
 /// Contiguous output buffers of one batched step (row i belongs to environment i).

@@ -31,6 +31,7 @@ pub mod reward;
 pub mod rng;
 pub mod scenario;
 pub mod sensor;
+mod share;
 pub mod simulate;
 pub mod trajectory;
 

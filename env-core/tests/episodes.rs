@@ -48,52 +48,6 @@ fn same_seed_gives_bit_identical_episodes() {
     }
 }
 
-#[test]
-fn batch_equals_sequential_for_any_thread_count() {
-    let cfg = config("noisy");
-    let n = 37;
-    let steps = 300;
-    let mut reference = Vec::new();
-    for i in 0..n {
-        let mut env = Env::new(Arc::clone(&cfg), 1000 + i as u64);
-        let mut trace = Vec::new();
-        for k in 0..steps {
-            let out = env.step(&action(k, i), &Vec3::zeros()).unwrap();
-            trace.push((*env.observation(), out.reward as f32));
-        }
-        reference.push(trace);
-    }
-    for threads in [1, 2, 3] {
-        let mut batch = BatchEnv::new(Arc::clone(&cfg), n, 1000, AutoresetMode::NextStep, threads).unwrap();
-        let mut obs = vec![0.0f32; n * OBS_DIM];
-        let (mut rew, mut term, mut trunc, mut terms, mut codes) =
-            (vec![0.0f32; n], vec![false; n], vec![false; n], vec![0.0f32; 5 * n], vec![0u8; n]);
-        for k in 0..steps {
-            let actions: Vec<f64> =
-                (0..n).flat_map(|i| action(k, i).iter().copied().collect::<Vec<_>>()).collect();
-            batch.step(&actions, None).unwrap();
-            batch
-                .write_step(StepBuffers {
-                    obs: &mut obs,
-                    rewards: &mut rew,
-                    terminated: &mut term,
-                    truncated: &mut trunc,
-                    reward_terms: &mut terms,
-                    termination: &mut codes,
-                })
-                .unwrap();
-            for i in 0..n {
-                assert_eq!(
-                    &obs[i * OBS_DIM..(i + 1) * OBS_DIM],
-                    &reference[i][k as usize].0[..],
-                    "threads {threads} env {i} step {k}"
-                );
-                assert_eq!(rew[i], reference[i][k as usize].1);
-            }
-        }
-    }
-}
-
 /// Environment i of `n`, stepped alone as the next-step batch steps it: a finished episode is
 /// reset by the next step (its action ignored). The observation and reward after each step.
 fn next_step_reference(
@@ -120,20 +74,28 @@ fn next_step_reference(
         .collect()
 }
 
-/// Batches large enough for the parallel path (runs of 64 handed to the threads, a short last run
-/// and a short last lane group), through `step` and `step_into`, with episodes ending and
-/// resetting on the way: every thread count gives each environment's lone trajectory.
+/// A batch equals its environments stepped alone, for every thread count, through `step` and
+/// `step_into`: a small batch (the serial path) over 300 noisy steps, and one large enough for the
+/// parallel path (runs of 64 handed to the threads, a short last run and a short last lane group)
+/// with episodes ending and resetting on the way.
 #[test]
-fn parallel_batch_equals_sequential_for_any_thread_count() {
-    let mut cfg = EnvConfig::preset("stress").unwrap();
-    cfg.horizon_steps = 40;
-    let cfg = Arc::new(cfg);
-    let (n, steps, seed) = (203, 90, 7);
-    let reference = next_step_reference(&cfg, n, seed, steps);
+fn batch_equals_sequential_for_any_thread_count() {
+    for (preset, n, steps, horizon) in [("noisy", 37, 300, None), ("stress", 203, 90, Some(40))] {
+        let mut cfg = EnvConfig::preset(preset).unwrap();
+        if let Some(horizon) = horizon {
+            cfg.horizon_steps = horizon;
+        }
+        check_batch_against_lone_envs(&Arc::new(cfg), n, steps);
+    }
+}
+
+fn check_batch_against_lone_envs(cfg: &Arc<EnvConfig>, n: usize, steps: u32) {
+    let seed = 1000;
+    let reference = next_step_reference(cfg, n, seed, steps);
     for threads in [2, 3, 0, 1] {
         for into in [false, true] {
             let mut batch =
-                BatchEnv::new(Arc::clone(&cfg), n, seed, AutoresetMode::NextStep, threads).unwrap();
+                BatchEnv::new(Arc::clone(cfg), n, seed, AutoresetMode::NextStep, threads).unwrap();
             let mut obs = vec![f32::NAN; n * OBS_DIM];
             let (mut rew, mut term, mut trunc, mut terms, mut codes) =
                 (vec![f32::NAN; n], vec![false; n], vec![false; n], vec![0.0f32; 5 * n], vec![0u8; n]);
@@ -156,7 +118,7 @@ fn parallel_batch_equals_sequential_for_any_thread_count() {
                 }
                 for i in 0..n {
                     let (want_obs, want_reward) = &reference[i][k as usize];
-                    let at = format!("threads {threads}, step_into {into}, env {i}, step {k}");
+                    let at = format!("n {n}, threads {threads}, step_into {into}, env {i}, step {k}");
                     assert_eq!(&obs[i * OBS_DIM..(i + 1) * OBS_DIM], &want_obs[..], "{at}");
                     assert_eq!(rew[i].to_bits(), want_reward.to_bits(), "{at}");
                 }
