@@ -97,7 +97,12 @@ def test_sb3_seed_refuses_floats_bools_and_overflow_instead_of_truncating():
         venv.seed(2.7)
     with pytest.raises(TypeError, match=r"^`seed` must be an int, got bool$"):
         venv.seed(True)
-    with pytest.raises(ValueError, match=r"^invalid `seed` = -3: allowed an integer in \[0, 2\*\*64 - 1\]$"):
+    # The base seed of num_envs environments: one range for negative and too large alike.
+    with pytest.raises(
+        ValueError,
+        match=r"^invalid `seed` = -3: allowed an integer in \[0, 2\*\*64 - num_envs\] \(environment i gets "
+        r"seed \+ i; num_envs = 2\)$",
+    ):
         venv.seed(-3)
     with pytest.raises(ValueError, match=r"allowed an integer in \[0, 2\*\*64 - num_envs\]"):
         venv.seed(2**64 - 1)
