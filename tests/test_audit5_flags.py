@@ -38,3 +38,13 @@ def test_action_clip_must_be_a_bool_in_every_constructor(value: object):
         )
     with pytest.raises(TypeError, match=match):
         SphericalVecEnv(num_envs=1, action_clip=value)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("value", ["no", 0, 1, None])
+def test_sb3_policy_normalization_must_be_a_bool(value, tmp_path):
+    from spherical_gym.evaluation.policies import SB3Policy
+
+    model = tmp_path / "model.zip"
+    model.write_bytes(b"not read: the flag is checked first")
+    with pytest.raises(TypeError, match=r"^`normalization` must be a bool, got "):
+        SB3Policy(model, normalization=value)

@@ -308,6 +308,7 @@ class SB3Policy(Policy):
             (the policy's id and label then say ``unnormalized``).
 
     Raises:
+        TypeError: ``normalization`` is not a bool.
         ValueError: missing, corrupt or wrong-type model, statistics or sidecar (one line naming
             the file and the field).
     """
@@ -319,6 +320,9 @@ class SB3Policy(Policy):
         normalization: bool = True,
         on_unpickle: Callable[[Path], None] | None = None,
     ) -> None:
+        # A truthy string such as "no" must not switch the statistics on.
+        if not isinstance(normalization, bool | np.bool_):
+            raise TypeError(f"`normalization` must be a bool, got {type(normalization).__name__}")
         self.path = Path(path)
         if self.path.is_dir():
             raise ValueError(f"model file {str(self.path)!r} is a directory, not a model file (PATH.zip)")
