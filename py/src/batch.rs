@@ -382,9 +382,10 @@ fn params_native(envs: &BatchEnv, rows: &[usize]) -> bool {
     rows.iter().all(|&i| all_finite(TRUE_PARAMS, envs.env(i).sampled()))
 }
 
-/// The zeroed arrays `true_params_info` takes for the environments in `rows`.
-fn true_params_counts(envs: &BatchEnv, rows: &[usize]) -> Counts {
-    if rows.is_empty() || !params_native(envs, rows) {
+/// The zeroed arrays `true_params_info` takes for the environments in `rows`, given whether their
+/// info takes the native path (`params_native`, checked once by the caller).
+fn true_params_counts(rows: &[usize], native: bool) -> Counts {
+    if rows.is_empty() || !native {
         Counts::default()
     } else {
         params_counts(TRUE_PARAMS)
@@ -394,14 +395,15 @@ fn true_params_counts(envs: &BatchEnv, rows: &[usize]) -> Counts {
 /// The reset info of the environments in `rows` (ascending): `{}` when `rows` is empty, None when
 /// a parameter is not finite (the caller then takes the JSON path), else `{"true_params": {...},
 /// "_true_params": mask}`, exactly what Gymnasium's `_add_info` builds from `parse_true_params`
-/// of each environment.
+/// of each environment. `native` is `params_native(envs, rows)`.
 fn true_params_info<'py>(
     py: Python<'py>,
     envs: &BatchEnv,
     rows: &[usize],
+    native: bool,
     zeroed: &mut ZeroedArrays<'py>,
 ) -> PyResult<Option<Bound<'py, PyDict>>> {
-    if !params_native(envs, rows) {
+    if !native {
         return Ok(None);
     }
     if rows.is_empty() {
@@ -891,9 +893,10 @@ impl PyBatchEnv {
         let envs = self.batch.batch();
         // Every zeroed array of the info at once, zeroed on the stepping threads.
         let metrics_planned = if self.ended_rows.is_empty() { Counts::default() } else { metrics_counts() };
+        let native_params = params_native(envs, &self.info_rows);
         let planned = Counts { bools: 1, ..Counts::default() }
             + metrics_planned
-            + true_params_counts(envs, &self.info_rows);
+            + true_params_counts(&self.info_rows, native_params);
         let mut zeroed = ZeroedArrays::new(py, envs, planned);
         let was_reset =
             if mode == AutoresetMode::NextStep { zeroed.mask(py, &self.info_rows)? } else { zeroed.bool(py) };
@@ -904,7 +907,7 @@ impl PyBatchEnv {
                 .into_pyobject(py)?
                 .into_any()
         };
-        let reset_info = true_params_info(py, envs, &self.info_rows, &mut zeroed)?;
+        let reset_info = true_params_info(py, envs, &self.info_rows, native_params, &mut zeroed)?;
         debug_assert!(zeroed.used_up(), "step_with_info planned more arrays than it used");
         let reasons = if self.terminated_codes.is_empty() {
             py.None().into_bound(py)
@@ -953,8 +956,9 @@ impl PyBatchEnv {
             return Err(invalid_argument("mask", mask.len(), &format!("a bool array of shape ({n},)")));
         }
         let rows: Vec<usize> = (0..n).filter(|&i| mask[i]).collect();
-        let mut zeroed = ZeroedArrays::new(py, self.envs(), true_params_counts(self.envs(), &rows));
-        true_params_info(py, self.envs(), &rows, &mut zeroed)
+        let native = params_native(self.envs(), &rows);
+        let mut zeroed = ZeroedArrays::new(py, self.envs(), true_params_counts(&rows, native));
+        true_params_info(py, self.envs(), &rows, native, &mut zeroed)
     }
 
     /// Current observations (N, 26) float32.

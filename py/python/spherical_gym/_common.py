@@ -102,6 +102,13 @@ def action_space(shape: tuple[int, ...] = (3,)) -> spaces.Box:
     return spaces.Box(low=-1.0, high=1.0, shape=shape, dtype=np.float32)
 
 
+def _integer_seed(seed: int) -> int:
+    """``seed`` as a Python int; a bool or a float is refused (TypeError), not truncated."""
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"`seed` must be an int, got {type(seed).__name__}")
+    return int(seed)
+
+
 def native_seed(seed: int) -> int:
     """A Gymnasium seed as the native generator's 64-bit seed.
 
@@ -110,9 +117,7 @@ def native_seed(seed: int) -> int:
         ValueError: outside [0, 2**64 - 1]: a larger seed would alias a smaller one (2**64 and 0
             would give the same episode).
     """
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
-        raise TypeError(f"`seed` must be an int, got {type(seed).__name__}")
-    seed = int(seed)
+    seed = _integer_seed(seed)
     if not 0 <= seed < _U64:
         raise ValueError(f"invalid `seed` = {seed}: allowed an integer in [0, 2**64 - 1]")
     return seed
@@ -126,9 +131,7 @@ def batch_seed(seed: int, num_envs: int) -> int:
         ValueError: outside [0, 2**64 - num_envs]: environment i's seed ``seed + i`` would wrap
             modulo 2**64 and repeat another seed's episode (2**64 - 1 and 0 for environment 1).
     """
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
-        raise TypeError(f"`seed` must be an int, got {type(seed).__name__}")
-    seed, n = int(seed), int(num_envs)
+    seed, n = _integer_seed(seed), int(num_envs)
     if not 0 <= seed <= _U64 - n:
         raise ValueError(
             f"invalid `seed` = {seed}: allowed an integer in [0, 2**64 - num_envs] "

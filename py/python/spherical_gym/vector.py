@@ -20,7 +20,6 @@ from spherical_gym._common import (
     native_seed,
     observation_space,
     parse_true_params,
-    refuse_masked,
 )
 from spherical_gym._native import METRIC_NAMES, REWARD_TERM_NAMES
 from spherical_gym.config import ConfigLike
@@ -384,8 +383,6 @@ class SphericalVectorEnv(VectorEnv):
         """
         if self._needs_reset:
             raise ResetNeeded("call reset() before step()")
-        # The native batch reads an ndarray subclass's data: a masked array's mask would be lost.
-        refuse_masked(actions, "actions")
         # One native call: the step's arrays, was_reset, the ended episodes' metrics, the
         # started episodes' true parameters and the termination reasons, already as info columns.
         obs, rewards, terminated, truncated, terms, _codes, was_reset, metrics, reset_info, reasons = (
