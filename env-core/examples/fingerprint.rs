@@ -128,10 +128,10 @@ fn trajectory_section(specs: &[(String, TrajectorySpec, TrajectoryLimits)]) -> u
             let traj = spec.instantiate(&mut ChaCha8Rng::seed_from_u64(seed), limits);
             h.str(traj.name());
             for n in -20..=200 {
-                h.reference(&traj.sample(f64::from(n) * 0.0371));
+                h.reference(&spec.sample(&traj, f64::from(n) * 0.0371));
             }
             for t in [1e3, 1e5 + 0.37, 1e6 + 0.5, 1e7 + 1.9, 12345.678, -1e3, 0.0, f64::MIN_POSITIVE] {
-                h.reference(&traj.sample(t));
+                h.reference(&spec.sample(&traj, t));
             }
         }
     }

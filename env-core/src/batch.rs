@@ -21,7 +21,7 @@ use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
 use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes};
 use crate::reward::RewardTerms;
-use crate::trajectory::{MultiSineLanes, Reference, ReferenceLanes, Trajectory};
+use crate::trajectory::{MultiSineLanes, Reference, ReferenceLanes, Trajectory, TrajectorySpec};
 use crate::Vec3;
 
 /// Environments one parallel task steps (whole lane groups; a batch of at most this many is
@@ -347,7 +347,7 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
 }
 
 /// The references after this step of a lane group's stepped environments, sampled together
-/// ([`MultiSineLanes`]) when every one of them follows a multi-sine; `None` otherwise (each
+/// ([`MultiSineLanes`]) when they follow multi-sines of one configuration; `None` otherwise (each
 /// environment then samples its own trajectory). Lanes without a stepped environment repeat a
 /// stepped one.
 #[inline(always)]
@@ -356,17 +356,23 @@ fn group_references(
     inputs: &[Option<PlantInput>; WIDTH],
 ) -> Option<ReferenceLanes> {
     let any = inputs.iter().position(Option::is_some)?;
-    let mut trajectories = [None; WIDTH];
+    let config = envs[any].as_deref()?.config();
+    let TrajectorySpec::MultiSine(spec) = &config.trajectory else { return None };
+    let mut episodes = [None; WIDTH];
     let mut t_s = BatchLanes::splat(0.0);
     for j in 0..WIDTH {
         let env = envs[if inputs[j].is_some() { j } else { any }].as_deref()?;
+        // The batch's environments share one configuration; `step_lanes`' may not.
+        if !Arc::ptr_eq(env.config(), config) {
+            return None;
+        }
         let Trajectory::MultiSine(m) = env.trajectory() else { return None };
-        trajectories[j] = Some(m);
+        episodes[j] = Some(m);
         // The time after this step, as `Env::finish_step` forms it.
-        t_s.0[j] = f64::from(env.step_index() + 1) * env.config().dt_s;
+        t_s.0[j] = f64::from(env.step_index() + 1) * config.dt_s;
     }
-    let trajectories = trajectories.map(|m| m.expect("every lane was set"));
-    Some(MultiSineLanes::gather(&trajectories).sample(t_s))
+    let episodes = episodes.map(|m| m.expect("every lane was set"));
+    Some(MultiSineLanes::gather(spec, &episodes).sample(t_s))
 }
 
 /// Steps independent environments (each with its own configuration's `dt_s`; all must share it)

@@ -385,6 +385,30 @@ mod tests {
         assert!(pool.iter().flatten().all(|a| (-1.0..=1.0).contains(a)));
     }
 
+    /// The per-environment record, part by part (`cargo test -p env-core --release state_sizes
+    /// -- --nocapture` prints it), against the sizes it has been cut to: a field that grows an
+    /// environment fails here, not only in the bench's memory table.
+    #[test]
+    fn state_sizes_stay_within_their_budget() {
+        use crate::metrics::{EpisodeMetrics, MetricsAccumulator};
+        use crate::scenario::SampledScenario;
+        use crate::trajectory::Trajectory;
+        let parts = [
+            ("sampled scenario", size_of::<SampledScenario>()),
+            ("trajectory", size_of::<Trajectory>()),
+            ("metrics accumulator", size_of::<MetricsAccumulator>()),
+            ("last metrics", size_of::<Option<EpisodeMetrics>>()),
+            ("env", size_of::<Env>()),
+            ("batch slot", size_of::<crate::batch::Slot>()),
+        ];
+        for (name, bytes) in parts {
+            println!("{name:>20}: {bytes} B");
+        }
+        assert!(size_of::<Trajectory>() <= 128, "{parts:?}");
+        assert!(size_of::<Env>() <= 1344, "{parts:?}");
+        assert!(size_of::<crate::batch::Slot>() <= 1512, "{parts:?}");
+    }
+
     #[test]
     fn profile_and_sizes() {
         let p = hot_path_profile(config(), 50, 3).unwrap();

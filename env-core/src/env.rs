@@ -169,7 +169,7 @@ impl Env {
         let config = Arc::clone(&self.config);
         self.sampled = config.scenario.sample(&mut self.rng);
         self.trajectory = config.trajectory.instantiate(&mut self.rng, &config.trajectory_limits);
-        self.reference = self.trajectory.sample(0.0);
+        self.reference = config.trajectory.sample(&self.trajectory, 0.0);
         let (da, dr) = (config.scenario.initial_angle_offset_rad, config.scenario.initial_rate_offset_rad_s);
         let mut offset = |half: f64| Vec3::from_fn(|_, _| half * (2.0 * self.rng.random::<f64>() - 1.0));
         let q0 = self.reference.q + offset(da);
@@ -248,8 +248,9 @@ impl Env {
             // Keep the last finite observation; the reward is the penalty alone.
             RewardTerms { termination: -config.reward.termination_penalty, ..RewardTerms::default() }
         } else {
-            self.reference =
-                reference.unwrap_or_else(|| self.trajectory.sample(f64::from(self.step_index) * config.dt_s));
+            self.reference = reference.unwrap_or_else(|| {
+                config.trajectory.sample(&self.trajectory, f64::from(self.step_index) * config.dt_s)
+            });
             let e = angle_error(&self.state.q, &self.reference.q);
             let ed = self.state.qd - self.reference.qd;
             self.metrics.push(&e, &tau_sat, &self.state.qd, &plant.torque_limit_nm);
@@ -276,7 +277,8 @@ impl Env {
         &self.obs
     }
 
-    /// The reference trajectory of the current episode.
+    /// The reference trajectory of the current episode (sampled by the configuration's
+    /// [`crate::trajectory::TrajectorySpec::sample`]).
     pub fn trajectory(&self) -> &Trajectory {
         &self.trajectory
     }

@@ -3,8 +3,8 @@
 //! A [`TrajectorySpec`] is the user-facing, serde-tagged description (`{"kind": "multi_sine", ...}`);
 //! it may leave some parameters random (phases, amplitude factors, set points). At every reset,
 //! [`TrajectorySpec::instantiate`] draws those parameters from the environment's seeded generator and
-//! returns a concrete [`Trajectory`], whose [`Trajectory::sample`] is analytic, O(1) (O(log n) for
-//! waypoints) and never allocates.
+//! returns a concrete [`Trajectory`]; [`TrajectorySpec::sample`] evaluates it, analytically, in O(1)
+//! (O(log n) for waypoints), without allocating.
 //!
 //! Coordinates are q = (α, β, γ), intrinsic XYZ Euler angles in rad (docs/physics.md). Every
 //! generator keeps |α| and |β| within [`TrajectoryLimits::angle_rad`] and every axis' rate and
@@ -261,13 +261,28 @@ impl TrajectorySpec {
         self.validate(limits)?;
         Ok(self.instantiate(rng, limits))
     }
+
+    /// The reference of `trajectory` at time `t_s` (s; episodes start at 0). `trajectory` must
+    /// come from this spec's [`instantiate`](Self::instantiate): a multi-sine keeps only its
+    /// random draws and takes the rest from the spec (the other kinds are self-contained).
+    ///
+    /// Panics if `trajectory` is a multi-sine and this spec is not.
+    #[inline]
+    pub fn sample(&self, trajectory: &Trajectory, t_s: f64) -> Reference {
+        match (trajectory, self) {
+            (Trajectory::MultiSine(m), Self::MultiSine(spec)) => spec.sample(m, t_s),
+            (Trajectory::MultiSine(_), other) => {
+                panic!("a multi-sine episode sampled with a {} spec", other.name())
+            }
+            (own, _) => own.sample_own(t_s).expect("every kind but the multi-sine is self-contained"),
+        }
+    }
 }
 
-/// A concrete reference trajectory, produced by [`TrajectorySpec::instantiate`]. Sampling is
-/// analytic and allocation-free; clones share waypoint data.
-// The multi-sine variant (≈ 350 bytes) is kept inline on purpose: a trajectory lives once per
-// environment and sampling it should not chase a pointer.
-#[allow(clippy::large_enum_variant)]
+/// A concrete reference trajectory, produced by [`TrajectorySpec::instantiate`] and sampled by
+/// [`TrajectorySpec::sample`] (analytic and allocation-free; clones share waypoint data). A
+/// multi-sine holds only its episode's random draws: its spec holds the rest, once per
+/// configuration instead of once per environment.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Trajectory {
     /// Sum of sinusoids.
@@ -288,22 +303,23 @@ pub enum Trajectory {
 }
 
 impl Trajectory {
-    /// A fixed set point `q` (no validation).
-    pub fn constant(q: Vec3) -> Self {
-        Self::Constant { q }
-    }
-
-    /// The reference at time `t_s` (s; episodes start at 0).
+    /// The reference at `t_s` of every kind but the multi-sine (`None`), which its spec samples
+    /// ([`TrajectorySpec::sample`]).
     #[inline]
-    pub fn sample(&self, t_s: f64) -> Reference {
-        match self {
-            Self::MultiSine(m) => m.sample(t_s),
+    fn sample_own(&self, t_s: f64) -> Option<Reference> {
+        Some(match self {
+            Self::MultiSine(_) => return None,
             Self::SmoothSteps(s) => s.sample(t_s),
             Self::Cone(c) => c.sample(t_s),
             Self::Lissajous(l) => l.sample(t_s),
             Self::Waypoints(w) => w.sample(t_s),
             Self::Constant { q } => Reference::at_rest(*q),
-        }
+        })
+    }
+
+    /// A fixed set point `q` (no validation).
+    pub fn constant(q: Vec3) -> Self {
+        Self::Constant { q }
     }
 
     /// Generator name, as [`TrajectorySpec::name`].

@@ -22,7 +22,7 @@ const _: () = assert!(MAX_COMPONENTS == <F64x4 as crate::lanes::Real>::LANES);
 ///
 /// q_d,i(t) = o_i + s_i · Σ_k A_ik · sin(2π f_ik t + φ_ik) + [i = γ] · ω_spin · t
 ///
-/// with q̇ and q̈ the exact derivatives ([`MultiSineTrajectory::sample`]). The amplitude factors
+/// with q̇ and q̈ the exact derivatives ([`MultiSineSpec::sample`]). The amplitude factors
 /// s_i and the phases φ_ik may be random ([`MultiSineSpec::instantiate`] gives the draw order);
 /// [`MultiSineSpec::validate`] bounds the result for every draw.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -128,88 +128,86 @@ impl MultiSineSpec {
     /// `random_phase` (else `φ_ik = phase_rad[i][k]`, no draw). The spec must have passed
     /// [`validate`](Self::validate).
     pub fn instantiate<R: Rng + ?Sized>(&self, rng: &mut R) -> Trajectory {
-        let mut traj = MultiSineTrajectory {
-            offset: Vec3::from(self.offset_rad),
-            amplitude: [[0.0; MAX_COMPONENTS]; 3],
-            omega: [[0.0; MAX_COMPONENTS]; 3],
-            phase: [[0.0; MAX_COMPONENTS]; 3],
-            count: [0; 3],
-            spin_rate: self.spin_rate_rad_s,
-        };
+        let mut traj = MultiSineTrajectory { scale: [0.0; 3], phase: [[0.0; MAX_COMPONENTS]; 3] };
         for i in 0..3 {
-            let scale = uniform(rng, self.amplitude_scale[0], self.amplitude_scale[1]);
-            let n = self.amplitude_rad[i].len().min(self.frequency_hz[i].len()).min(MAX_COMPONENTS);
-            traj.count[i] = n;
-            for k in 0..n {
+            traj.scale[i] = uniform(rng, self.amplitude_scale[0], self.amplitude_scale[1]);
+            for k in 0..self.components(i) {
                 let base = self.phase_rad[i].get(k).copied().unwrap_or(0.0);
                 let random = if self.random_phase { uniform(rng, 0.0, TAU) } else { 0.0 };
-                traj.amplitude[i][k] = scale * self.amplitude_rad[i][k];
-                traj.omega[i][k] = TAU * self.frequency_hz[i][k];
                 traj.phase[i][k] = base + random;
             }
         }
         Trajectory::MultiSine(traj)
     }
-}
 
-/// Concrete multi-sine (see [`MultiSineSpec`]), with the amplitude factor folded into the
-/// amplitudes: a_ik = s_i·A_ik, ω_ik = 2π f_ik.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MultiSineTrajectory {
-    offset: Vec3,
-    amplitude: [[f64; MAX_COMPONENTS]; 3],
-    omega: [[f64; MAX_COMPONENTS]; 3],
-    phase: [[f64; MAX_COMPONENTS]; 3],
-    count: [usize; 3],
-    spin_rate: f64,
-}
+    /// Components on axis `i`: as many as amplitudes and frequencies, at most [`MAX_COMPONENTS`]
+    /// (a validated spec has equal counts within the bound).
+    #[inline]
+    fn components(&self, i: usize) -> usize {
+        self.amplitude_rad[i].len().min(self.frequency_hz[i].len()).min(MAX_COMPONENTS)
+    }
 
-impl MultiSineTrajectory {
-    /// The reference at `t` (s):
+    /// ω_ik = 2π f_ik of component `k` of axis `i` (0 past the axis' components).
+    #[inline(always)]
+    fn omega(&self, i: usize, k: usize) -> f64 {
+        if k < self.components(i) {
+            TAU * self.frequency_hz[i][k]
+        } else {
+            0.0
+        }
+    }
+
+    /// The reference of episode `m` (drawn by [`instantiate`](Self::instantiate)) at `t` (s),
+    /// with a_ik = s_i·A_ik and ω_ik = 2π f_ik:
     ///
     /// q_i = o_i + Σ_k a_ik sin(ω_ik t + φ_ik) + [i = γ]·ω_spin·t,
     /// q̇_i = Σ_k a_ik ω_ik cos(ω_ik t + φ_ik) + [i = γ]·ω_spin,
     /// q̈_i = −Σ_k a_ik ω_ik² sin(ω_ik t + φ_ik).
-    pub fn sample(&self, t: f64) -> Reference {
-        let mut q = self.offset;
+    pub fn sample(&self, m: &MultiSineTrajectory, t: f64) -> Reference {
+        let mut q = Vec3::from(self.offset_rad);
         let mut qd = Vec3::zeros();
         let mut qdd = Vec3::zeros();
         for i in 0..3 {
             // The components of one axis are the lanes of one sin/cos call.
-            let (w, phase) = (&self.omega[i], &self.phase[i]);
-            let (sines, cosines) = math::sin_cos(F64x4([
-                w[0] * t + phase[0],
-                w[1] * t + phase[1],
-                w[2] * t + phase[2],
-                w[3] * t + phase[3],
-            ]));
-            for k in 0..self.count[i] {
-                let (a, w) = (self.amplitude[i][k], self.omega[i][k]);
+            let phase = &m.phase[i];
+            let (sines, cosines) =
+                math::sin_cos(F64x4(std::array::from_fn(|k| self.omega(i, k) * t + phase[k])));
+            for k in 0..self.components(i) {
+                let (a, w) = (m.scale[i] * self.amplitude_rad[i][k], self.omega(i, k));
                 let (s, c) = (sines.0[k], cosines.0[k]);
                 q[i] += a * s;
                 qd[i] += a * w * c;
                 qdd[i] -= a * w * w * s;
             }
         }
-        q[2] += self.spin_rate * t;
-        qd[2] += self.spin_rate;
+        q[2] += self.spin_rate_rad_s * t;
+        qd[2] += self.spin_rate_rad_s;
         Reference { q, qd, qdd }
     }
 }
 
-/// The multi-sines of a lane group, one per lane ([`MultiSineLanes::gather`]), sampled together:
-/// component k of axis i of every lane is one lane of a single sin/cos call. Each lane gives the
-/// bits of [`MultiSineTrajectory::sample`] (the same element-wise operations in the same order;
-/// test).
+/// The random draws of one multi-sine episode ([`MultiSineSpec::instantiate`]): the amplitude
+/// factor s_i of every axis and the phases φ_ik. Everything else (offsets, amplitudes A_ik,
+/// frequencies, spin) is the spec's, which samples it ([`MultiSineSpec::sample`]): an environment
+/// keeps 120 bytes per episode instead of a copy of its configuration's tables.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MultiSineTrajectory {
+    scale: [f64; 3],
+    /// φ_ik; 0 past an axis' components.
+    phase: [[f64; MAX_COMPONENTS]; 3],
+}
+
+/// The multi-sines of a lane group, one episode per lane, all of one spec
+/// ([`MultiSineLanes::gather`]), sampled together: component k of axis i of every lane is one
+/// lane of a single sin/cos call. Each lane gives the bits of [`MultiSineSpec::sample`] (the same
+/// element-wise operations in the same order; test).
 #[derive(Clone, Copy, Debug)]
-pub struct MultiSineLanes {
-    offset: V3<BatchLanes>,
-    amplitude: [[BatchLanes; MAX_COMPONENTS]; 3],
-    omega: [[BatchLanes; MAX_COMPONENTS]; 3],
+pub struct MultiSineLanes<'a> {
+    spec: &'a MultiSineSpec,
+    /// s_i per lane.
+    scale: V3<BatchLanes>,
+    /// φ_ik per lane.
     phase: [[BatchLanes; MAX_COMPONENTS]; 3],
-    /// Lane j has component k on axis i (k < its count): 1, else 0.
-    active: [[BatchLanes; MAX_COMPONENTS]; 3],
-    spin_rate: BatchLanes,
 }
 
 /// A reference per lane (see [`Reference`]).
@@ -232,57 +230,39 @@ impl ReferenceLanes {
     }
 }
 
-impl MultiSineLanes {
-    /// The multi-sines `lanes[j]` in lane j.
+impl<'a> MultiSineLanes<'a> {
+    /// The episodes `lanes[j]` of `spec` in lane j.
     #[inline(always)]
-    pub fn gather(lanes: &[&MultiSineTrajectory; WIDTH]) -> Self {
-        let zero = BatchLanes::splat(0.0);
-        let table = [[zero; MAX_COMPONENTS]; 3];
-        let mut out = MultiSineLanes {
-            offset: [zero; 3],
-            amplitude: table,
-            omega: table,
-            phase: table,
-            active: table,
-            spin_rate: zero,
-        };
-        for (j, m) in lanes.iter().enumerate() {
-            for i in 0..3 {
-                out.offset[i].0[j] = m.offset[i];
-                for k in 0..MAX_COMPONENTS {
-                    out.amplitude[i][k].0[j] = m.amplitude[i][k];
-                    out.omega[i][k].0[j] = m.omega[i][k];
-                    out.phase[i][k].0[j] = m.phase[i][k];
-                    out.active[i][k].0[j] = if k < m.count[i] { 1.0 } else { 0.0 };
-                }
-            }
-            out.spin_rate.0[j] = m.spin_rate;
+    pub fn gather(spec: &'a MultiSineSpec, lanes: &[&MultiSineTrajectory; WIDTH]) -> Self {
+        MultiSineLanes {
+            spec,
+            scale: std::array::from_fn(|i| BatchLanes::from_fn(|j| lanes[j].scale[i])),
+            phase: std::array::from_fn(|i| {
+                std::array::from_fn(|k| BatchLanes::from_fn(|j| lanes[j].phase[i][k]))
+            }),
         }
-        out
     }
 
-    /// The references at `t` (s, per lane): [`MultiSineTrajectory::sample`] in every lane. A
-    /// component no lane has is skipped; one that only some lanes have is masked out of the others.
+    /// The references at `t` (s, per lane): [`MultiSineSpec::sample`] in every lane.
     #[inline(always)]
     pub fn sample(&self, t: BatchLanes) -> ReferenceLanes {
+        let spec = self.spec;
         let zero = BatchLanes::splat(0.0);
-        let mut q = self.offset;
+        let mut q = spec.offset_rad.map(BatchLanes::splat);
         let (mut qd, mut qdd) = ([zero; 3], [zero; 3]);
         for i in 0..3 {
-            for k in 0..MAX_COMPONENTS {
-                let active = self.active[i][k].gt(zero);
-                if !BatchLanes::any(active) {
-                    continue;
-                }
-                let (a, w) = (self.amplitude[i][k], self.omega[i][k]);
+            for k in 0..spec.components(i) {
+                let w = BatchLanes::splat(spec.omega(i, k));
+                let a = self.scale[i] * BatchLanes::splat(spec.amplitude_rad[i][k]);
                 let (s, c) = math::sin_cos(w * t + self.phase[i][k]);
-                q[i] = BatchLanes::select(active, q[i] + a * s, q[i]);
-                qd[i] = BatchLanes::select(active, qd[i] + a * w * c, qd[i]);
-                qdd[i] = BatchLanes::select(active, qdd[i] - a * w * w * s, qdd[i]);
+                q[i] = q[i] + a * s;
+                qd[i] = qd[i] + a * w * c;
+                qdd[i] = qdd[i] - a * w * w * s;
             }
         }
-        q[2] = q[2] + self.spin_rate * t;
-        qd[2] = qd[2] + self.spin_rate;
+        let spin = BatchLanes::splat(spec.spin_rate_rad_s);
+        q[2] = q[2] + spin * t;
+        qd[2] = qd[2] + spin;
         ReferenceLanes { q, qd, qdd }
     }
 }
@@ -355,32 +335,27 @@ mod tests {
         use rand::RngExt;
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         for _ in 0..200 {
-            // A different multi-sine in every lane: 0 to 4 components per axis, random phases,
-            // amplitude factors and spin, and its own time.
-            let trajectories: [MultiSineTrajectory; WIDTH] = std::array::from_fn(|_| {
-                let counts: [usize; 3] = std::array::from_fn(|_| rng.random_range(0..=MAX_COMPONENTS));
-                let spec = MultiSineSpec {
-                    offset_rad: [rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), -0.0],
-                    amplitude_rad: counts.map(|n| (0..n).map(|k| 0.02 / (k + 1) as f64).collect()),
-                    frequency_hz: counts.map(|n| (0..n).map(|k| 0.1 + 0.37 * k as f64).collect()),
-                    phase_rad: [vec![], vec![], vec![]],
-                    random_phase: true,
-                    amplitude_scale: [0.5, 1.5],
-                    spin_rate_rad_s: if rng.random_range(0..2) == 0 {
-                        0.0
-                    } else {
-                        rng.random_range(-1.0..1.0)
-                    },
-                };
-                match spec.instantiate(&mut rng) {
+            // 0 to 4 components per axis, random phases, amplitude factors and spin; a different
+            // episode of the spec in every lane, each at its own time.
+            let counts: [usize; 3] = std::array::from_fn(|_| rng.random_range(0..=MAX_COMPONENTS));
+            let spec = MultiSineSpec {
+                offset_rad: [rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), -0.0],
+                amplitude_rad: counts.map(|n| (0..n).map(|k| 0.02 / (k + 1) as f64).collect()),
+                frequency_hz: counts.map(|n| (0..n).map(|k| 0.1 + 0.37 * k as f64).collect()),
+                phase_rad: [vec![], vec![], vec![]],
+                random_phase: true,
+                amplitude_scale: [0.5, 1.5],
+                spin_rate_rad_s: if rng.random_range(0..2) == 0 { 0.0 } else { rng.random_range(-1.0..1.0) },
+            };
+            let episodes: [MultiSineTrajectory; WIDTH] =
+                std::array::from_fn(|_| match spec.instantiate(&mut rng) {
                     Trajectory::MultiSine(m) => m,
                     other => panic!("{other:?}"),
-                }
-            });
+                });
             let t = BatchLanes::from_fn(|_| rng.random_range(0.0..100.0));
-            let lanes = MultiSineLanes::gather(&trajectories.each_ref()).sample(t);
-            for (j, m) in trajectories.iter().enumerate() {
-                let (single, lane) = (m.sample(t.0[j]), lanes.lane(j));
+            let lanes = MultiSineLanes::gather(&spec, &episodes.each_ref()).sample(t);
+            for (j, m) in episodes.iter().enumerate() {
+                let (single, lane) = (spec.sample(m, t.0[j]), lanes.lane(j));
                 for (a, b) in [(single.q, lane.q), (single.qd, lane.qd), (single.qdd, lane.qdd)] {
                     for i in 0..3 {
                         assert_eq!(a[i].to_bits(), b[i].to_bits(), "lane {j} axis {i}: {a:?} vs {b:?}");
@@ -401,9 +376,11 @@ mod tests {
             amplitude_scale: [0.5, 0.5],
             spin_rate_rad_s: 1.5,
         };
-        let traj = spec.instantiate(&mut ChaCha8Rng::seed_from_u64(0));
+        let Trajectory::MultiSine(traj) = spec.instantiate(&mut ChaCha8Rng::seed_from_u64(0)) else {
+            panic!()
+        };
         for t in [0.0, 0.4, 1.7] {
-            let r = traj.sample(t);
+            let r = spec.sample(&traj, t);
             let alpha = 0.1 + 0.5 * (0.2 * (TAU * 0.5 * t + 0.3).sin() + 0.1 * (TAU * t).sin());
             let beta = -0.1 + 0.5 * 0.3 * (TAU * 0.25 * t).sin();
             assert!((r.q - Vec3::new(alpha, beta, 1.5 * t)).norm() < 1e-12, "{t}: {:?}", r.q);

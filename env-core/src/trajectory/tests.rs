@@ -95,7 +95,8 @@ fn derivatives_match_finite_differences() {
             for n in 0..400 {
                 // Irrational-ish times, avoiding t < h so clamped generators stay smooth.
                 let t = 0.0137 + n as f64 * 0.0731 * std::f64::consts::SQRT_2;
-                let (rm, r0, rp) = (traj.sample(t - h), traj.sample(t), traj.sample(t + h));
+                let (rm, r0, rp) =
+                    (spec.sample(&traj, t - h), spec.sample(&traj, t), spec.sample(&traj, t + h));
                 let qd_fd = (rp.q - rm.q) / (2.0 * h);
                 let qdd_fd = (rp.qd - rm.qd) / (2.0 * h);
                 for i in 0..3 {
@@ -127,7 +128,7 @@ fn bounds_hold_over_long_horizons() {
         for seed in 0..50 {
             let traj = spec.instantiate(&mut ChaCha8Rng::seed_from_u64(seed), &limits);
             for n in 0..=10_000 {
-                let r = traj.sample(n as f64 * 2e-3);
+                let r = spec.sample(&traj, n as f64 * 2e-3);
                 for i in 0..3 {
                     assert!(r.q[i].is_finite() && r.qd[i].is_finite() && r.qdd[i].is_finite());
                     if i < 2 {
@@ -155,8 +156,8 @@ fn seeding_is_reproducible_and_seeds_differ() {
         let mut differs = false;
         for n in 0..500 {
             let t = n as f64 * 0.05;
-            assert_eq!(a.sample(t), b.sample(t), "{}", spec.name());
-            differs |= a.sample(t) != c.sample(t);
+            assert_eq!(spec.sample(&a, t), spec.sample(&b, t), "{}", spec.name());
+            differs |= spec.sample(&a, t) != spec.sample(&c, t);
         }
         let randomized = !matches!(spec, TrajectorySpec::Waypoints(_));
         assert_eq!(differs, randomized, "{}: seeds 7 and 8 differ = {differs}", spec.name());
@@ -246,5 +247,13 @@ fn names_match() {
     for (spec, limits) in all_specs() {
         let traj = spec.instantiate(&mut ChaCha8Rng::seed_from_u64(0), &limits);
         assert_eq!(traj.name(), spec.name());
+    }
+}
+
+impl Trajectory {
+    /// The reference of a self-contained trajectory (every kind but the multi-sine, whose spec
+    /// holds its tables: [`TrajectorySpec::sample`]) at `t_s`, for the generators' own tests.
+    pub(crate) fn sample(&self, t_s: f64) -> Reference {
+        self.sample_own(t_s).expect("a multi-sine is sampled by its spec")
     }
 }
