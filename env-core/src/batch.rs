@@ -20,7 +20,6 @@ use crate::lanes::{BatchLanes, Real, WIDTH};
 use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
 use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes};
-use crate::reward::RewardTerms;
 use crate::trajectory::{MultiSineLanes, Reference, ReferenceLanes, Trajectory, TrajectorySpec};
 use crate::Vec3;
 
@@ -161,7 +160,7 @@ impl std::error::Error for BatchError {}
 #[derive(Clone, Debug)]
 pub(crate) struct Slot {
     env: Env,
-    outcome: StepOutcome,
+    outcome: OutcomeRow,
     /// The observation that ended the episode (same-step autoreset only).
     final_obs: Option<[f32; OBS_DIM]>,
     /// An episode ended in this step: its metrics are the environment's
@@ -171,13 +170,32 @@ pub(crate) struct Slot {
     was_reset: bool,
 }
 
-const NO_OUTCOME: StepOutcome = StepOutcome {
-    reward: 0.0,
-    terms: RewardTerms { tracking: 0.0, rate: 0.0, effort: 0.0, smoothness: 0.0, termination: 0.0 },
-    terminated: false,
-    truncated: false,
-    termination: None,
-};
+/// A step's outcome as the batch's outputs hold it: the f32 reward and terms, the flags and the
+/// termination code (half the bytes of the f64 [`StepOutcome`]; the outputs are f32).
+#[derive(Clone, Copy, Debug)]
+struct OutcomeRow {
+    reward: f32,
+    terms: [f32; 5],
+    terminated: bool,
+    truncated: bool,
+    /// [`Termination::code`].
+    termination: u8,
+}
+
+impl OutcomeRow {
+    fn of(o: &StepOutcome) -> Self {
+        OutcomeRow {
+            reward: o.reward as f32,
+            terms: o.terms.to_array().map(|v| v as f32),
+            terminated: o.terminated,
+            truncated: o.truncated,
+            termination: Termination::code(o.termination),
+        }
+    }
+}
+
+const NO_OUTCOME: OutcomeRow =
+    OutcomeRow { reward: 0.0, terms: [0.0; 5], terminated: false, truncated: false, termination: 0 };
 
 impl Slot {
     fn new(env: Env) -> Self {
@@ -224,8 +242,9 @@ impl Slot {
         mode: AutoresetMode,
         reference: Option<Reference>,
     ) {
-        self.outcome = self.env.finish_step(action, input, reference);
-        if self.outcome.terminated || self.outcome.truncated {
+        let outcome = self.env.finish_step(action, input, reference);
+        self.outcome = OutcomeRow::of(&outcome);
+        if outcome.terminated || outcome.truncated {
             self.ended = true;
             if mode == AutoresetMode::SameStep {
                 self.final_obs = Some(*self.env.observation());
@@ -239,13 +258,11 @@ impl Slot {
     fn write_row(&self, out: &mut StepBuffers<'_>, i: usize) {
         let o = &self.outcome;
         out.obs[OBS_DIM * i..OBS_DIM * (i + 1)].copy_from_slice(self.env.observation());
-        out.rewards[i] = o.reward as f32;
+        out.rewards[i] = o.reward;
         out.terminated[i] = o.terminated;
         out.truncated[i] = o.truncated;
-        out.termination[i] = Termination::code(o.termination);
-        for (k, v) in o.terms.to_array().iter().enumerate() {
-            out.reward_terms[5 * i + k] = *v as f32;
-        }
+        out.termination[i] = o.termination;
+        out.reward_terms[5 * i..5 * (i + 1)].copy_from_slice(&o.terms);
     }
 }
 
@@ -451,7 +468,7 @@ pub struct StepBuffers<'a> {
     pub terminated: &'a mut [bool],
     /// Truncated flags, N.
     pub truncated: &'a mut [bool],
-    /// Reward terms, N×5 in the order of [`RewardTerms::NAMES`].
+    /// Reward terms, N×5 in the order of [`crate::reward::RewardTerms::NAMES`].
     pub reward_terms: &'a mut [f32],
     /// Termination codes, N ([`Termination::code`]).
     pub termination: &'a mut [u8],

@@ -405,8 +405,8 @@ mod tests {
             println!("{name:>20}: {bytes} B");
         }
         assert!(size_of::<Trajectory>() <= 128, "{parts:?}");
-        assert!(size_of::<Env>() <= 1344, "{parts:?}");
-        assert!(size_of::<crate::batch::Slot>() <= 1512, "{parts:?}");
+        assert!(size_of::<Env>() <= 1320, "{parts:?}");
+        assert!(size_of::<crate::batch::Slot>() <= 1464, "{parts:?}");
     }
 
     #[test]

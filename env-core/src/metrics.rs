@@ -143,11 +143,11 @@ pub struct MetricsAccumulator {
     total_variation: f64,
     saturated_steps: u32,
     energy_j: f64,
-    prev_tau: Vec3,
     sum_tau: Vec3,
     sum_sq_tau: Vec3,
     sum_sq_high: f64,
-    // Filter memory per axis: x[k−1], x[k−2], y[k−1], y[k−2].
+    // Filter memory per axis: x[k−1], x[k−2], y[k−1], y[k−2]; x[k−1] is also the previous
+    // torque of the total variation.
     x1: Vec3,
     x2: Vec3,
     y1: Vec3,
@@ -170,7 +170,6 @@ impl MetricsAccumulator {
             total_variation: 0.0,
             saturated_steps: 0,
             energy_j: 0.0,
-            prev_tau: z,
             sum_tau: z,
             sum_sq_tau: z,
             sum_sq_high: 0.0,
@@ -203,7 +202,7 @@ impl MetricsAccumulator {
             self.sum_abs_err += err;
             self.max_abs_err = self.max_abs_err.max(err);
             if self.steps > 0 {
-                self.total_variation += (tau[i] - self.prev_tau[i]).abs() / tau_max[i];
+                self.total_variation += (tau[i] - self.x1[i]).abs() / tau_max[i];
             }
             saturated |= tau[i].abs() >= tau_max[i] * (1.0 - 1e-9);
             self.energy_j += (copper_loss * tau[i] * tau[i] + (tau[i] * qd[i]).max(0.0)) * self.dt_s;
@@ -218,7 +217,6 @@ impl MetricsAccumulator {
             self.y1[i] = y;
         }
         self.saturated_steps += u32::from(saturated);
-        self.prev_tau = *tau;
         self.steps += 1;
     }
 
