@@ -73,7 +73,10 @@ class BenchSettings:
     ppo_repeats: int = 3
     ppo_envs: int = 16
     eval_episodes: int = 16
-    eval_repeats: int = 3
+    # Seven interleaved repeats like the other sections: with three, one descheduled call on a
+    # shared host moved the 2-thread median by half (a full run measured 2t/1t = 1.07 where
+    # closed_loop_speed gave 1.83 minutes later).
+    eval_repeats: int = 7
     memory_n: int = 16384
     warmup_steps: int = 400
     check_steps: int = 1000
