@@ -161,10 +161,9 @@ impl std::error::Error for BatchError {}
 pub(crate) struct Slot {
     env: Env,
     outcome: OutcomeRow,
-    /// The observation that ended the episode (same-step autoreset only).
-    final_obs: Option<[f32; OBS_DIM]>,
     /// An episode ended in this step: its metrics are the environment's
-    /// [`Env::last_episode_metrics`] (kept through the same-step reset).
+    /// [`Env::last_episode_metrics`] (kept through the same-step reset), and in same-step mode
+    /// its last observation is the batch's `final_obs` row.
     ended: bool,
     /// This step reset the environment instead of stepping it (next-step autoreset).
     was_reset: bool,
@@ -199,13 +198,12 @@ const NO_OUTCOME: OutcomeRow =
 
 impl Slot {
     fn new(env: Env) -> Self {
-        Slot { env, outcome: NO_OUTCOME, final_obs: None, ended: false, was_reset: false }
+        Slot { env, outcome: NO_OUTCOME, ended: false, was_reset: false }
     }
 
     /// Forgets the results of the last step.
     fn clear(&mut self) {
         self.outcome = NO_OUTCOME;
-        self.final_obs = None;
         self.ended = false;
         self.was_reset = false;
     }
@@ -221,7 +219,6 @@ impl Slot {
         offset: &Vec3,
         mode: AutoresetMode,
     ) -> Result<Option<PlantInput>, EpisodeOver> {
-        self.final_obs = None;
         self.ended = false;
         self.was_reset = false;
         if self.env.is_done() && mode == AutoresetMode::NextStep {
@@ -233,21 +230,22 @@ impl Slot {
         self.env.begin_step(action, offset).map(Some)
     }
 
-    /// The second half of a step, after the plant was advanced with `input`.
+    /// The second half of a step, after the plant was advanced with `input`. In same-step mode
+    /// `final_obs` is this slot's row of the batch's final observations (`None` in the others).
     #[inline]
     fn finish(
         &mut self,
         action: &Vec3,
         input: &PlantInput,
-        mode: AutoresetMode,
         reference: Option<Reference>,
+        final_obs: Option<&mut [f32; OBS_DIM]>,
     ) {
         let outcome = self.env.finish_step(action, input, reference);
         self.outcome = OutcomeRow::of(&outcome);
         if outcome.terminated || outcome.truncated {
             self.ended = true;
-            if mode == AutoresetMode::SameStep {
-                self.final_obs = Some(*self.env.observation());
+            if let Some(row) = final_obs {
+                *row = *self.env.observation();
                 self.env.reset(None);
             }
         }
@@ -276,6 +274,7 @@ impl Slot {
 #[inline(always)]
 fn step_group(
     group: &mut [Slot],
+    final_obs: &mut [[f32; OBS_DIM]],
     first: usize,
     actions: &[f64],
     offsets: Option<&[f64]>,
@@ -294,9 +293,12 @@ fn step_group(
     }
     advance_group(&mut envs, &inputs);
     let references = group_references(&envs, &inputs);
+    let mut final_rows = final_obs.iter_mut();
     for (j, slot) in group.iter_mut().enumerate() {
+        // One row per slot in same-step mode, none in the others.
+        let final_row = final_rows.next();
         if let Some(input) = inputs[j] {
-            slot.finish(&row(actions, first + j), &input, mode, references.map(|r| r.lane(j)));
+            slot.finish(&row(actions, first + j), &input, references.map(|r| r.lane(j)), final_row);
         }
     }
     Ok(())
@@ -431,7 +433,8 @@ pub fn step_lanes(
 }
 
 /// Steps a run of slots (environment `first` onwards) group by group, and writes each slot's row
-/// into `out` (its rows start at 0) when given.
+/// into `out` (its rows start at 0) when given. `final_obs` holds the run's rows of the final
+/// observations in same-step mode and is empty in the others.
 ///
 /// Compiled for AVX-512, AVX2 + FMA and SSE4.1 and selected at run time for the CPU
 /// (`multiversion`; the baseline x86-64 build otherwise), so that a wheel built for any x86-64
@@ -439,14 +442,17 @@ pub fn step_lanes(
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
 fn step_run<'a>(
     slots: &mut [Slot],
+    final_obs: &mut [[f32; OBS_DIM]],
     first: usize,
     actions: &[f64],
     offsets: Option<&[f64]>,
     mode: AutoresetMode,
     mut out: Option<StepBuffers<'a>>,
 ) -> Result<(), usize> {
+    let mut final_groups = final_obs.chunks_mut(WIDTH);
     for (g, group) in slots.chunks_mut(WIDTH).enumerate() {
-        step_group(group, first + g * WIDTH, actions, offsets, mode)?;
+        let final_group = final_groups.next().unwrap_or_default();
+        step_group(group, final_group, first + g * WIDTH, actions, offsets, mode)?;
         // Each group's rows right after its step, while its slots are in cache (a second pass
         // over the run would read every slot again: 35 MB at N = 16384 on one thread).
         if let Some(out) = out.as_mut() {
@@ -495,6 +501,9 @@ fn check_buffers(out: &StepBuffers<'_>, n: usize) -> Result<(), BatchError> {
 #[derive(Clone, Debug)]
 pub struct BatchEnv {
     slots: Vec<Slot>,
+    /// The observations that ended the episodes of the last step, row i for environment i where
+    /// its slot `ended` (same-step mode; empty in the others, which keep no final observation).
+    final_obs: Vec<[f32; OBS_DIM]>,
     mode: AutoresetMode,
     pool: Option<Arc<rayon::ThreadPool>>,
     threads: usize,
@@ -517,7 +526,8 @@ impl BatchEnv {
         let pool = thread_pool(threads)?.map(Arc::new);
         let slots =
             (0..n).map(|i| Slot::new(Env::new(Arc::clone(&config), seed.wrapping_add(i as u64)))).collect();
-        Ok(Self { slots, mode, pool, threads })
+        let final_obs = if mode == AutoresetMode::SameStep { vec![[0.0; OBS_DIM]; n] } else { Vec::new() };
+        Ok(Self { slots, final_obs, mode, pool, threads })
     }
 
     /// Number of environments.
@@ -612,19 +622,23 @@ impl BatchEnv {
             }
         }
         let serial = self.threads == 1 || self.slots.len() <= PAR_MIN_LEN;
-        let slots = &mut self.slots;
+        let (slots, final_obs) = (&mut self.slots, &mut self.final_obs);
         let result = if serial {
-            step_run(slots, 0, actions, offsets, mode, out)
+            step_run(slots, final_obs, 0, actions, offsets, mode, out)
         } else {
             let pool = self.pool.as_deref();
-            let step = |(c, run): (usize, &mut [Slot]), rows: Option<StepBuffers<'_>>| {
-                step_run(run, c * PAR_MIN_LEN, actions, offsets, mode, rows)
+            let step = |(c, (run, finals)): (usize, (&mut [Slot], &mut [[f32; OBS_DIM]])),
+                        rows: Option<StepBuffers<'_>>| {
+                step_run(run, finals, c * PAR_MIN_LEN, actions, offsets, mode, rows)
             };
+            // Each run's rows of the final observations (empty slices outside same-step mode).
+            let mut final_runs = final_obs.chunks_mut(PAR_MIN_LEN);
+            let with_finals =
+                slots.chunks_mut(PAR_MIN_LEN).map(move |run| (run, final_runs.next().unwrap_or_default()));
             match out {
-                None => share_runs(pool, slots.chunks_mut(PAR_MIN_LEN).enumerate(), |run| step(run, None)),
+                None => share_runs(pool, with_finals.enumerate(), |run| step(run, None)),
                 Some(out) => {
-                    let runs = slots
-                        .chunks_mut(PAR_MIN_LEN)
+                    let runs = with_finals
                         .zip(out.obs.chunks_mut(PAR_MIN_LEN * OBS_DIM))
                         .zip(out.rewards.chunks_mut(PAR_MIN_LEN))
                         .zip(out.terminated.chunks_mut(PAR_MIN_LEN))
@@ -705,7 +719,8 @@ impl BatchEnv {
     /// only: the environment itself already shows the first observation of the next episode).
     /// Panics if `i >= len()`.
     pub fn final_observation(&self, i: usize) -> Option<&[f32; OBS_DIM]> {
-        self.slots[i].final_obs.as_ref()
+        let ended = self.slots[i].ended;
+        (ended && self.mode == AutoresetMode::SameStep).then(|| &self.final_obs[i])
     }
 
     /// Metrics of the episode of environment `i` that ended in the last step. Panics if

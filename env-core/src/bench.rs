@@ -311,8 +311,9 @@ pub struct StateSizes {
     /// `size_of::<Env>()`: the sampled plant, sensors, trajectory, generator, observation and
     /// metrics accumulator of one environment.
     pub env: usize,
-    /// The batch's per-environment record: the `Env` plus the last step's outcome, the kept final
-    /// observation and metrics, and the reset flag.
+    /// The batch's per-environment record: the `Env` plus the last step's outcome row and two
+    /// flags (same-step autoreset adds a final-observation row of [`StateSizes::obs_row`] bytes,
+    /// kept beside the records).
     pub slot: usize,
     /// Bytes of the observation row of a step's outputs.
     pub obs_row: usize,
@@ -406,7 +407,7 @@ mod tests {
         }
         assert!(size_of::<Trajectory>() <= 128, "{parts:?}");
         assert!(size_of::<Env>() <= 1320, "{parts:?}");
-        assert!(size_of::<crate::batch::Slot>() <= 1464, "{parts:?}");
+        assert!(size_of::<crate::batch::Slot>() <= 1352, "{parts:?}");
     }
 
     #[test]

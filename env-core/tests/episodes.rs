@@ -156,6 +156,43 @@ fn stepping_ended_environments_names_the_first_for_any_thread_count() {
     }
 }
 
+/// Same-step autoreset on the parallel path (runs of 64 on several threads): an environment whose
+/// episode ends in a step shows the observation that ended it as its final observation and the
+/// next episode's first as its observation, a lone environment's bits; the others show none.
+#[test]
+fn same_step_final_observations_match_lone_envs_for_any_thread_count() {
+    let mut cfg = EnvConfig::preset("stress").unwrap();
+    cfg.horizon_steps = 150;
+    let cfg = Arc::new(cfg);
+    let (n, seed) = (203, 40);
+    // A full-torque push on every third environment ends its episodes early (workspace, rate
+    // guard), each at its own step; the others reach the horizon.
+    let push = |k: u32, i: usize| if i.is_multiple_of(3) { Vec3::new(0.3, 1.0, -0.5) } else { action(k, i) };
+    for threads in [2, 3, 1] {
+        let mut batch = BatchEnv::new(Arc::clone(&cfg), n, seed, AutoresetMode::SameStep, threads).unwrap();
+        let mut lone: Vec<Env> = (0..n).map(|i| Env::new(Arc::clone(&cfg), seed + i as u64)).collect();
+        let (mut ended, mut early) = (0, 0);
+        for k in 0..400 {
+            let actions: Vec<f64> =
+                (0..n).flat_map(|i| push(k, i).iter().copied().collect::<Vec<_>>()).collect();
+            batch.step(&actions, None).unwrap();
+            for (i, env) in lone.iter_mut().enumerate() {
+                let out = env.step(&push(k, i), &Vec3::zeros()).unwrap();
+                let at = format!("threads {threads}, env {i}, step {k}");
+                if out.terminated || out.truncated {
+                    assert_eq!(batch.final_observation(i), Some(env.observation()), "{at}");
+                    env.reset(None);
+                    (ended, early) = (ended + 1, early + usize::from(out.terminated));
+                } else {
+                    assert_eq!(batch.final_observation(i), None, "{at}");
+                }
+                assert_eq!(batch.env(i).observation(), env.observation(), "{at}");
+            }
+        }
+        assert!(ended > 2 * n && early > n / 3, "threads {threads}: {ended} ends, {early} early");
+    }
+}
+
 #[test]
 fn truncation_at_horizon_and_autoreset_modes() {
     let mut cfg = EnvConfig::preset("uncertain").unwrap();

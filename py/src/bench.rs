@@ -122,7 +122,9 @@ pub fn hot_path_profile<'py>(
 
 /// Bytes of Rust state per environment of a batch: the batch slot (an `Env` with its sampled
 /// plant, sensors, trajectory, generator, observation and metrics accumulator, plus the last
-/// outcome) and the binding's per-environment action and offset buffers. The environments of
+/// outcome) and the binding's per-environment action and offset buffers, in next-step and
+/// disabled autoreset (same-step mode adds one final-observation row, `obs_row` bytes, per
+/// environment). The environments of
 /// every preset allocate nothing on the heap (the configuration is shared through an `Arc`;
 /// only the `waypoints` trajectory keeps its spline segments in a shared heap slice).
 #[pyfunction]
