@@ -20,8 +20,7 @@ use crate::lanes::{BatchLanes, Real, WIDTH};
 use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
 use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes};
-use crate::reward::RewardTerms;
-use crate::trajectory::{MultiSineLanes, Reference, ReferenceLanes, Trajectory};
+use crate::trajectory::{MultiSineLanes, Reference, ReferenceLanes, Trajectory, TrajectorySpec};
 use crate::Vec3;
 
 /// Environments one parallel task steps (whole lane groups; a batch of at most this many is
@@ -161,33 +160,50 @@ impl std::error::Error for BatchError {}
 #[derive(Clone, Debug)]
 pub(crate) struct Slot {
     env: Env,
-    outcome: StepOutcome,
-    /// The observation that ended the episode (same-step autoreset only).
-    final_obs: Option<[f32; OBS_DIM]>,
+    outcome: OutcomeRow,
     /// An episode ended in this step: its metrics are the environment's
-    /// [`Env::last_episode_metrics`] (kept through the same-step reset).
+    /// [`Env::last_episode_metrics`] (kept through the same-step reset), and in same-step mode
+    /// its last observation is the batch's `final_obs` row.
     ended: bool,
     /// This step reset the environment instead of stepping it (next-step autoreset).
     was_reset: bool,
 }
 
-const NO_OUTCOME: StepOutcome = StepOutcome {
-    reward: 0.0,
-    terms: RewardTerms { tracking: 0.0, rate: 0.0, effort: 0.0, smoothness: 0.0, termination: 0.0 },
-    terminated: false,
-    truncated: false,
-    termination: None,
-};
+/// A step's outcome as the batch's outputs hold it: the f32 reward and terms, the flags and the
+/// termination code (half the bytes of the f64 [`StepOutcome`]; the outputs are f32).
+#[derive(Clone, Copy, Debug)]
+struct OutcomeRow {
+    reward: f32,
+    terms: [f32; 5],
+    terminated: bool,
+    truncated: bool,
+    /// [`Termination::code`].
+    termination: u8,
+}
+
+impl OutcomeRow {
+    fn of(o: &StepOutcome) -> Self {
+        OutcomeRow {
+            reward: o.reward as f32,
+            terms: o.terms.to_array().map(|v| v as f32),
+            terminated: o.terminated,
+            truncated: o.truncated,
+            termination: Termination::code(o.termination),
+        }
+    }
+}
+
+const NO_OUTCOME: OutcomeRow =
+    OutcomeRow { reward: 0.0, terms: [0.0; 5], terminated: false, truncated: false, termination: 0 };
 
 impl Slot {
     fn new(env: Env) -> Self {
-        Slot { env, outcome: NO_OUTCOME, final_obs: None, ended: false, was_reset: false }
+        Slot { env, outcome: NO_OUTCOME, ended: false, was_reset: false }
     }
 
     /// Forgets the results of the last step.
     fn clear(&mut self) {
         self.outcome = NO_OUTCOME;
-        self.final_obs = None;
         self.ended = false;
         self.was_reset = false;
     }
@@ -203,7 +219,6 @@ impl Slot {
         offset: &Vec3,
         mode: AutoresetMode,
     ) -> Result<Option<PlantInput>, EpisodeOver> {
-        self.final_obs = None;
         self.ended = false;
         self.was_reset = false;
         if self.env.is_done() && mode == AutoresetMode::NextStep {
@@ -215,20 +230,22 @@ impl Slot {
         self.env.begin_step(action, offset).map(Some)
     }
 
-    /// The second half of a step, after the plant was advanced with `input`.
+    /// The second half of a step, after the plant was advanced with `input`. In same-step mode
+    /// `final_obs` is this slot's row of the batch's final observations (`None` in the others).
     #[inline]
     fn finish(
         &mut self,
         action: &Vec3,
         input: &PlantInput,
-        mode: AutoresetMode,
         reference: Option<Reference>,
+        final_obs: Option<&mut [f32; OBS_DIM]>,
     ) {
-        self.outcome = self.env.finish_step(action, input, reference);
-        if self.outcome.terminated || self.outcome.truncated {
+        let outcome = self.env.finish_step(action, input, reference);
+        self.outcome = OutcomeRow::of(&outcome);
+        if outcome.terminated || outcome.truncated {
             self.ended = true;
-            if mode == AutoresetMode::SameStep {
-                self.final_obs = Some(*self.env.observation());
+            if let Some(row) = final_obs {
+                *row = *self.env.observation();
                 self.env.reset(None);
             }
         }
@@ -239,13 +256,11 @@ impl Slot {
     fn write_row(&self, out: &mut StepBuffers<'_>, i: usize) {
         let o = &self.outcome;
         out.obs[OBS_DIM * i..OBS_DIM * (i + 1)].copy_from_slice(self.env.observation());
-        out.rewards[i] = o.reward as f32;
+        out.rewards[i] = o.reward;
         out.terminated[i] = o.terminated;
         out.truncated[i] = o.truncated;
-        out.termination[i] = Termination::code(o.termination);
-        for (k, v) in o.terms.to_array().iter().enumerate() {
-            out.reward_terms[5 * i + k] = *v as f32;
-        }
+        out.termination[i] = o.termination;
+        out.reward_terms[5 * i..5 * (i + 1)].copy_from_slice(&o.terms);
     }
 }
 
@@ -259,6 +274,7 @@ impl Slot {
 #[inline(always)]
 fn step_group(
     group: &mut [Slot],
+    final_obs: &mut [[f32; OBS_DIM]],
     first: usize,
     actions: &[f64],
     offsets: Option<&[f64]>,
@@ -277,9 +293,12 @@ fn step_group(
     }
     advance_group(&mut envs, &inputs);
     let references = group_references(&envs, &inputs);
+    let mut final_rows = final_obs.iter_mut();
     for (j, slot) in group.iter_mut().enumerate() {
+        // One row per slot in same-step mode, none in the others.
+        let final_row = final_rows.next();
         if let Some(input) = inputs[j] {
-            slot.finish(&row(actions, first + j), &input, mode, references.map(|r| r.lane(j)));
+            slot.finish(&row(actions, first + j), &input, references.map(|r| r.lane(j)), final_row);
         }
     }
     Ok(())
@@ -347,7 +366,7 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
 }
 
 /// The references after this step of a lane group's stepped environments, sampled together
-/// ([`MultiSineLanes`]) when every one of them follows a multi-sine; `None` otherwise (each
+/// ([`MultiSineLanes`]) when they follow multi-sines of one configuration; `None` otherwise (each
 /// environment then samples its own trajectory). Lanes without a stepped environment repeat a
 /// stepped one.
 #[inline(always)]
@@ -356,17 +375,23 @@ fn group_references(
     inputs: &[Option<PlantInput>; WIDTH],
 ) -> Option<ReferenceLanes> {
     let any = inputs.iter().position(Option::is_some)?;
-    let mut trajectories = [None; WIDTH];
+    let config = envs[any].as_deref()?.config();
+    let TrajectorySpec::MultiSine(spec) = &config.trajectory else { return None };
+    let mut episodes = [None; WIDTH];
     let mut t_s = BatchLanes::splat(0.0);
     for j in 0..WIDTH {
         let env = envs[if inputs[j].is_some() { j } else { any }].as_deref()?;
+        // The batch's environments share one configuration; `step_lanes`' may not.
+        if !Arc::ptr_eq(env.config(), config) {
+            return None;
+        }
         let Trajectory::MultiSine(m) = env.trajectory() else { return None };
-        trajectories[j] = Some(m);
+        episodes[j] = Some(m);
         // The time after this step, as `Env::finish_step` forms it.
-        t_s.0[j] = f64::from(env.step_index() + 1) * env.config().dt_s;
+        t_s.0[j] = f64::from(env.step_index() + 1) * config.dt_s;
     }
-    let trajectories = trajectories.map(|m| m.expect("every lane was set"));
-    Some(MultiSineLanes::gather(&trajectories).sample(t_s))
+    let episodes = episodes.map(|m| m.expect("every lane was set"));
+    Some(MultiSineLanes::gather(spec, &episodes).sample(t_s))
 }
 
 /// Steps independent environments (each with its own configuration's `dt_s`; all must share it)
@@ -408,7 +433,8 @@ pub fn step_lanes(
 }
 
 /// Steps a run of slots (environment `first` onwards) group by group, and writes each slot's row
-/// into `out` (its rows start at 0) when given.
+/// into `out` (its rows start at 0) when given. `final_obs` holds the run's rows of the final
+/// observations in same-step mode and is empty in the others.
 ///
 /// Compiled for AVX-512, AVX2 + FMA and SSE4.1 and selected at run time for the CPU
 /// (`multiversion`; the baseline x86-64 build otherwise), so that a wheel built for any x86-64
@@ -416,14 +442,17 @@ pub fn step_lanes(
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
 fn step_run<'a>(
     slots: &mut [Slot],
+    final_obs: &mut [[f32; OBS_DIM]],
     first: usize,
     actions: &[f64],
     offsets: Option<&[f64]>,
     mode: AutoresetMode,
     mut out: Option<StepBuffers<'a>>,
 ) -> Result<(), usize> {
+    let mut final_groups = final_obs.chunks_mut(WIDTH);
     for (g, group) in slots.chunks_mut(WIDTH).enumerate() {
-        step_group(group, first + g * WIDTH, actions, offsets, mode)?;
+        let final_group = final_groups.next().unwrap_or_default();
+        step_group(group, final_group, first + g * WIDTH, actions, offsets, mode)?;
         // Each group's rows right after its step, while its slots are in cache (a second pass
         // over the run would read every slot again: 35 MB at N = 16384 on one thread).
         if let Some(out) = out.as_mut() {
@@ -445,7 +474,7 @@ pub struct StepBuffers<'a> {
     pub terminated: &'a mut [bool],
     /// Truncated flags, N.
     pub truncated: &'a mut [bool],
-    /// Reward terms, N×5 in the order of [`RewardTerms::NAMES`].
+    /// Reward terms, N×5 in the order of [`crate::reward::RewardTerms::NAMES`].
     pub reward_terms: &'a mut [f32],
     /// Termination codes, N ([`Termination::code`]).
     pub termination: &'a mut [u8],
@@ -472,6 +501,9 @@ fn check_buffers(out: &StepBuffers<'_>, n: usize) -> Result<(), BatchError> {
 #[derive(Clone, Debug)]
 pub struct BatchEnv {
     slots: Vec<Slot>,
+    /// The observations that ended the episodes of the last step, row i for environment i where
+    /// its slot `ended` (same-step mode; empty in the others, which keep no final observation).
+    final_obs: Vec<[f32; OBS_DIM]>,
     mode: AutoresetMode,
     pool: Option<Arc<rayon::ThreadPool>>,
     threads: usize,
@@ -494,7 +526,8 @@ impl BatchEnv {
         let pool = thread_pool(threads)?.map(Arc::new);
         let slots =
             (0..n).map(|i| Slot::new(Env::new(Arc::clone(&config), seed.wrapping_add(i as u64)))).collect();
-        Ok(Self { slots, mode, pool, threads })
+        let final_obs = if mode == AutoresetMode::SameStep { vec![[0.0; OBS_DIM]; n] } else { Vec::new() };
+        Ok(Self { slots, final_obs, mode, pool, threads })
     }
 
     /// Number of environments.
@@ -589,19 +622,23 @@ impl BatchEnv {
             }
         }
         let serial = self.threads == 1 || self.slots.len() <= PAR_MIN_LEN;
-        let slots = &mut self.slots;
+        let (slots, final_obs) = (&mut self.slots, &mut self.final_obs);
         let result = if serial {
-            step_run(slots, 0, actions, offsets, mode, out)
+            step_run(slots, final_obs, 0, actions, offsets, mode, out)
         } else {
             let pool = self.pool.as_deref();
-            let step = |(c, run): (usize, &mut [Slot]), rows: Option<StepBuffers<'_>>| {
-                step_run(run, c * PAR_MIN_LEN, actions, offsets, mode, rows)
+            let step = |(c, (run, finals)): (usize, (&mut [Slot], &mut [[f32; OBS_DIM]])),
+                        rows: Option<StepBuffers<'_>>| {
+                step_run(run, finals, c * PAR_MIN_LEN, actions, offsets, mode, rows)
             };
+            // Each run's rows of the final observations (empty slices outside same-step mode).
+            let mut final_runs = final_obs.chunks_mut(PAR_MIN_LEN);
+            let with_finals =
+                slots.chunks_mut(PAR_MIN_LEN).map(move |run| (run, final_runs.next().unwrap_or_default()));
             match out {
-                None => share_runs(pool, slots.chunks_mut(PAR_MIN_LEN).enumerate(), |run| step(run, None)),
+                None => share_runs(pool, with_finals.enumerate(), |run| step(run, None)),
                 Some(out) => {
-                    let runs = slots
-                        .chunks_mut(PAR_MIN_LEN)
+                    let runs = with_finals
                         .zip(out.obs.chunks_mut(PAR_MIN_LEN * OBS_DIM))
                         .zip(out.rewards.chunks_mut(PAR_MIN_LEN))
                         .zip(out.terminated.chunks_mut(PAR_MIN_LEN))
@@ -682,7 +719,8 @@ impl BatchEnv {
     /// only: the environment itself already shows the first observation of the next episode).
     /// Panics if `i >= len()`.
     pub fn final_observation(&self, i: usize) -> Option<&[f32; OBS_DIM]> {
-        self.slots[i].final_obs.as_ref()
+        let ended = self.slots[i].ended;
+        (ended && self.mode == AutoresetMode::SameStep).then(|| &self.final_obs[i])
     }
 
     /// Metrics of the episode of environment `i` that ended in the last step. Panics if

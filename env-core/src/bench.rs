@@ -311,8 +311,9 @@ pub struct StateSizes {
     /// `size_of::<Env>()`: the sampled plant, sensors, trajectory, generator, observation and
     /// metrics accumulator of one environment.
     pub env: usize,
-    /// The batch's per-environment record: the `Env` plus the last step's outcome, the kept final
-    /// observation and metrics, and the reset flag.
+    /// The batch's per-environment record: the `Env` plus the last step's outcome row and two
+    /// flags (same-step autoreset adds a final-observation row of [`StateSizes::obs_row`] bytes,
+    /// kept beside the records).
     pub slot: usize,
     /// Bytes of the observation row of a step's outputs.
     pub obs_row: usize,
@@ -383,6 +384,30 @@ mod tests {
         let pool = action_pool(2, 9);
         assert_eq!((pool.len(), pool[0].len()), (ACTION_POOL, 6));
         assert!(pool.iter().flatten().all(|a| (-1.0..=1.0).contains(a)));
+    }
+
+    /// The per-environment record, part by part (`cargo test -p env-core --release state_sizes
+    /// -- --nocapture` prints it), against the sizes it has been cut to: a field that grows an
+    /// environment fails here, not only in the bench's memory table.
+    #[test]
+    fn state_sizes_stay_within_their_budget() {
+        use crate::metrics::{EpisodeMetrics, MetricsAccumulator};
+        use crate::scenario::SampledScenario;
+        use crate::trajectory::Trajectory;
+        let parts = [
+            ("sampled scenario", size_of::<SampledScenario>()),
+            ("trajectory", size_of::<Trajectory>()),
+            ("metrics accumulator", size_of::<MetricsAccumulator>()),
+            ("last metrics", size_of::<Option<EpisodeMetrics>>()),
+            ("env", size_of::<Env>()),
+            ("batch slot", size_of::<crate::batch::Slot>()),
+        ];
+        for (name, bytes) in parts {
+            println!("{name:>20}: {bytes} B");
+        }
+        assert!(size_of::<Trajectory>() <= 128, "{parts:?}");
+        assert!(size_of::<Env>() <= 1320, "{parts:?}");
+        assert!(size_of::<crate::batch::Slot>() <= 1352, "{parts:?}");
     }
 
     #[test]
