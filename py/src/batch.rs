@@ -19,6 +19,7 @@ use crate::config::{vec3_rows, PyEnvConfig};
 use crate::convert::{metrics_dict, sampled_json};
 use crate::env::termination_name;
 use crate::errors::{batch_error, check_batch_seed, config_error, invalid_argument};
+use crate::fill::{zero_bytes, STREAMING_MIN_BYTES};
 
 /// A boolean mask (N,) with a matching (N, k) array.
 type Masked<'py, T> = (Bound<'py, PyArray1<bool>>, Bound<'py, PyArray2<T>>);
@@ -190,8 +191,9 @@ unsafe impl Sync for RawRows {}
 /// the batch's threads with the GIL released (`BatchEnv::for_each_row_range`), rather than each
 /// by `numpy.zeros` (a `calloc` memset) on the calling thread: 6 MB of reset info alone at
 /// N = 16384 (336 B of columns and 30 B of masks per row), about half of the calling thread's
-/// samples in a profile of the vector env's step with two threads. Once the planned ones of a kind
-/// are used up, further ones are allocated zeroed on the spot (correct, only slower).
+/// samples in a profile of the vector env's step with two threads. A large info is zeroed with
+/// streaming stores (`fill::zero_bytes`, from `STREAMING_MIN_BYTES` in all). Once the planned ones
+/// of a kind are used up, further ones are allocated zeroed on the spot (correct, only slower).
 struct ZeroedArrays<'py> {
     n: usize,
     f64s: Vec<Bound<'py, PyArray1<f64>>>,
@@ -219,6 +221,7 @@ impl<'py> ZeroedArrays<'py> {
         raw.extend(bools.iter().map(|a| RawRows { data: a.data().cast(), row_bytes: 1 }));
         if !raw.is_empty() {
             let raw = &raw;
+            let streaming = n * raw.iter().map(|r| r.row_bytes).sum::<usize>() >= STREAMING_MIN_BYTES;
             py.detach(|| {
                 envs.for_each_row_range(ZERO_ROWS_PER_TASK, |rows| {
                     for r in raw {
@@ -226,7 +229,11 @@ impl<'py> ZeroedArrays<'py> {
                         // (made just above) and `rows` lies in 0..n; the ranges of the tasks
                         // are disjoint, so no two threads write the same byte.
                         unsafe {
-                            r.data.add(rows.start * r.row_bytes).write_bytes(0, rows.len() * r.row_bytes)
+                            zero_bytes(
+                                r.data.add(rows.start * r.row_bytes),
+                                rows.len() * r.row_bytes,
+                                streaming,
+                            )
                         };
                     }
                 });

@@ -7,8 +7,9 @@
 //! [`baselines`] (reference controllers, closed-loop evaluation), [`policy`] (learned policies from
 //! safetensors policy files, evaluated in the Rust closed loop), [`fuzzy`] (the Mamdani engine),
 //! [`bench`] (`env_core::bench`), with the boundary checks in [`arrays`], the Rust → Python value
-//! conversions in [`convert`] and the error mapping in [`errors`]. No Rust panic crosses into
-//! Python: every input is validated (shape, dtype, finiteness, range) before it reaches env-core.
+//! conversions in [`convert`], the error mapping in [`errors`] and the zero-fill of the info arrays
+//! in [`fill`]. No Rust panic crosses into Python: every input is validated (shape, dtype,
+//! finiteness, range) before it reaches env-core.
 
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -21,6 +22,7 @@ mod config;
 mod convert;
 mod env;
 mod errors;
+mod fill;
 mod fuzzy;
 mod plant;
 mod policy;
