@@ -15,9 +15,18 @@ from conftest import same_info
 from spherical_gym import _native
 from spherical_gym._common import parse_true_params
 from spherical_gym._native import REWARD_TERM_NAMES, TERMINATION_NAMES
-from spherical_gym.vector import SphericalVectorEnv, _masked, metrics_arrays
+from spherical_gym.vector import SphericalVectorEnv, metrics_arrays
 
 N = 24
+
+
+def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
+    """A dict of per-env arrays with Gymnasium's ``_key`` masks, a copy of ``mask`` each."""
+    out: dict[str, np.ndarray] = {}
+    for key, value in values.items():
+        out[key] = value
+        out[f"_{key}"] = mask.copy()
+    return out
 
 
 def _true_params_reference(env: SphericalVectorEnv, mask: np.ndarray) -> dict[str, Any]:
@@ -102,6 +111,40 @@ def test_step_infos_equal_the_per_environment_path(scenario: str, mode: str) -> 
     ref.close()
 
 
+def _masks(info: dict[str, Any]) -> list[np.ndarray]:
+    """Every ``_key`` mask of ``info``, nested dicts included."""
+    out: list[np.ndarray] = []
+    for key, value in info.items():
+        if isinstance(value, dict):
+            out += _masks(value)
+        elif key.startswith("_"):
+            out.append(value)
+    return out
+
+
+@pytest.mark.parametrize("mode", ["next_step", "same_step", "disabled"])
+def test_every_mask_of_a_step_info_is_an_array_of_its_own(mode: str) -> None:
+    # _add_info allocates a mask per key: writing into one mask (or into terminated) must change
+    # no other, whichever of them the native step fills and whichever vector.py copies.
+    # Saturated actions on the stress scenario terminate episodes (as in the test below).
+    env = SphericalVectorEnv(num_envs=N, scenario="stress", horizon=400, autoreset_mode=mode)
+    env.reset(seed=1)
+    checked = 0
+    for _ in range(400):
+        if mode == "disabled" and env.native.done().any():
+            env.reset(options={"reset_mask": env.native.done()})
+        _, _, terminated, truncated, info = env.step(np.ones((N, 3), np.float32))
+        masks = _masks(info)
+        assert len(masks) >= 1 + len(REWARD_TERM_NAMES)
+        for k, mask in enumerate(masks):
+            assert mask.dtype == np.bool_ and mask.shape == (N,)
+            assert not np.shares_memory(mask, terminated) and not np.shares_memory(mask, truncated)
+            assert not any(np.shares_memory(mask, other) for other in masks[k + 1 :])
+        checked += "_termination" in info or "_termination" in info.get("final_info", {})
+    assert checked > 0
+    env.close()
+
+
 def test_step_infos_cover_terminations() -> None:
     # The stress scenario with saturated actions terminates some environments before the horizon,
     # so the termination reasons are compared too.
@@ -156,7 +199,9 @@ def test_step_with_info_refuses_bad_actions_and_steps_nothing() -> None:
         env.native.step_with_info(np.zeros((3, 3), np.float32))
     assert env.native.step_indices().tolist() == before.tolist()
     out = env.native.step_with_info(np.zeros((4, 3), np.float32))
-    assert len(out) == 10 and out[6].dtype == np.bool_ and out[7] is None and out[8] == {} and out[9] is None
+    assert len(out) == 11 and out[6].dtype == np.bool_ and out[7] is None and out[8] == {} and out[9] is None
+    assert len(out[10]) == 1 + len(REWARD_TERM_NAMES)
+    assert all(m.dtype == np.bool_ and m.shape == (4,) and m.all() for m in out[10])
 
 
 def test_next_step_was_reset_after_reset_one_reset_and_plain_steps() -> None:

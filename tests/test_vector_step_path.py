@@ -125,11 +125,14 @@ def test_termination_reasons_are_the_names_of_the_codes() -> None:
     seen = 0
     for _ in range(400):
         out = env.native.step_with_info(np.ones((N, 3), np.float32))
-        terminated, codes, reasons = out[2], out[5], out[9]
+        terminated, codes, termination = out[2], out[5], out[9]
         if not terminated.any():
-            assert reasons is None
+            assert termination is None
             continue
         seen += 1
+        mask, reasons = termination
+        assert mask.dtype == np.bool_ and mask.tobytes() == terminated.tobytes()
+        assert not np.shares_memory(mask, terminated)
         assert reasons.dtype == object and reasons.shape == (N,)
         for i in range(N):
             want = TERMINATION_NAMES[int(codes[i])] if terminated[i] else None

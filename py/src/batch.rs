@@ -19,7 +19,7 @@ use crate::config::{vec3_rows, PyEnvConfig};
 use crate::convert::{metrics_dict, sampled_json};
 use crate::env::termination_name;
 use crate::errors::{batch_error, check_batch_seed, config_error, invalid_argument};
-use crate::fill::{zero_bytes, STREAMING_MIN_BYTES};
+use crate::fill::{fill_bytes, STREAMING_MIN_BYTES};
 
 /// A boolean mask (N,) with a matching (N, k) array.
 type Masked<'py, T> = (Bound<'py, PyArray1<bool>>, Bound<'py, PyArray2<T>>);
@@ -134,13 +134,13 @@ fn all_finite(nodes: &[Node], s: &SampledScenario) -> bool {
     })
 }
 
-/// `col` (zero, from [`ZeroedArrays`]) with `value(i)` in the rows `rows`.
+/// `col` (zero, from [`FilledArrays`]) with `value(i)` in the rows `rows`.
 fn fill_rows<'py, T: Element + Copy>(
     col: Bound<'py, PyArray1<T>>,
     rows: &[usize],
     value: impl Fn(usize) -> T,
 ) -> PyResult<Bound<'py, PyArray1<T>>> {
-    // SAFETY: `col` was just created (`ZeroedArrays`); nothing else can view its data yet.
+    // SAFETY: `col` was just created (`FilledArrays`); nothing else can view its data yet.
     let values = unsafe { col.as_slice_mut()? };
     for &i in rows {
         values[i] = value(i);
@@ -148,18 +148,21 @@ fn fill_rows<'py, T: Element + Copy>(
     Ok(col)
 }
 
-/// Rows per task of the parallel zero-fill of [`ZeroedArrays`]: 1024 rows of every array at once
-/// (443 B per row for a step's reset and metrics infos and `was_reset`: about 450 KiB), many times
-/// the cost of a task's hand-off, and still a task per thread of two at N = 2048.
-const ZERO_ROWS_PER_TASK: usize = 1024;
+/// Rows per task of the parallel fill of [`FilledArrays`]: 1024 rows of every array at once
+/// (449 B per row for a step's reset and metrics infos, `was_reset` and the reward terms' masks:
+/// about 450 KiB), many times the cost of a task's hand-off, and still a task per thread of two
+/// at N = 2048.
+const FILL_ROWS_PER_TASK: usize = 1024;
 
-/// How many zeroed (N,) or (N, 3) arrays of each kind an info takes from [`ZeroedArrays`].
+/// How many filled (N,) or (N, 3) arrays of each kind an info takes from [`FilledArrays`]: zeroed
+/// float64, (N, 3) float64, int64 and bool, and bool all true (`trues`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 struct Counts {
     f64s: usize,
     axes: usize,
     i64s: usize,
     bools: usize,
+    trues: usize,
 }
 
 impl std::ops::Add for Counts {
@@ -170,43 +173,47 @@ impl std::ops::Add for Counts {
             axes: self.axes + o.axes,
             i64s: self.i64s + o.i64s,
             bools: self.bools + o.bools,
+            trues: self.trues + o.trues,
         }
     }
 }
 
-/// The data of a C-contiguous array of N rows of `row_bytes` bytes each, for the zero-fill.
+/// The data of a C-contiguous array of N rows of `row_bytes` bytes each, for the fill with `byte`.
 #[derive(Clone, Copy)]
 struct RawRows {
     data: *mut u8,
     row_bytes: usize,
+    byte: u8,
 }
 
-// SAFETY: `RawRows` only crosses threads in `ZeroedArrays::new`, whose tasks write disjoint row
+// SAFETY: `RawRows` only crosses threads in `FilledArrays::new`, whose tasks write disjoint row
 // ranges of arrays that nothing else can view until every task has finished.
 unsafe impl Send for RawRows {}
 unsafe impl Sync for RawRows {}
 
-/// Zero-filled NumPy arrays (N,) float64, int64, bool and (N, 3) float64 for one step's info,
-/// handed out one by one. They are allocated uninitialized together and zeroed in one pass on
-/// the batch's threads with the GIL released (`BatchEnv::for_each_row_range`), rather than each
-/// by `numpy.zeros` (a `calloc` memset) on the calling thread: 6 MB of reset info alone at
-/// N = 16384 (336 B of columns and 30 B of masks per row), about half of the calling thread's
-/// samples in a profile of the vector env's step with two threads. A large info is zeroed with
-/// streaming stores (`fill::zero_bytes`, from `STREAMING_MIN_BYTES` in all). Once the planned ones
-/// of a kind are used up, further ones are allocated zeroed on the spot (correct, only slower).
-struct ZeroedArrays<'py> {
+/// Filled NumPy arrays for one step's info, handed out one by one: zeroed (N,) float64, int64,
+/// bool and (N, 3) float64, and (N,) bool all true. They are allocated uninitialized together and
+/// filled in one pass on the batch's threads with the GIL released
+/// (`BatchEnv::for_each_row_range`), rather than each by `numpy.zeros` (a `calloc` memset) or a
+/// copy on the calling thread: 6 MB of reset info alone at N = 16384 (336 B of columns and 30 B
+/// of masks per row), about half of the calling thread's samples in a profile of the vector env's
+/// step with two threads. A large info is filled with streaming stores (`fill::fill_bytes`, from
+/// `STREAMING_MIN_BYTES` in all). Once the planned ones of a kind are used up, further ones are
+/// allocated and filled on the spot (correct, only slower).
+struct FilledArrays<'py> {
     n: usize,
     f64s: Vec<Bound<'py, PyArray1<f64>>>,
     axes: Vec<Bound<'py, PyArray2<f64>>>,
     i64s: Vec<Bound<'py, PyArray1<i64>>>,
     bools: Vec<Bound<'py, PyArray1<bool>>>,
+    trues: Vec<Bound<'py, PyArray1<bool>>>,
 }
 
-impl<'py> ZeroedArrays<'py> {
-    /// `counts` arrays of `envs.len()` rows, zeroed on `envs`' threads.
+impl<'py> FilledArrays<'py> {
+    /// `counts` arrays of `envs.len()` rows, filled on `envs`' threads.
     fn new(py: Python<'py>, envs: &BatchEnv, counts: Counts) -> Self {
         let n = envs.len();
-        // SAFETY (the four `new`): plain data, uninitialized until the zero-fill below writes every
+        // SAFETY (the five `new`): plain data, uninitialized until the fill below writes every
         // byte of every row; no element is read or shown to Python before.
         let f64s: Vec<_> = (0..counts.f64s).map(|_| unsafe { PyArray1::<f64>::new(py, n, false) }).collect();
         let axes: Vec<_> =
@@ -214,24 +221,31 @@ impl<'py> ZeroedArrays<'py> {
         let i64s: Vec<_> = (0..counts.i64s).map(|_| unsafe { PyArray1::<i64>::new(py, n, false) }).collect();
         let bools: Vec<_> =
             (0..counts.bools).map(|_| unsafe { PyArray1::<bool>::new(py, n, false) }).collect();
-        let mut raw = Vec::with_capacity(counts.f64s + counts.axes + counts.i64s + counts.bools);
-        raw.extend(f64s.iter().map(|a| RawRows { data: a.data().cast(), row_bytes: 8 }));
-        raw.extend(axes.iter().map(|a| RawRows { data: a.data().cast(), row_bytes: 24 }));
-        raw.extend(i64s.iter().map(|a| RawRows { data: a.data().cast(), row_bytes: 8 }));
-        raw.extend(bools.iter().map(|a| RawRows { data: a.data().cast(), row_bytes: 1 }));
+        let trues: Vec<_> =
+            (0..counts.trues).map(|_| unsafe { PyArray1::<bool>::new(py, n, false) }).collect();
+        let zeroed = |data: *mut u8, row_bytes| RawRows { data, row_bytes, byte: 0 };
+        let mut raw =
+            Vec::with_capacity(counts.f64s + counts.axes + counts.i64s + counts.bools + counts.trues);
+        raw.extend(f64s.iter().map(|a| zeroed(a.data().cast(), 8)));
+        raw.extend(axes.iter().map(|a| zeroed(a.data().cast(), 24)));
+        raw.extend(i64s.iter().map(|a| zeroed(a.data().cast(), 8)));
+        raw.extend(bools.iter().map(|a| zeroed(a.data().cast(), 1)));
+        // NumPy's bool is one byte, 1 for true.
+        raw.extend(trues.iter().map(|a| RawRows { data: a.data().cast(), row_bytes: 1, byte: 1 }));
         if !raw.is_empty() {
             let raw = &raw;
             let streaming = n * raw.iter().map(|r| r.row_bytes).sum::<usize>() >= STREAMING_MIN_BYTES;
             py.detach(|| {
-                envs.for_each_row_range(ZERO_ROWS_PER_TASK, |rows| {
+                envs.for_each_row_range(FILL_ROWS_PER_TASK, |rows| {
                     for r in raw {
                         // SAFETY: every array holds `n` C-contiguous rows of `row_bytes` bytes
                         // (made just above) and `rows` lies in 0..n; the ranges of the tasks
                         // are disjoint, so no two threads write the same byte.
                         unsafe {
-                            zero_bytes(
+                            fill_bytes(
                                 r.data.add(rows.start * r.row_bytes),
                                 rows.len() * r.row_bytes,
+                                r.byte,
                                 streaming,
                             )
                         };
@@ -239,7 +253,7 @@ impl<'py> ZeroedArrays<'py> {
                 });
             });
         }
-        Self { n, f64s, axes, i64s, bools }
+        Self { n, f64s, axes, i64s, bools, trues }
     }
 
     fn f64(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -263,9 +277,19 @@ impl<'py> ZeroedArrays<'py> {
         fill_rows(self.bool(py), rows, |_| true)
     }
 
+    /// A mask (N,) bool, true but in the rows `rows`.
+    fn mask_but(&mut self, py: Python<'py>, rows: &[usize]) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        let mask = self.trues.pop().unwrap_or_else(|| PyArray1::from_vec(py, vec![true; self.n]));
+        fill_rows(mask, rows, |_| false)
+    }
+
     /// Whether every planned array was handed out (what the plans promise; checked in debug builds).
     fn used_up(&self) -> bool {
-        self.f64s.is_empty() && self.axes.is_empty() && self.i64s.is_empty() && self.bools.is_empty()
+        self.f64s.is_empty()
+            && self.axes.is_empty()
+            && self.i64s.is_empty()
+            && self.bools.is_empty()
+            && self.trues.is_empty()
     }
 }
 
@@ -316,22 +340,22 @@ fn leaf_column<'py>(
     leaf: &Leaf,
     envs: &BatchEnv,
     rows: &[usize],
-    zeroed: &mut ZeroedArrays<'py>,
+    filled: &mut FilledArrays<'py>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let n = envs.len();
     let sampled = |i: usize| envs.env(i).sampled();
     Ok(match leaf {
-        Leaf::F64(get) => fill_rows(zeroed.f64(py), rows, |i| get(sampled(i)))?.into_any(),
+        Leaf::F64(get) => fill_rows(filled.f64(py), rows, |i| get(sampled(i)))?.into_any(),
         Leaf::Axes(get) => {
-            let col = zeroed.axes(py);
-            // SAFETY: `col` was just created (`ZeroedArrays`); nothing else can view its data yet.
+            let col = filled.axes(py);
+            // SAFETY: `col` was just created (`FilledArrays`); nothing else can view its data yet.
             let values = unsafe { col.as_slice_mut()? };
             for &i in rows {
                 values[3 * i..3 * i + 3].copy_from_slice(&get(sampled(i)));
             }
             col.into_any()
         }
-        Leaf::Int(get) => fill_rows(zeroed.i64(py), rows, |i| get(sampled(i)))?.into_any(),
+        Leaf::Int(get) => fill_rows(filled.i64(py), rows, |i| get(sampled(i)))?.into_any(),
         Leaf::Name(get) => {
             let col = none_column(py, n)?;
             // SAFETY: `col` was just created here; nothing else can view its data yet. Its
@@ -367,18 +391,18 @@ fn params_dict<'py>(
     nodes: &[Node],
     envs: &BatchEnv,
     rows: &[usize],
-    zeroed: &mut ZeroedArrays<'py>,
+    filled: &mut FilledArrays<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let keys = param_keys(py);
     for node in nodes {
         let value = match &node.kind {
-            Kind::Dict(children) => params_dict(py, children, envs, rows, zeroed)?.into_any(),
-            Kind::Leaf(leaf) => leaf_column(py, leaf, envs, rows, zeroed)?,
+            Kind::Dict(children) => params_dict(py, children, envs, rows, filled)?.into_any(),
+            Kind::Leaf(leaf) => leaf_column(py, leaf, envs, rows, filled)?,
         };
         let (key, mask_key) = &keys[node.name];
         d.set_item(key.bind(py), value)?;
-        d.set_item(mask_key.bind(py), zeroed.mask(py, rows)?)?;
+        d.set_item(mask_key.bind(py), filled.mask(py, rows)?)?;
     }
     Ok(d)
 }
@@ -408,7 +432,7 @@ fn true_params_info<'py>(
     envs: &BatchEnv,
     rows: &[usize],
     native: bool,
-    zeroed: &mut ZeroedArrays<'py>,
+    filled: &mut FilledArrays<'py>,
 ) -> PyResult<Option<Bound<'py, PyDict>>> {
     if !native {
         return Ok(None);
@@ -416,7 +440,7 @@ fn true_params_info<'py>(
     if rows.is_empty() {
         return Ok(Some(PyDict::new(py)));
     }
-    params_dict(py, TRUE_PARAMS, envs, rows, zeroed).map(Some)
+    params_dict(py, TRUE_PARAMS, envs, rows, filled).map(Some)
 }
 
 /// The metric names and their mask keys (`_name`) as Python strings, made once.
@@ -428,7 +452,7 @@ fn metrics_counts() -> Counts {
     let names = EpisodeMetrics::NAMES;
     let ints = names.iter().filter(|&&name| name == "steps").count();
     let flags = names.iter().filter(|&&name| name == "failed").count();
-    Counts { f64s: names.len() - ints - flags, axes: 0, i64s: ints, bools: flags + names.len() + 1 }
+    Counts { f64s: names.len() - ints - flags, axes: 0, i64s: ints, bools: flags + names.len() + 1, trues: 0 }
 }
 
 /// The `episode_metrics` info of the environments whose episode ended in the last step, looked up
@@ -440,7 +464,7 @@ fn episode_metrics_info<'py>(
     envs: &BatchEnv,
     ended: &[usize],
     with_metrics: &mut Vec<usize>,
-    zeroed: &mut ZeroedArrays<'py>,
+    filled: &mut FilledArrays<'py>,
 ) -> PyResult<(Bound<'py, PyArray1<bool>>, Bound<'py, PyDict>)> {
     with_metrics.clear();
     with_metrics.extend(ended.iter().copied().filter(|&i| envs.final_metrics(i).is_some()));
@@ -456,16 +480,16 @@ fn episode_metrics_info<'py>(
     for (k, name) in EpisodeMetrics::NAMES.iter().enumerate() {
         let value = |i: usize| envs.final_metrics(i).map(|m| m.to_array()[k]);
         let col = match *name {
-            "failed" => fill_rows(zeroed.bool(py), ended, |i| value(i).is_some_and(|v| v != 0.0))?.into_any(),
+            "failed" => fill_rows(filled.bool(py), ended, |i| value(i).is_some_and(|v| v != 0.0))?.into_any(),
             // As NumPy's astype(int64) of the float64 metric: truncation.
-            "steps" => fill_rows(zeroed.i64(py), ended, |i| value(i).map_or(0, |v| v as i64))?.into_any(),
-            _ => fill_rows(zeroed.f64(py), ended, |i| value(i).unwrap_or(0.0))?.into_any(),
+            "steps" => fill_rows(filled.i64(py), ended, |i| value(i).map_or(0, |v| v as i64))?.into_any(),
+            _ => fill_rows(filled.f64(py), ended, |i| value(i).unwrap_or(0.0))?.into_any(),
         };
         let (key, mask_key) = &keys[k];
         d.set_item(key.bind(py), col)?;
-        d.set_item(mask_key.bind(py), zeroed.mask(py, with_metrics)?)?;
+        d.set_item(mask_key.bind(py), filled.mask(py, with_metrics)?)?;
     }
-    Ok((zeroed.mask(py, with_metrics)?, d))
+    Ok((filled.mask(py, with_metrics)?, d))
 }
 
 /// A new C-ordered float32 array of `dims`, its data left as NumPy's allocator returned it (no
@@ -862,9 +886,15 @@ impl PyBatchEnv {
     /// - `reset_info`: the true-parameter info (see `true_params_info`) of the environments whose
     ///   new episode started in the step (next-step: the reset ones; same-step: the ended ones;
     ///   disabled: none, `{}`); None where the JSON path must build it;
-    /// - `reasons`: None if no environment terminated in the step, else an object array (N,) of
-    ///   the termination reasons (`TERMINATION_NAMES[code]`) of the terminated environments, None
-    ///   in the others' rows (the info's `termination`, as `_add_info` builds it).
+    /// - `termination`: None if no environment terminated in the step, else `(mask (N,) bool,
+    ///   reasons)`, `mask` a copy of `terminated` and `reasons` an object array (N,) of the
+    ///   termination reasons (`TERMINATION_NAMES[code]`) of the terminated environments, None in
+    ///   the others' rows (the info's `termination`, as `_add_info` builds it);
+    /// - `stepped`: a tuple of 1 + `len(REWARD_TERM_NAMES)` distinct masks (N,) bool, each true
+    ///   but in the rows of `reset_info` (the info's `_reward_terms` and the masks of its terms).
+    ///
+    /// The masks are filled with the info's zeroed arrays on the batch's threads, instead of by
+    /// NumPy copies and negations on the calling thread.
     #[pyo3(signature = (actions, offsets = None))]
     fn step_with_info<'py>(
         &mut self,
@@ -898,36 +928,46 @@ impl PyBatchEnv {
             AutoresetMode::Disabled => self.info_rows.clear(),
         }
         let envs = self.batch.batch();
-        // Every zeroed array of the info at once, zeroed on the stepping threads.
+        // Every filled array of the info at once, filled on the stepping threads: `was_reset`, the
+        // termination mask, the reward terms' masks, the metrics and the true parameters.
         let metrics_planned = if self.ended_rows.is_empty() { Counts::default() } else { metrics_counts() };
         let native_params = params_native(envs, &self.info_rows);
-        let planned = Counts { bools: 1, ..Counts::default() }
-            + metrics_planned
+        let stepped_masks = 1 + RewardTerms::NAMES.len();
+        let planned = Counts {
+            bools: 1 + usize::from(!self.terminated_codes.is_empty()),
+            trues: stepped_masks,
+            ..Counts::default()
+        } + metrics_planned
             + true_params_counts(&self.info_rows, native_params);
-        let mut zeroed = ZeroedArrays::new(py, envs, planned);
+        let mut filled = FilledArrays::new(py, envs, planned);
         let was_reset =
-            if mode == AutoresetMode::NextStep { zeroed.mask(py, &self.info_rows)? } else { zeroed.bool(py) };
+            if mode == AutoresetMode::NextStep { filled.mask(py, &self.info_rows)? } else { filled.bool(py) };
+        let stepped =
+            (0..stepped_masks).map(|_| filled.mask_but(py, &self.info_rows)).collect::<PyResult<Vec<_>>>()?;
         let metrics = if self.ended_rows.is_empty() {
             py.None().into_bound(py)
         } else {
-            episode_metrics_info(py, envs, &self.ended_rows, &mut self.metric_rows, &mut zeroed)?
+            episode_metrics_info(py, envs, &self.ended_rows, &mut self.metric_rows, &mut filled)?
                 .into_pyobject(py)?
                 .into_any()
         };
-        let reset_info = true_params_info(py, envs, &self.info_rows, native_params, &mut zeroed)?;
-        debug_assert!(zeroed.used_up(), "step_with_info planned more arrays than it used");
-        let reasons = if self.terminated_codes.is_empty() {
+        let reset_info = true_params_info(py, envs, &self.info_rows, native_params, &mut filled)?;
+        let termination_info = if self.terminated_codes.is_empty() {
             py.None().into_bound(py)
         } else {
+            let mask = filled.bool(py);
             let col = none_column(py, n)?;
-            // SAFETY: `col` was just created here; nothing else can view its data yet. Its
-            // elements are valid references (None); each assignment releases the one it replaces.
-            let values = unsafe { col.as_slice_mut()? };
+            // SAFETY: `mask` and `col` were just created here; nothing else can view their data
+            // yet. The elements of `col` are valid references (None); each assignment releases
+            // the one it replaces.
+            let (flags, values) = unsafe { (mask.as_slice_mut()?, col.as_slice_mut()?) };
             for &(i, code) in &self.terminated_codes {
+                flags[i] = true;
                 values[i] = PyString::intern(py, termination_name(code)).into_any().unbind();
             }
-            col.into_any()
+            (mask, col).into_pyobject(py)?.into_any()
         };
+        debug_assert!(filled.used_up(), "step_with_info planned more arrays than it used");
         let [obs, rewards, terminated, truncated, reward_terms, termination] = arrays;
         PyTuple::new(
             py,
@@ -941,7 +981,8 @@ impl PyBatchEnv {
                 was_reset.into_any(),
                 metrics,
                 reset_info.map_or_else(|| py.None().into_bound(py), Bound::into_any),
-                reasons,
+                termination_info,
+                PyTuple::new(py, stepped)?.into_any(),
             ],
         )
     }
@@ -964,8 +1005,8 @@ impl PyBatchEnv {
         }
         let rows: Vec<usize> = (0..n).filter(|&i| mask[i]).collect();
         let native = params_native(self.envs(), &rows);
-        let mut zeroed = ZeroedArrays::new(py, self.envs(), true_params_counts(&rows, native));
-        true_params_info(py, self.envs(), &rows, native, &mut zeroed)
+        let mut filled = FilledArrays::new(py, self.envs(), true_params_counts(&rows, native));
+        true_params_info(py, self.envs(), &rows, native, &mut filled)
     }
 
     /// Current observations (N, 26) float32.

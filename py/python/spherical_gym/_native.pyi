@@ -148,12 +148,15 @@ class BatchEnv:
         _Bool,
         tuple[_Bool, dict[str, npt.NDArray[Any]]] | None,
         dict[str, Any] | None,
-        npt.NDArray[np.object_] | None,
+        tuple[_Bool, npt.NDArray[np.object_]] | None,
+        tuple[_Bool, ...],
     ]:
         """``step``'s arrays, then was_reset (N,), the ended episodes' ``(mask, metric columns)``
         or None, the started episodes' true-parameter info (``{}`` if none; None: use the JSON
-        path), and the termination reasons (object (N,), None in the rows of environments that
-        did not terminate; None if none did)."""
+        path), ``(terminated copy, reasons)`` with the termination reasons (object (N,), None in
+        the rows of environments that did not terminate) or None if none did, and the masks of
+        the info's reward terms (``_reward_terms``, then one per term: true but in the rows of
+        the true-parameter info)."""
         ...
     def true_params_info(self, mask: _Bool) -> dict[str, Any] | None:
         """``{"true_params": columns, "_true_params": mask}`` of the masked environments

@@ -66,13 +66,14 @@ def make_native_batch(
     return native_batch(config, num_envs, seed, autoreset_mode, threads, options)
 
 
-def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
-    """A dict of per-env arrays with Gymnasium's ``_key`` masks."""
-    out: dict[str, np.ndarray] = {}
-    for key, value in values.items():
-        out[key] = value
-        out[f"_{key}"] = mask.copy()
-    return out
+#: The reward terms' info keys and the keys of their masks.
+_TERM_KEYS = [(name, f"_{name}") for name in REWARD_TERM_NAMES]
+
+
+def _mask_copies(mask: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``mask`` as ``step_with_info``'s ``stepped``: 1 + ``len(REWARD_TERM_NAMES)`` copies (one
+    array per mask key, as ``_add_info`` gives)."""
+    return tuple(mask.copy() for _ in range(1 + len(REWARD_TERM_NAMES)))
 
 
 def metrics_arrays(rows: np.ndarray) -> dict[str, np.ndarray]:
@@ -384,16 +385,29 @@ class SphericalVectorEnv(VectorEnv):
         if self._needs_reset:
             raise ResetNeeded("call reset() before step()")
         # One native call: the step's arrays, was_reset, the ended episodes' metrics, the
-        # started episodes' true parameters and the termination reasons, already as info columns.
-        obs, rewards, terminated, truncated, terms, _codes, was_reset, metrics, reset_info, reasons = (
-            self._batch.step_with_info(actions)
-        )
+        # started episodes' true parameters, the termination reasons and the reward terms' masks,
+        # already as info columns.
+        (
+            obs,
+            rewards,
+            terminated,
+            truncated,
+            terms,
+            _codes,
+            was_reset,
+            metrics,
+            reset_info,
+            termination,
+            stepped,
+        ) = self._batch.step_with_info(actions)
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             ended = terminated | truncated
-            info = self._same_step_info(terminated, ended, terms, reasons, metrics, reset_info)
+            info = self._same_step_info(ended, terms, stepped, termination, metrics, reset_info)
         else:
-            info = self._step_info(~was_reset, terminated, terms, reasons, metrics)
-            if was_reset.any():
+            info = self._step_info(terms, stepped, termination, metrics)
+            # `reset_info` is {} when no environment was reset, and None (the JSON path) only
+            # when some were: the same test as was_reset.any(), without reading the mask.
+            if reset_info is None or reset_info:
                 info.update(self._reset_info_json(was_reset) if reset_info is None else reset_info)
                 if self._renderer is not None:
                     self._renderer.clear(was_reset)
@@ -403,24 +417,25 @@ class SphericalVectorEnv(VectorEnv):
 
     def _step_info(
         self,
-        stepped: np.ndarray,
-        terminated: np.ndarray,
         terms: np.ndarray,
-        reasons: np.ndarray | None,
+        stepped: tuple[np.ndarray, ...],
+        termination: tuple[np.ndarray, np.ndarray] | None,
         metrics: tuple[np.ndarray, dict[str, np.ndarray]] | None,
     ) -> dict[str, Any]:
-        """The info of a step: ``reward_terms`` masked to ``stepped``, ``reasons`` (the object
-        array of ``step_with_info``: the reasons of the environments that terminated, None: none
-        did) as ``termination`` masked to ``terminated``, and ``metrics`` (``(mask, masked
-        per-metric dict)`` from ``step_with_info``, None: no episode ended) as
-        ``episode_metrics``."""
-        info: dict[str, Any] = {
-            "reward_terms": _masked({name: terms[:, k] for k, name in enumerate(REWARD_TERM_NAMES)}, stepped),
-            "_reward_terms": stepped.copy(),
-        }
-        if reasons is not None:
+        """The info of a step: ``reward_terms`` (views of the columns of ``terms``) with the masks
+        ``stepped`` (``_reward_terms``, then one per term, as ``step_with_info`` returns them),
+        ``termination`` (``(mask, reasons)`` from ``step_with_info``, None: no environment
+        terminated) and ``metrics`` (``(mask, masked per-metric dict)`` from ``step_with_info``,
+        None: no episode ended) as ``episode_metrics``."""
+        reward_terms: dict[str, np.ndarray] = {}
+        for k, (name, mask_key) in enumerate(_TERM_KEYS):
+            reward_terms[name] = terms[:, k]
+            reward_terms[mask_key] = stepped[k + 1]
+        info: dict[str, Any] = {"reward_terms": reward_terms, "_reward_terms": stepped[0]}
+        if termination is not None:
+            mask, reasons = termination
             info["termination"] = reasons
-            info["_termination"] = terminated.copy()
+            info["_termination"] = mask
         if metrics is not None:
             mask, columns = metrics
             info["episode_metrics"] = columns
@@ -429,16 +444,19 @@ class SphericalVectorEnv(VectorEnv):
 
     def _same_step_info(
         self,
-        terminated: np.ndarray,
         ended: np.ndarray,
         terms: np.ndarray,
-        reasons: np.ndarray | None,
+        stepped: tuple[np.ndarray, ...],
+        termination: tuple[np.ndarray, np.ndarray] | None,
         metrics: tuple[np.ndarray, dict[str, np.ndarray]] | None,
         reset_info: dict[str, Any] | None,
     ) -> dict[str, Any]:
-        info = self._step_info(~ended, terminated, terms, None, None)
+        """The info of a same-step autoreset step: the reward terms of the environments that did
+        not end (``stepped``), and under ``final_info`` those of the ended ones with their
+        termination reasons and metrics, ``final_obs`` and their new episodes' ``reset_info``."""
+        info = self._step_info(terms, stepped, None, None)
         if ended.any():
-            final = self._step_info(ended, terminated, terms, reasons, metrics)
+            final = self._step_info(terms, _mask_copies(ended), termination, metrics)
             mask, final_obs = self._batch.final_observations()
             objs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(mask):
