@@ -147,14 +147,10 @@ impl MultiSineSpec {
         self.amplitude_rad[i].len().min(self.frequency_hz[i].len()).min(MAX_COMPONENTS)
     }
 
-    /// ω_ik = 2π f_ik of component `k` of axis `i` (0 past the axis' components).
+    /// ω_ik = 2π f_ik of component `k` < [`components`](Self::components)`(i)` of axis `i`.
     #[inline(always)]
     fn omega(&self, i: usize, k: usize) -> f64 {
-        if k < self.components(i) {
-            TAU * self.frequency_hz[i][k]
-        } else {
-            0.0
-        }
+        TAU * self.frequency_hz[i][k]
     }
 
     /// The reference of episode `m` (drawn by [`instantiate`](Self::instantiate)) at `t` (s),
@@ -168,11 +164,12 @@ impl MultiSineSpec {
         let mut qd = Vec3::zeros();
         let mut qdd = Vec3::zeros();
         for i in 0..3 {
-            // The components of one axis are the lanes of one sin/cos call.
-            let phase = &m.phase[i];
-            let (sines, cosines) =
-                math::sin_cos(F64x4(std::array::from_fn(|k| self.omega(i, k) * t + phase[k])));
-            for k in 0..self.components(i) {
+            // The components of one axis are the lanes of one sin/cos call (0 in the lanes past
+            // them, whose results are not used).
+            let (n, phase) = (self.components(i), &m.phase[i]);
+            let w = |k: usize| if k < n { self.omega(i, k) } else { 0.0 };
+            let (sines, cosines) = math::sin_cos(F64x4(std::array::from_fn(|k| w(k) * t + phase[k])));
+            for k in 0..n {
                 let (a, w) = (m.scale[i] * self.amplitude_rad[i][k], self.omega(i, k));
                 let (s, c) = (sines.0[k], cosines.0[k]);
                 q[i] += a * s;
