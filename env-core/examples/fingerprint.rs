@@ -160,7 +160,7 @@ fn rollout(h: &mut Fnv, env: &mut Env, actions: &mut XorShift, steps: u32) {
     for x in env.observation() {
         h.f32(*x);
     }
-    h.reference(env.reference());
+    h.reference(&env.reference());
     for _ in 0..steps {
         if env.is_done() {
             break;
@@ -175,7 +175,7 @@ fn rollout(h: &mut Fnv, env: &mut Env, actions: &mut XorShift, steps: u32) {
         for x in env.observation() {
             h.f32(*x);
         }
-        h.reference(env.reference());
+        h.reference(&env.reference());
         h.vec3(&env.state().q);
         h.vec3(&env.state().qd);
         h.vec3(env.applied_torque());

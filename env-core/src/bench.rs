@@ -249,7 +249,7 @@ pub fn hot_path_profile(
             k += 1;
             black_box(env.step(&Vec3::new(a[0], a[1], a[2]), &zero).ok());
             if visited.len() < KEEP && !env.is_done() {
-                visited.push((*env.state(), *env.reference()));
+                visited.push((*env.state(), env.reference()));
             }
         }
     });
@@ -406,8 +406,9 @@ mod tests {
             println!("{name:>20}: {bytes} B");
         }
         assert!(size_of::<Trajectory>() <= 128, "{parts:?}");
-        assert!(size_of::<Env>() <= 1320, "{parts:?}");
-        assert!(size_of::<crate::batch::Slot>() <= 1352, "{parts:?}");
+        assert!(size_of::<MetricsAccumulator>() <= 232, "{parts:?}");
+        assert!(size_of::<Env>() <= 1224, "{parts:?}");
+        assert!(size_of::<crate::batch::Slot>() <= 1256, "{parts:?}");
     }
 
     #[test]

@@ -120,7 +120,6 @@ pub struct Env {
     sampled: SampledScenario,
     trajectory: Trajectory,
     state: PlantState,
-    reference: Reference,
     step_index: u32,
     prev_action: Vec3,
     applied_torque: Vec3,
@@ -143,7 +142,6 @@ impl Env {
             sampled,
             trajectory,
             state: PlantState::at(Vec3::zeros(), Vec3::zeros()),
-            reference: Reference { q: Vec3::zeros(), qd: Vec3::zeros(), qdd: Vec3::zeros() },
             step_index: 0,
             prev_action: Vec3::zeros(),
             applied_torque: Vec3::zeros(),
@@ -169,11 +167,11 @@ impl Env {
         let config = Arc::clone(&self.config);
         self.sampled = config.scenario.sample(&mut self.rng);
         self.trajectory = config.trajectory.instantiate(&mut self.rng, &config.trajectory_limits);
-        self.reference = config.trajectory.sample(&self.trajectory, 0.0);
+        let reference = config.trajectory.sample(&self.trajectory, 0.0);
         let (da, dr) = (config.scenario.initial_angle_offset_rad, config.scenario.initial_rate_offset_rad_s);
         let mut offset = |half: f64| Vec3::from_fn(|_, _| half * (2.0 * self.rng.random::<f64>() - 1.0));
-        let q0 = self.reference.q + offset(da);
-        let qd0 = self.reference.qd + offset(dr);
+        let q0 = reference.q + offset(da);
+        let qd0 = reference.qd + offset(dr);
         self.state = PlantState::at(q0, qd0);
         self.step_index = 0;
         self.prev_action = Vec3::zeros();
@@ -181,7 +179,7 @@ impl Env {
         self.metrics.reset();
         self.done = false;
         let (qm, qdm) = self.sampled.sensor.reset(&q0, &qd0, config.dt_s, &mut self.rng);
-        encode(&mut self.obs, &config.observation, &qm, &qdm, &self.reference, &self.prev_action);
+        encode(&mut self.obs, &config.observation, &qm, &qdm, &reference, &self.prev_action);
         &self.obs
     }
 
@@ -248,17 +246,24 @@ impl Env {
             // Keep the last finite observation; the reward is the penalty alone.
             RewardTerms { termination: -config.reward.termination_penalty, ..RewardTerms::default() }
         } else {
-            self.reference = reference.unwrap_or_else(|| {
+            let reference = reference.unwrap_or_else(|| {
                 config.trajectory.sample(&self.trajectory, f64::from(self.step_index) * config.dt_s)
             });
-            let e = angle_error(&self.state.q, &self.reference.q);
-            let ed = self.state.qd - self.reference.qd;
-            self.metrics.push(&e, &tau_sat, &self.state.qd, &plant.torque_limit_nm);
+            let e = angle_error(&self.state.q, &reference.q);
+            let ed = self.state.qd - reference.qd;
+            self.metrics.push(
+                &e,
+                &tau_sat,
+                &self.state.qd,
+                &plant.torque_limit_nm,
+                &config.metrics,
+                config.dt_s,
+            );
             let (qm, qdm) =
                 self.sampled.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
             let terms =
                 config.reward.terms(&config.observation, &e, &ed, action, &self.prev_action, terminated);
-            encode(&mut self.obs, &config.observation, &qm, &qdm, &self.reference, action);
+            encode(&mut self.obs, &config.observation, &qm, &qdm, &reference, action);
             terms
         };
         self.prev_action = *action;
@@ -267,7 +272,7 @@ impl Env {
         }
         if terminated || truncated {
             self.done = true;
-            self.last_metrics = Some(self.metrics.finish());
+            self.last_metrics = Some(self.metrics.finish(config.dt_s));
         }
         StepOutcome { reward: terms.total(), terms, terminated, truncated, termination }
     }
@@ -299,9 +304,15 @@ impl Env {
         &self.state
     }
 
-    /// Reference at the current time.
-    pub fn reference(&self) -> &Reference {
-        &self.reference
+    /// The reference of the current observation: the trajectory's sample at the current time,
+    /// or, after a non-finite state ended the episode, at the time of the last finite step (whose
+    /// observation the environment keeps). Sampled on each call (the environment keeps no copy:
+    /// it is a pure function of the episode's trajectory and the time, the bits the step used).
+    pub fn reference(&self) -> Reference {
+        // Every step with a finite state records its error in the metrics, the others end the
+        // episode: the recorded steps are the index of the current observation.
+        let t_s = f64::from(self.metrics.steps()) * self.config.dt_s;
+        self.config.trajectory.sample(&self.trajectory, t_s)
     }
 
     /// Torque command applied in the last step (after saturation), N·m.
@@ -326,7 +337,7 @@ impl Env {
 
     /// Metrics of the running episode so far.
     pub fn running_metrics(&self) -> EpisodeMetrics {
-        self.metrics.finish()
+        self.metrics.finish(self.config.dt_s)
     }
 
     /// Metrics of the last finished episode.

@@ -130,11 +130,12 @@ impl HighPass {
     }
 }
 
-/// Streaming accumulator of [`EpisodeMetrics`].
+/// Streaming accumulator of [`EpisodeMetrics`]. It keeps the high-pass filter of the
+/// configuration it was made with, not the configuration: [`push`](Self::push) and
+/// [`finish`](Self::finish) take the same [`MetricsConfig`] and control period (an environment
+/// holds them in its shared configuration, so that each of many environments keeps 24 bytes less).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MetricsAccumulator {
-    config: MetricsConfig,
-    dt_s: f64,
     filter: HighPass,
     steps: u32,
     sum_sq_err: f64,
@@ -158,11 +159,13 @@ pub struct MetricsAccumulator {
 impl MetricsAccumulator {
     /// An empty accumulator for control period `dt_s`.
     pub fn new(config: &MetricsConfig, dt_s: f64) -> Self {
+        Self::with_filter(HighPass::butterworth(config.hf_cutoff_hz, dt_s))
+    }
+
+    fn with_filter(filter: HighPass) -> Self {
         let z = Vec3::zeros();
         Self {
-            config: *config,
-            dt_s,
-            filter: HighPass::butterworth(config.hf_cutoff_hz, dt_s),
+            filter,
             steps: 0,
             sum_sq_err: 0.0,
             max_abs_err: 0.0,
@@ -183,18 +186,27 @@ impl MetricsAccumulator {
 
     /// Clears the accumulator for a new episode.
     pub fn reset(&mut self) {
-        *self = Self::new(&self.config, self.dt_s);
+        *self = Self::with_filter(self.filter);
     }
 
     /// Adds one control step: true error `e` (rad), applied torque `tau` (N·m), true rate `qd`
-    /// (rad/s), torque limits `tau_max` (N·m).
+    /// (rad/s), torque limits `tau_max` (N·m); `config` and `dt_s` (s) those given to
+    /// [`new`](Self::new).
     #[inline]
-    pub fn push(&mut self, e: &Vec3, tau: &Vec3, qd: &Vec3, tau_max: &[f64; 3]) {
+    pub fn push(
+        &mut self,
+        e: &Vec3,
+        tau: &Vec3,
+        qd: &Vec3,
+        tau_max: &[f64; 3],
+        config: &MetricsConfig,
+        dt_s: f64,
+    ) {
         if self.steps == 0 {
             self.x1 = *tau;
             self.x2 = *tau;
         }
-        let copper_loss = self.config.copper_loss_w_per_nm2;
+        let copper_loss = config.copper_loss_w_per_nm2;
         let mut saturated = false;
         for i in 0..3 {
             let err = e[i].abs();
@@ -205,7 +217,7 @@ impl MetricsAccumulator {
                 self.total_variation += (tau[i] - self.x1[i]).abs() / tau_max[i];
             }
             saturated |= tau[i].abs() >= tau_max[i] * (1.0 - 1e-9);
-            self.energy_j += (copper_loss * tau[i] * tau[i] + (tau[i] * qd[i]).max(0.0)) * self.dt_s;
+            self.energy_j += (copper_loss * tau[i] * tau[i] + (tau[i] * qd[i]).max(0.0)) * dt_s;
             self.sum_tau[i] += tau[i];
             self.sum_sq_tau[i] += tau[i] * tau[i];
             let f = &self.filter;
@@ -230,16 +242,17 @@ impl MetricsAccumulator {
         self.steps
     }
 
-    /// The metrics of the steps pushed so far.
-    pub fn finish(&self) -> EpisodeMetrics {
+    /// The metrics of the steps pushed so far, for the control period `dt_s` (s) given to
+    /// [`new`](Self::new).
+    pub fn finish(&self, dt_s: f64) -> EpisodeMetrics {
         let k = f64::from(self.steps.max(1));
         let variance: f64 = (0..3).map(|i| self.sum_sq_tau[i] - self.sum_tau[i] * self.sum_tau[i] / k).sum();
         let deg = 180.0 / std::f64::consts::PI;
         EpisodeMetrics {
             rmse_deg: (self.sum_sq_err / (3.0 * k)).sqrt() * deg,
             max_err_deg: self.max_abs_err * deg,
-            iae: self.sum_abs_err * self.dt_s,
-            chattering: self.total_variation / (k * self.dt_s),
+            iae: self.sum_abs_err * dt_s,
+            chattering: self.total_variation / (k * dt_s),
             hf_power: if variance > 1e-18 { (self.sum_sq_high / variance).min(1.0) } else { 0.0 },
             energy_j: self.energy_j,
             saturation: f64::from(self.saturated_steps) / k,
@@ -255,12 +268,20 @@ mod tests {
 
     fn run(signal: impl Fn(f64) -> f64, n: usize) -> EpisodeMetrics {
         let dt = 1e-3;
-        let mut acc = MetricsAccumulator::new(&MetricsConfig::default(), dt);
+        let config = MetricsConfig::default();
+        let mut acc = MetricsAccumulator::new(&config, dt);
         for k in 0..n {
             let t = k as f64 * dt;
-            acc.push(&Vec3::new(0.01, -0.01, 0.0), &Vec3::repeat(signal(t)), &Vec3::zeros(), &[1.5; 3]);
+            acc.push(
+                &Vec3::new(0.01, -0.01, 0.0),
+                &Vec3::repeat(signal(t)),
+                &Vec3::zeros(),
+                &[1.5; 3],
+                &config,
+                dt,
+            );
         }
-        acc.finish()
+        acc.finish(dt)
     }
 
     #[test]

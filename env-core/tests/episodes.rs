@@ -250,6 +250,29 @@ fn non_finite_action_ends_with_non_finite_reason_and_finite_observation() {
     assert!(out.terminated);
     assert_eq!(out.termination, Some(Termination::NonFinite));
     assert!(env.observation().iter().all(|v| v.is_finite()));
+    // The observation kept is the reset's: so is the reference reported with it (time 0, not
+    // the time after the step that diverged).
+    assert_eq!(env.step_index(), 1);
+    assert_eq!(env.reference(), env.config().trajectory.sample(env.trajectory(), 0.0));
+}
+
+#[test]
+fn the_reference_is_the_trajectory_at_the_observations_time() {
+    // On a trajectory whose reference moves every step, through an episode and a reset.
+    let mut config = (*config("uncertain")).clone();
+    config.horizon_steps = 50;
+    let config = Arc::new(config);
+    let mut env = Env::new(Arc::clone(&config), 5);
+    for episode in 0..2 {
+        let at = |env: &Env| config.trajectory.sample(env.trajectory(), env.time_s());
+        assert_eq!(env.reference(), at(&env), "episode {episode} at its reset");
+        while !env.is_done() {
+            env.step(&Vec3::new(0.1, -0.2, 0.3), &Vec3::zeros()).unwrap();
+            assert_eq!(env.reference(), at(&env), "episode {episode}, step {}", env.step_index());
+        }
+        assert_ne!(env.reference(), config.trajectory.sample(env.trajectory(), 0.0));
+        env.reset(None);
+    }
 }
 
 #[test]

@@ -1085,7 +1085,7 @@ impl PyBatchEnv {
     /// References `(q_d, qd_d, qdd_d)`, three (N, 3) float64 arrays.
     fn references<'py>(&self, py: Python<'py>) -> PyResult<[Bound<'py, PyArray2<f64>>; 3]> {
         let n = self.envs().len();
-        let r: Vec<_> = (0..n).map(|i| *self.envs().env(i).reference()).collect();
+        let r: Vec<_> = (0..n).map(|i| self.envs().env(i).reference()).collect();
         let q: Vec<_> = r.iter().map(|r| r.q).collect();
         let qd: Vec<_> = r.iter().map(|r| r.qd).collect();
         let qdd: Vec<_> = r.iter().map(|r| r.qdd).collect();

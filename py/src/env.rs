@@ -128,7 +128,8 @@ impl PyEnv {
         (PyArray1::from_slice(py, s.q.as_slice()), PyArray1::from_slice(py, s.qd.as_slice()))
     }
 
-    /// Reference `(q_d, qd_d, qdd_d)` at the current time, three float64 arrays (3,).
+    /// Reference `(q_d, qd_d, qdd_d)` of the current observation, three float64 arrays (3,): at
+    /// the current time (after a non-finite state ended the episode, at the last finite step).
     fn reference<'py>(&self, py: Python<'py>) -> [Bound<'py, PyArray1<f64>>; 3] {
         let r = self.env.env().reference();
         [r.q, r.qd, r.qdd].map(|v| PyArray1::from_slice(py, v.as_slice()))
