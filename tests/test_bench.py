@@ -306,3 +306,34 @@ def test_a_layer_below_the_noise_is_printed_as_such(quick_report: Any) -> None:
     text = format_report(report)
     assert "| PyO3 binding | < noise (-55) |" in text
     assert "| PyO3 binding | -55 |" not in text
+
+
+def test_targets_say_when_the_host_was_unsteady(quick_report: Any) -> None:
+    # The synthetic medians carry no spread: every target reads as steady, nothing is added.
+    steady = evaluate_targets(_synthetic_report())
+    assert all(t["steady"] and t["spread"] is None and t["fastest"] is None for t in steady.values())
+    # Repeats of the closed loop that halve (a shared guest slowed during the run): the median
+    # misses 1000, the fastest repeats meet it, and the report says which one it is.
+    report = _synthetic_report()
+    smc = next(r for r in report["evaluation"]["rows"] if r["controller"] == "smc")
+    smc["t2"] = {"median": 700.0, "min": 520.0, "max": 1100.0}
+    kernel = next(r for r in report["kernel"]["rows"] if r["n"] == 1024)
+    kernel["kernel_t1"] = {"median": 2100.0, "min": 2000.0, "max": 2200.0}
+    targets = evaluate_targets(report)
+    t = targets["closed_loop_smc_episodes_per_s"]
+    assert (t["value"], t["met"], t["steady"]) == (700.0, False, False)
+    assert t["spread"] == pytest.approx(1100 / 520)
+    assert (t["fastest"], t["fastest_met"]) == (1100.0, True)
+    # A spread within the bound (x1.1) is steady; its ratio's fastest figure is max over max.
+    k = targets["kernel_1t_vs_numpy_closed_form"]
+    assert k["steady"] and k["spread"] == pytest.approx(1.1) and k["fastest"] is None
+    # The table marks the unsteady figure and the report ends with the warning naming it.
+    _, written = quick_report
+    full = copy.deepcopy(written)
+    full["targets"] = targets
+    text = format_report(full)
+    assert "| x2.12 UNSTEADY, fastest repeats 1.1e+03 (met) |" in text
+    assert "UNSTEADY HOST: the repeats of 1 of these figures" in text
+    assert "(closed_loop_smc_episodes_per_s)" in text
+    full["targets"] = steady
+    assert "UNSTEADY" not in format_report(full)

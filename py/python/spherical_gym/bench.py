@@ -657,18 +657,60 @@ ISSUE = "issue 14"
 EARLIER = "earlier target"
 
 
+#: A figure whose repeats' fastest and slowest differ by more than this factor was measured on an
+#: unsteady host: the machine's own speed moved during the run (shared guests slow to about half
+#: for seconds at a time), so its median may describe a slowed machine. The report says so next
+#: to the target and gives the figure of the fastest repeats beside the median's.
+UNSTEADY_SPREAD = 1.3
+
+
+def _spread(*summaries: dict[str, Any]) -> float | None:
+    """The largest max/min over the repeats of the measurements a figure is computed from (None
+    when none of them carries its spread)."""
+    ratios = [s["max"] / s["min"] for s in summaries if s.get("min", 0) > 0 and "max" in s]
+    return max(ratios) if ratios else None
+
+
+def _fastest(summary: dict[str, Any]) -> float | None:
+    return summary.get("max")
+
+
+def _ratio_of_fastest(a: dict[str, Any], b: dict[str, Any]) -> float | None:
+    """max(a)/max(b): a ratio of rates at both sides' least disturbed repeats."""
+    fa, fb = _fastest(a), _fastest(b)
+    return fa / fb if fa is not None and fb else None
+
+
 def _target(
-    value: float, threshold: float, op: str, at: str, note: str = "", source: str = ISSUE
+    value: float,
+    threshold: float,
+    op: str,
+    at: str,
+    note: str = "",
+    source: str = ISSUE,
+    spread: float | None = None,
+    fastest: float | None = None,
 ) -> dict[str, Any]:
-    met = value <= threshold if op == "<=" else value >= threshold
+    """One target. ``value`` (from medians) decides ``met``; ``spread`` is :func:`_spread` of the
+    measurements behind it (None for exact ones), ``steady`` whether it is at most
+    :data:`UNSTEADY_SPREAD`, and ``fastest`` the same figure from the fastest repeats, with
+    ``fastest_met``, so that a miss on a slowed host reads as one."""
+
+    def meets(v: float) -> bool:
+        return v <= threshold if op == "<=" else v >= threshold
+
     return {
         "value": float(value),
         "threshold": threshold,
         "op": op,
-        "met": bool(met),
+        "met": bool(meets(value)),
         "at": at,
         "note": note,
         "source": source,
+        "spread": spread,
+        "steady": spread is None or spread <= UNSTEADY_SPREAD,
+        "fastest": fastest,
+        "fastest_met": None if fastest is None else bool(meets(fastest)),
     }
 
 
@@ -695,11 +737,24 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
     assert row is not None and krow is not None
     at_note = note if n != 1024 else ""
     closed = row["numpy_closed_form"]["median"]
+    cf = row["numpy_closed_form"]
     targets["native_vector_1t_vs_numpy_closed_form"] = _target(
-        row["native_t1"]["median"] / closed, 2.0, ">=", f"N={n}, full step vs bare plant", at_note
+        row["native_t1"]["median"] / closed,
+        2.0,
+        ">=",
+        f"N={n}, full step vs bare plant",
+        at_note,
+        spread=_spread(row["native_t1"], cf),
+        fastest=_ratio_of_fastest(row["native_t1"], cf),
     )
     targets["kernel_1t_vs_numpy_closed_form"] = _target(
-        krow["kernel_t1"]["median"] / closed, 5.0, ">=", f"N={n}", at_note
+        krow["kernel_t1"]["median"] / closed,
+        5.0,
+        ">=",
+        f"N={n}",
+        at_note,
+        spread=_spread(krow["kernel_t1"], cf),
+        fastest=_ratio_of_fastest(krow["kernel_t1"], cf),
     )
     big = [r["n"] for r in krows if r["n"] >= 4096] or [max(sizes)]
     big_note = note if max(big) < 4096 else ""
@@ -708,11 +763,18 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
         for m in big:
             r = _row(table, m)
             assert r is not None
-            ratios.append((m, r[f"{key}_t2"]["median"] / r[f"{key}_t1"]["median"]))
+            t1, t2 = r[f"{key}_t1"], r[f"{key}_t2"]
+            ratios.append((m, t2["median"] / t1["median"], _spread(t1, t2), _ratio_of_fastest(t2, t1)))
         worst = min(ratios, key=lambda x: x[1])
-        each = ", ".join(f"{r:.2f} at N={m}" for m, r in ratios)
+        each = ", ".join(f"{r:.2f} at N={m}" for m, r, _, _ in ratios)
         targets[f"two_threads_vs_one_{label}"] = _target(
-            worst[1], 1.8, ">=", f"worst over N in {big}: {each}", big_note
+            worst[1],
+            1.8,
+            ">=",
+            f"worst over N in {big}: {each}",
+            big_note,
+            spread=worst[2],
+            fastest=worst[3],
         )
     targets["single_env_step_vs_pendulum"] = _target(
         report["single_env"]["ratio_spherical_over_pendulum"], 0.25, "<=", "µs/step, spherical / Pendulum-v1"
@@ -722,8 +784,9 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
     episode = f"{ev['episode_s']:g}-s episodes at {ev['steps_per_episode'] / ev['episode_s']:g} Hz"
     for erow in ev["rows"]:
         ctrl = erow["controller"]
+        rate = erow[f"t{threads}"]
         targets[f"closed_loop_{ctrl}_episodes_per_s"] = _target(
-            erow[f"t{threads}"]["median"],
+            rate["median"],
             400.0 if ctrl == "aflsmc" else 1000.0,
             ">=",
             f"episodes/s, {threads} threads, {episode}",
@@ -731,17 +794,34 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
                 ([f"quick run: {ev['episodes_per_call']} episodes per call"] if quick else [])
                 + ([] if threads == 2 else ["measured with another thread count than the target's 2"])
             ),
+            spread=_spread(rate),
+            fastest=_fastest(rate),
         )
     mem = report["memory"]
     targets["rust_state_per_env"] = _target(
         mem["env_state_bytes"], 1024.0, "<=", "bytes/env (_native.env_state_bytes)"
     )
     # Earlier targets that still make sense next to the issue's.
+    general = row["numpy"]
     targets["kernel_1t_vs_numpy_general"] = _target(
-        krow["kernel_t1"]["median"] / row["numpy"]["median"], 3.0, ">=", f"N={n}", at_note, EARLIER
+        krow["kernel_t1"]["median"] / general["median"],
+        3.0,
+        ">=",
+        f"N={n}",
+        at_note,
+        EARLIER,
+        _spread(krow["kernel_t1"], general),
+        _ratio_of_fastest(krow["kernel_t1"], general),
     )
     targets["native_vector_1t_vs_numpy_general"] = _target(
-        row["native_t1"]["median"] / row["numpy"]["median"], 1.0, ">=", f"N={n}", at_note, EARLIER
+        row["native_t1"]["median"] / general["median"],
+        1.0,
+        ">=",
+        f"N={n}",
+        at_note,
+        EARLIER,
+        _spread(row["native_t1"], general),
+        _ratio_of_fastest(row["native_t1"], general),
     )
     sync_sizes = [r["n"] for r in rows if "sync" in r]
     ns = n if n in sync_sizes else max(sync_sizes)
@@ -754,6 +834,8 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
         f"N={ns}",
         note if ns != 1024 else "",
         EARLIER,
+        _spread(srow["native_t1"], srow["sync"]),
+        _ratio_of_fastest(srow["native_t1"], srow["sync"]),
     )
     n4 = pick(4096)
     kr, vr = _row(krows, n4), _row(rows, n4)
@@ -765,6 +847,8 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
         f"N={n4}, 1 thread",
         note if n4 != 4096 else "",
         EARLIER,
+        _spread(vr["native_t1"], kr["kernel_t1"]),
+        _ratio_of_fastest(vr["native_t1"], kr["kernel_t1"]),
     )
     targets["memory_per_env"] = _target(
         max(mem["env_state_bytes"], mem["rss_growth_beyond_outputs_bytes_per_env"]),
@@ -934,15 +1018,38 @@ def format_report(report: dict[str, Any]) -> str:
         "",
         "### Targets",
         "",
-        "| target | source | value | threshold | at | met |",
-        "|---|---|---:|---:|---|---|",
+        "| target | source | value | threshold | at | met | repeats |",
+        "|---|---|---:|---:|---|---|---|",
     ]
+    unsteady = []
     for name, t in report["targets"].items():
         lines.append(
             f"| {name} | {t['source']} | {t['value']:.3g} | {t['op']} {t['threshold']:g} | {t['at']} | "
-            f"{'met' if t['met'] else 'NOT MET'} |"
+            f"{'met' if t['met'] else 'NOT MET'} | {_repeats_cell(t)} |"
         )
+        if not t.get("steady", True):
+            unsteady.append(name)
+    if unsteady:
+        lines += [
+            "",
+            f"UNSTEADY HOST: the repeats of {len(unsteady)} of these figures differ by more than "
+            f"x{UNSTEADY_SPREAD:g} ({', '.join(unsteady)}): the machine's speed moved during the run, "
+            "so a median may describe a slowed machine. The repeats column gives the figure of the "
+            "fastest repeats; rerun on an idle, dedicated host before concluding.",
+        ]
     return "\n".join(lines)
+
+
+def _repeats_cell(t: dict[str, Any]) -> str:
+    """The targets table's spread column: empty for exact figures, the spread, and for an unsteady
+    one the figure of the fastest repeats with whether it meets the threshold."""
+    spread = t.get("spread")
+    if spread is None:
+        return ""
+    if t["steady"]:
+        return f"x{spread:.2f}"
+    fastest = f"{t['fastest']:.3g} ({'met' if t['fastest_met'] else 'not met'})"
+    return f"x{spread:.2f} UNSTEADY, fastest repeats {fastest}"
 
 
 def run_benchmarks(out: Path, quick: bool = False) -> dict[str, Any]:
