@@ -337,3 +337,31 @@ def test_targets_say_when_the_host_was_unsteady(quick_report: Any) -> None:
     assert "(closed_loop_smc_episodes_per_s)" in text
     full["targets"] = steady
     assert "UNSTEADY" not in format_report(full)
+
+
+def test_two_thread_targets_say_when_the_host_gave_no_second_core(quick_report: Any) -> None:
+    # The host's parallel capacity probed between the repeats: 1.1 (the two vCPUs shared a core)
+    # at N = 4096 and during the closed loop, 1.95 at N = 16384.
+    report = _synthetic_report()
+    for row in report["kernel"]["rows"] + report["vector"]["rows"]:
+        row["host_parallel_capacity"] = {"median": 1.1 if row["n"] == 4096 else 1.95}
+    report["evaluation"]["host_parallel_capacity"] = {"median": 1.1}
+    targets = evaluate_targets(report)
+    # The worst kernel ratio is at N = 16384 (3700/2100): the host gave that one two cores.
+    kernel = targets["two_threads_vs_one_kernel"]
+    assert (kernel["host_capacity"], kernel["host_limited"]) == (1.95, False)
+    # The vector env's ratios are equal at both N: the first (4096) is the worst, on a shared core.
+    vector = targets["two_threads_vs_one_vector_env"]
+    assert (vector["host_capacity"], vector["host_limited"]) == (1.1, True)
+    smc = targets["closed_loop_smc_episodes_per_s"]
+    assert smc["host_limited"] and smc["met"]  # met stays the median's
+    assert targets["kernel_1t_vs_numpy_closed_form"]["host_capacity"] is None
+    _, written = quick_report
+    full = copy.deepcopy(written)
+    full["targets"] = targets
+    text = format_report(full)
+    assert "HOST SHARED: while 5 two-thread figures were measured" in text
+    assert "x1.10 (two_threads_vs_one_vector_env)" in text and "(two_threads_vs_one_kernel)" not in text
+    assert "| host capacity x1.10 |" in text
+    full["targets"] = evaluate_targets(_synthetic_report())
+    assert "HOST SHARED" not in format_report(full)

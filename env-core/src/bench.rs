@@ -305,6 +305,50 @@ fn median_ns(repeats: usize, iters: usize, mut block: impl FnMut()) -> f64 {
     samples[samples.len() / 2]
 }
 
+/// Independent multiply-add chains of [`compute_probe`]: enough to keep the floating-point units
+/// busy (throughput-bound, like the batch kernel) rather than waiting on one chain's latency.
+const PROBE_CHAINS: usize = 8;
+
+/// A fixed amount of floating-point work that touches no memory: `rounds` rounds of one
+/// multiply and one add on each of [`PROBE_CHAINS`] independent chains.
+fn compute_probe(rounds: u64) -> f64 {
+    let mut x = black_box([1.0f64; PROBE_CHAINS]);
+    for _ in 0..black_box(rounds) {
+        for (k, v) in x.iter_mut().enumerate() {
+            *v = *v * 0.999_999_9 + 1e-7 * (k + 1) as f64;
+        }
+    }
+    x.iter().sum()
+}
+
+/// How many cores' worth of compute the host gives `threads` threads right now: the rate of
+/// `threads` threads running [`compute_probe`]`(rounds)` each, at once, over the rate of one
+/// thread running it alone (one run of each, the single thread first). About `threads` on idle
+/// dedicated cores; about 1 where the guest's vCPUs share one physical core (SMT siblings, or a
+/// host that time-slices them), which no batch can scale past. Memory plays no part: it bounds
+/// what a compute-bound two-thread figure can show, not what the batch does with memory.
+///
+/// `threads` is in [1, [`MAX_THREADS`]] and `rounds` >= 1 (10⁶ rounds take a few ms).
+pub fn parallel_capacity(threads: usize, rounds: u64) -> Result<f64, ConfigError> {
+    if !(1..=MAX_THREADS).contains(&threads) {
+        return Err(ConfigError::new("threads", threads, format!("an integer in [1, {MAX_THREADS}]")));
+    }
+    if rounds == 0 {
+        return Err(ConfigError::new("rounds", rounds, "an integer >= 1"));
+    }
+    let start = Instant::now();
+    black_box(compute_probe(rounds));
+    let one_s = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| black_box(compute_probe(rounds)));
+        }
+    });
+    let all_s = start.elapsed().as_secs_f64();
+    Ok(threads as f64 * one_s / all_s)
+}
+
 /// Bytes of Rust state per environment of a batch, and of one step's outputs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct StateSizes {
@@ -384,6 +428,20 @@ mod tests {
         let pool = action_pool(2, 9);
         assert_eq!((pool.len(), pool[0].len()), (ACTION_POOL, 6));
         assert!(pool.iter().flatten().all(|a| (-1.0..=1.0).contains(a)));
+    }
+
+    #[test]
+    fn parallel_capacity_is_a_positive_share_of_the_threads() {
+        // One thread against itself is 1 up to timing noise; more threads than cores give no more
+        // than about the cores. Bounds only: the host's speed moves.
+        let one = parallel_capacity(1, 200_000).unwrap();
+        assert!((0.5..2.0).contains(&one), "{one}");
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let many = parallel_capacity(cores + 2, 200_000).unwrap();
+        assert!(many > 0.0 && many < cores as f64 * 2.0, "{many} with {cores} cores");
+        assert_eq!(parallel_capacity(0, 1).unwrap_err().field, "threads");
+        assert_eq!(parallel_capacity(MAX_THREADS + 1, 1).unwrap_err().field, "threads");
+        assert_eq!(parallel_capacity(2, 0).unwrap_err().field, "rounds");
     }
 
     /// The per-environment record, part by part (`cargo test -p env-core --release state_sizes

@@ -96,6 +96,16 @@ impl PyKernelBench {
     }
 }
 
+/// How many cores' worth of compute the host gives `threads` threads right now
+/// (`env_core::bench::parallel_capacity`): the rate of `threads` threads running a fixed
+/// floating-point loop of `rounds` rounds at once over one thread's alone. About `threads` on idle
+/// dedicated cores, about 1 where the vCPUs share a core. `threads` in [1, 1024], `rounds` >= 1.
+#[pyfunction]
+#[pyo3(signature = (threads = 2, rounds = 1_000_000))]
+pub fn parallel_capacity(py: Python<'_>, threads: usize, rounds: u64) -> PyResult<f64> {
+    py.detach(|| bench::parallel_capacity(threads, rounds)).map_err(config_error)
+}
+
 /// Per-call cost of the pieces of one control step, measured in Rust on one environment of
 /// `config` (`env_core::bench::hot_path_profile`; ns per call, median of `repeats` timed blocks
 /// of `iters` calls each): `env_step` (a whole `Env::step`), `rk4_advance` (one control period of
@@ -154,6 +164,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kernel_throughput, m)?)?;
     m.add_class::<PyKernelBench>()?;
     m.add_function(wrap_pyfunction!(hot_path_profile, m)?)?;
+    m.add_function(wrap_pyfunction!(parallel_capacity, m)?)?;
     m.add_function(wrap_pyfunction!(env_state_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(env_state_breakdown, m)?)
 }

@@ -162,14 +162,35 @@ def _calibrate(case: _Case, budget_s: float) -> None:
     case.steps = int(min(case.max_steps, max(case.min_steps, budget_s / max(per_step, 1e-9))))
 
 
-def _measure_interleaved(cases: list[_Case], repeats: int, budget_s: float) -> None:
-    """Calibrates every case, then measures them round-robin ``repeats`` times (env-steps/s)."""
+#: Rounds of the compute probe of :func:`_native.parallel_capacity` (about 7 ms per thread run).
+CAPACITY_ROUNDS = 5_000_000
+
+
+def _probe_capacity(threads: int, probes: list[float]) -> None:
+    """Appends how many cores' worth of compute the host gives ``threads`` threads right now."""
+    from spherical_gym import _native
+
+    probes.append(_native.parallel_capacity(threads, CAPACITY_ROUNDS))
+
+
+def _measure_interleaved(
+    cases: list[_Case], repeats: int, budget_s: float, probe_threads: int = 1
+) -> list[float]:
+    """Calibrates every case, then measures them round-robin ``repeats`` times (env-steps/s).
+    With ``probe_threads`` > 1, probes the host's parallel capacity before every round and after
+    the last; returns the probes (empty otherwise)."""
     for case in cases:
         _calibrate(case, budget_s)
+    probes: list[float] = []
     for _ in range(repeats):
+        if probe_threads > 1:
+            _probe_capacity(probe_threads, probes)
         for case in cases:
             elapsed = case.run(case.steps)
             case.rates.append(case.n * case.steps / elapsed)
+    if probe_threads > 1:
+        _probe_capacity(probe_threads, probes)
+    return probes
 
 
 def _action_pool(rng: np.random.Generator, n: int, low: Any = -1.0, high: Any = 1.0) -> np.ndarray:
@@ -346,15 +367,19 @@ def bench_vector(s: BenchSettings) -> tuple[dict[str, Any], dict[str, Any]]:
         cases += [_numpy_case(name, n, torques, config) for name in NUMPY_CASES]
         if n <= s.sync_max_n:
             cases.append(_sync_case(n, rng, s.warmup_steps))
-        _measure_interleaved(cases, s.repeats, s.budget_s)
+        probes = _measure_interleaved(cases, s.repeats, s.budget_s, max(s.threads))
         by = {c.name: c for c in cases}
         row: dict[str, Any] = {"n": n}
+        if probes:
+            row["host_parallel_capacity"] = _summary(probes)
         for name in [f"native_t{t}" for t in s.threads] + [*NUMPY_CASES, "sync"]:
             if name in by:
                 row[name] = _summary(by[name].rates)
                 row[name]["steps"] = by[name].steps
         rows.append(row)
         krow: dict[str, Any] = {"n": n}
+        if probes:
+            krow["host_parallel_capacity"] = row["host_parallel_capacity"]
         for t in s.threads:
             c = by[f"kernel_t{t}"]
             krow[f"kernel_t{t}"] = {**_summary(c.rates), "steps": c.steps}
@@ -510,7 +535,10 @@ def bench_evaluation(s: BenchSettings) -> dict[str, Any]:
     seeds = list(range(s.eval_episodes))
     samples: dict[str, dict[int, list[float]]] = {c: {t: [] for t in s.threads} for c in CONTROLLERS}
     baselines.evaluate(CONTROLLERS[0], config, seeds[:1], threads=1)  # warm-up
+    probes: list[float] = []
     for _ in range(s.eval_repeats):
+        if max(s.threads) > 1:
+            _probe_capacity(max(s.threads), probes)
         for ctrl in CONTROLLERS:
             for t in s.threads:
                 start = time.perf_counter()
@@ -524,8 +552,11 @@ def bench_evaluation(s: BenchSettings) -> dict[str, Any]:
         row["thread_speedup"] = row[f"t{s.threads[-1]}"]["median"] / row[f"t{s.threads[0]}"]["median"]
         row["us_per_control_step_t1"] = 1e6 / (row[f"t{s.threads[0]}"]["median"] * config.horizon_steps)
         rows.append(row)
+    if max(s.threads) > 1:
+        _probe_capacity(max(s.threads), probes)
     return {
         "unit": "episodes/s",
+        "host_parallel_capacity": _summary(probes) if probes else None,
         "scenario": SCENARIO,
         "episode_s": config.horizon_s,
         "steps_per_episode": config.horizon_steps,
@@ -663,6 +694,11 @@ EARLIER = "earlier target"
 #: to the target and gives the figure of the fastest repeats beside the median's.
 UNSTEADY_SPREAD = 1.3
 
+#: A two-thread figure measured while the host gave its two threads less than this many cores'
+#: worth of compute (the median of `_native.parallel_capacity` probes between its repeats) is
+#: marked as limited by the host: no batch scales past the cores it is given.
+MIN_PARALLEL_CAPACITY = 1.8
+
 
 def _spread(*summaries: dict[str, Any]) -> float | None:
     """The largest max/min over the repeats of the measurements a figure is computed from (None
@@ -690,11 +726,16 @@ def _target(
     source: str = ISSUE,
     spread: float | None = None,
     fastest: float | None = None,
+    capacity: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One target. ``value`` (from medians) decides ``met``; ``spread`` is :func:`_spread` of the
     measurements behind it (None for exact ones), ``steady`` whether it is at most
     :data:`UNSTEADY_SPREAD`, and ``fastest`` the same figure from the fastest repeats, with
-    ``fastest_met``, so that a miss on a slowed host reads as one."""
+    ``fastest_met``, so that a miss on a slowed host reads as one. For a two-thread figure,
+    ``capacity`` is the summary of the host's parallel capacity probed during its measurement:
+    ``host_capacity`` its median and ``host_limited`` whether that is below
+    :data:`MIN_PARALLEL_CAPACITY` (the host did not give the threads two cores' worth)."""
+    host = None if capacity is None else float(capacity["median"])
 
     def meets(v: float) -> bool:
         return v <= threshold if op == "<=" else v >= threshold
@@ -711,6 +752,8 @@ def _target(
         "steady": spread is None or spread <= UNSTEADY_SPREAD,
         "fastest": fastest,
         "fastest_met": None if fastest is None else bool(meets(fastest)),
+        "host_capacity": host,
+        "host_limited": host is not None and host < MIN_PARALLEL_CAPACITY,
     }
 
 
@@ -764,9 +807,17 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
             r = _row(table, m)
             assert r is not None
             t1, t2 = r[f"{key}_t1"], r[f"{key}_t2"]
-            ratios.append((m, t2["median"] / t1["median"], _spread(t1, t2), _ratio_of_fastest(t2, t1)))
+            ratios.append(
+                (
+                    m,
+                    t2["median"] / t1["median"],
+                    _spread(t1, t2),
+                    _ratio_of_fastest(t2, t1),
+                    r.get("host_parallel_capacity"),
+                )
+            )
         worst = min(ratios, key=lambda x: x[1])
-        each = ", ".join(f"{r:.2f} at N={m}" for m, r, _, _ in ratios)
+        each = ", ".join(f"{r:.2f} at N={m}" for m, r, *_ in ratios)
         targets[f"two_threads_vs_one_{label}"] = _target(
             worst[1],
             1.8,
@@ -775,6 +826,7 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
             big_note,
             spread=worst[2],
             fastest=worst[3],
+            capacity=worst[4],
         )
     targets["single_env_step_vs_pendulum"] = _target(
         report["single_env"]["ratio_spherical_over_pendulum"], 0.25, "<=", "µs/step, spherical / Pendulum-v1"
@@ -796,6 +848,7 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
             ),
             spread=_spread(rate),
             fastest=_fastest(rate),
+            capacity=ev.get("host_parallel_capacity") if threads > 1 else None,
         )
     mem = report["memory"]
     targets["rust_state_per_env"] = _target(
@@ -1029,6 +1082,17 @@ def format_report(report: dict[str, Any]) -> str:
         )
         if not t.get("steady", True):
             unsteady.append(name)
+    limited = {name: t["host_capacity"] for name, t in report["targets"].items() if t.get("host_limited")}
+    if limited:
+        lines += [
+            "",
+            f"HOST SHARED: while {len(limited)} two-thread figures were measured the host gave their "
+            "two threads "
+            + ", ".join(f"x{c:.2f} ({name})" for name, c in limited.items())
+            + f" of one thread's compute (median of `_native.parallel_capacity` probes between the "
+            f"repeats; below x{MIN_PARALLEL_CAPACITY:g}): no batch scales past the cores it is given, "
+            "so these say nothing about a two-thread target.",
+        ]
     if unsteady:
         lines += [
             "",
@@ -1044,12 +1108,13 @@ def _repeats_cell(t: dict[str, Any]) -> str:
     """The targets table's spread column: empty for exact figures, the spread, and for an unsteady
     one the figure of the fastest repeats with whether it meets the threshold."""
     spread = t.get("spread")
+    host = f"; host capacity x{t['host_capacity']:.2f}" if t.get("host_capacity") is not None else ""
     if spread is None:
-        return ""
+        return host.removeprefix("; ")
     if t["steady"]:
-        return f"x{spread:.2f}"
+        return f"x{spread:.2f}{host}"
     fastest = f"{t['fastest']:.3g} ({'met' if t['fastest_met'] else 'not met'})"
-    return f"x{spread:.2f} UNSTEADY, fastest repeats {fastest}"
+    return f"x{spread:.2f} UNSTEADY, fastest repeats {fastest}{host}"
 
 
 def run_benchmarks(out: Path, quick: bool = False) -> dict[str, Any]:
