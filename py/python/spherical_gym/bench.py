@@ -1089,9 +1089,10 @@ def format_report(report: dict[str, Any]) -> str:
             f"HOST SHARED: while {len(limited)} two-thread figures were measured the host gave their "
             "two threads "
             + ", ".join(f"x{c:.2f} ({name})" for name, c in limited.items())
-            + f" of one thread's compute (median of `_native.parallel_capacity` probes between the "
-            f"repeats; below x{MIN_PARALLEL_CAPACITY:g}): no batch scales past the cores it is given, "
-            "so these say nothing about a two-thread target.",
+            + f" of one thread's compute (median of `_native.parallel_capacity` snapshots between "
+            f"the repeats; below x{MIN_PARALLEL_CAPACITY:g}): they were measured on a shared host, and "
+            "a miss among them says nothing about the code (no batch scales past the cores it is "
+            "given).",
         ]
     if unsteady:
         lines += [
