@@ -365,3 +365,11 @@ def test_two_thread_targets_say_when_the_host_gave_no_second_core(quick_report: 
     assert "| host capacity x1.10 |" in text
     full["targets"] = evaluate_targets(_synthetic_report())
     assert "HOST SHARED" not in format_report(full)
+
+
+def test_parallel_capacity_names_its_bad_arguments() -> None:
+    assert 0.0 < _native.parallel_capacity(2, 100_000) < 6.0
+    with pytest.raises(ValueError, match="threads"):
+        _native.parallel_capacity(0)
+    with pytest.raises(ValueError, match="rounds"):
+        _native.parallel_capacity(2, 0)

@@ -433,12 +433,13 @@ mod tests {
     #[test]
     fn parallel_capacity_is_a_positive_share_of_the_threads() {
         // One thread against itself is 1 up to timing noise; more threads than cores give no more
-        // than about the cores. Bounds only: the host's speed moves.
+        // than about the cores. Wide bounds only: a shared host's speed halves for a while
+        // (docs/performance.md), which may fall between the two runs of one probe.
         let one = parallel_capacity(1, 200_000).unwrap();
-        assert!((0.5..2.0).contains(&one), "{one}");
+        assert!((0.3..3.5).contains(&one), "{one}");
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let many = parallel_capacity(cores + 2, 200_000).unwrap();
-        assert!(many > 0.0 && many < cores as f64 * 2.0, "{many} with {cores} cores");
+        assert!(many > 0.0 && many < cores as f64 * 3.0, "{many} with {cores} cores");
         assert_eq!(parallel_capacity(0, 1).unwrap_err().field, "threads");
         assert_eq!(parallel_capacity(MAX_THREADS + 1, 1).unwrap_err().field, "threads");
         assert_eq!(parallel_capacity(2, 0).unwrap_err().field, "rounds");
