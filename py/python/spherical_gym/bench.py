@@ -757,6 +757,30 @@ def _target(
     }
 
 
+def _ratio_target(
+    num: dict[str, Any],
+    den: dict[str, Any],
+    threshold: float,
+    at: str,
+    note: str = "",
+    source: str = ISSUE,
+    capacity: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """A ``>=`` target on the ratio of two measured rates: medians for the value, with the spread
+    of both and the ratio of their fastest repeats."""
+    return _target(
+        num["median"] / den["median"],
+        threshold,
+        ">=",
+        at,
+        note,
+        source,
+        _spread(num, den),
+        _ratio_of_fastest(num, den),
+        capacity,
+    )
+
+
 def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
     """Each performance target as ``{value, threshold, op, met, at, note, source}``.
 
@@ -779,26 +803,11 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
     row, krow = _row(rows, n), _row(krows, n)
     assert row is not None and krow is not None
     at_note = note if n != 1024 else ""
-    closed = row["numpy_closed_form"]["median"]
     cf = row["numpy_closed_form"]
-    targets["native_vector_1t_vs_numpy_closed_form"] = _target(
-        row["native_t1"]["median"] / closed,
-        2.0,
-        ">=",
-        f"N={n}, full step vs bare plant",
-        at_note,
-        spread=_spread(row["native_t1"], cf),
-        fastest=_ratio_of_fastest(row["native_t1"], cf),
+    targets["native_vector_1t_vs_numpy_closed_form"] = _ratio_target(
+        row["native_t1"], cf, 2.0, f"N={n}, full step vs bare plant", at_note
     )
-    targets["kernel_1t_vs_numpy_closed_form"] = _target(
-        krow["kernel_t1"]["median"] / closed,
-        5.0,
-        ">=",
-        f"N={n}",
-        at_note,
-        spread=_spread(krow["kernel_t1"], cf),
-        fastest=_ratio_of_fastest(krow["kernel_t1"], cf),
-    )
+    targets["kernel_1t_vs_numpy_closed_form"] = _ratio_target(krow["kernel_t1"], cf, 5.0, f"N={n}", at_note)
     big = [r["n"] for r in krows if r["n"] >= 4096] or [max(sizes)]
     big_note = note if max(big) < 4096 else ""
     for label, table, key in (("kernel", krows, "kernel"), ("vector_env", rows, "native")):
@@ -806,27 +815,12 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
         for m in big:
             r = _row(table, m)
             assert r is not None
-            t1, t2 = r[f"{key}_t1"], r[f"{key}_t2"]
-            ratios.append(
-                (
-                    m,
-                    t2["median"] / t1["median"],
-                    _spread(t1, t2),
-                    _ratio_of_fastest(t2, t1),
-                    r.get("host_parallel_capacity"),
-                )
-            )
-        worst = min(ratios, key=lambda x: x[1])
-        each = ", ".join(f"{r:.2f} at N={m}" for m, r, *_ in ratios)
-        targets[f"two_threads_vs_one_{label}"] = _target(
-            worst[1],
-            1.8,
-            ">=",
-            f"worst over N in {big}: {each}",
-            big_note,
-            spread=worst[2],
-            fastest=worst[3],
-            capacity=worst[4],
+            ratios.append((m, r[f"{key}_t2"], r[f"{key}_t1"], r.get("host_parallel_capacity")))
+        worst = min(ratios, key=lambda x: x[1]["median"] / x[2]["median"])
+        each = ", ".join(f"{t2['median'] / t1['median']:.2f} at N={m}" for m, t2, t1, _ in ratios)
+        _, t2, t1, capacity = worst
+        targets[f"two_threads_vs_one_{label}"] = _ratio_target(
+            t2, t1, 1.8, f"worst over N in {big}: {each}", big_note, capacity=capacity
         )
     targets["single_env_step_vs_pendulum"] = _target(
         report["single_env"]["ratio_spherical_over_pendulum"], 0.25, "<=", "µs/step, spherical / Pendulum-v1"
@@ -856,52 +850,24 @@ def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
     )
     # Earlier targets that still make sense next to the issue's.
     general = row["numpy"]
-    targets["kernel_1t_vs_numpy_general"] = _target(
-        krow["kernel_t1"]["median"] / general["median"],
-        3.0,
-        ">=",
-        f"N={n}",
-        at_note,
-        EARLIER,
-        _spread(krow["kernel_t1"], general),
-        _ratio_of_fastest(krow["kernel_t1"], general),
+    targets["kernel_1t_vs_numpy_general"] = _ratio_target(
+        krow["kernel_t1"], general, 3.0, f"N={n}", at_note, EARLIER
     )
-    targets["native_vector_1t_vs_numpy_general"] = _target(
-        row["native_t1"]["median"] / general["median"],
-        1.0,
-        ">=",
-        f"N={n}",
-        at_note,
-        EARLIER,
-        _spread(row["native_t1"], general),
-        _ratio_of_fastest(row["native_t1"], general),
+    targets["native_vector_1t_vs_numpy_general"] = _ratio_target(
+        row["native_t1"], general, 1.0, f"N={n}", at_note, EARLIER
     )
     sync_sizes = [r["n"] for r in rows if "sync" in r]
     ns = n if n in sync_sizes else max(sync_sizes)
     srow = _row(rows, ns)
     assert srow is not None
-    targets["native_vector_1t_vs_sync_vector"] = _target(
-        srow["native_t1"]["median"] / srow["sync"]["median"],
-        50.0,
-        ">=",
-        f"N={ns}",
-        note if ns != 1024 else "",
-        EARLIER,
-        _spread(srow["native_t1"], srow["sync"]),
-        _ratio_of_fastest(srow["native_t1"], srow["sync"]),
+    targets["native_vector_1t_vs_sync_vector"] = _ratio_target(
+        srow["native_t1"], srow["sync"], 50.0, f"N={ns}", note if ns != 1024 else "", EARLIER
     )
     n4 = pick(4096)
     kr, vr = _row(krows, n4), _row(rows, n4)
     assert kr is not None and vr is not None
-    targets["python_overhead_vector_vs_kernel"] = _target(
-        vr["native_t1"]["median"] / kr["kernel_t1"]["median"],
-        0.70,
-        ">=",
-        f"N={n4}, 1 thread",
-        note if n4 != 4096 else "",
-        EARLIER,
-        _spread(vr["native_t1"], kr["kernel_t1"]),
-        _ratio_of_fastest(vr["native_t1"], kr["kernel_t1"]),
+    targets["python_overhead_vector_vs_kernel"] = _ratio_target(
+        vr["native_t1"], kr["kernel_t1"], 0.70, f"N={n4}, 1 thread", note if n4 != 4096 else "", EARLIER
     )
     targets["memory_per_env"] = _target(
         max(mem["env_state_bytes"], mem["rss_growth_beyond_outputs_bytes_per_env"]),
