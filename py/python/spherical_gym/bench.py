@@ -782,7 +782,9 @@ def _ratio_target(
 
 
 def evaluate_targets(report: dict[str, Any]) -> dict[str, Any]:
-    """Each performance target as ``{value, threshold, op, met, at, note, source}``.
+    """Each performance target as ``{value, threshold, op, met, at, note, source}`` plus the
+    host's word on it (``spread``, ``steady``, ``fastest``, ``fastest_met``, ``host_capacity``,
+    ``host_limited``; see :func:`_target`).
 
     ``source`` is ``"issue 14"`` for the targets of issue 14 (measured against the closed-form
     NumPy plant, ``numpy_closed_form``) and ``"earlier target"`` for the earlier ones that still
