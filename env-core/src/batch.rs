@@ -16,7 +16,7 @@ use crate::share::share_runs;
 use multiversion::multiversion;
 
 use crate::env::{Env, EpisodeOver, PlantInput, StepOutcome, Termination};
-use crate::lanes::{BatchLanes, Real, WIDTH};
+use crate::lanes::{F64x4, F64x8, Real};
 use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
 use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes};
@@ -264,15 +264,16 @@ impl Slot {
     }
 }
 
-/// Steps one lane group (at most [`WIDTH`] slots, the first of them environment `first`): each
+/// Steps one lane group (at most `W` slots, the first of them environment `first`): each
 /// environment's step up to the plant, the plants of the group integrated together in
-/// [`advance_lanes`], then each environment's step after the plant. Returns the index of an
-/// environment stepped after its episode ended (autoreset disabled).
+/// [`advance_lanes`] over lanes of `L` (`L::LANES == W`), then each environment's step after the
+/// plant. Returns the index of an environment stepped after its episode ended (autoreset
+/// disabled).
 ///
 /// Lanes of environments that were reset instead of stepped, and the lanes past the end of a
 /// short group, carry a copy of a stepped lane with zero substeps (left unchanged, discarded).
 #[inline(always)]
-fn step_group(
+fn step_group<const W: usize, L: Real>(
     group: &mut [Slot],
     final_obs: &mut [[f32; OBS_DIM]],
     first: usize,
@@ -281,18 +282,18 @@ fn step_group(
     mode: AutoresetMode,
 ) -> Result<(), usize> {
     let row = |v: &[f64], i: usize| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
-    let mut inputs: [Option<PlantInput>; WIDTH] = [None; WIDTH];
+    let mut inputs: [Option<PlantInput>; W] = [None; W];
     for (j, slot) in group.iter_mut().enumerate() {
         let i = first + j;
         let offset = offsets.map_or(Vec3::zeros(), |o| row(o, i));
         inputs[j] = slot.begin(&row(actions, i), &offset, mode).map_err(|EpisodeOver| i)?;
     }
-    let mut envs: [Option<&mut Env>; WIDTH] = [const { None }; WIDTH];
+    let mut envs: [Option<&mut Env>; W] = [const { None }; W];
     for (j, slot) in group.iter_mut().enumerate() {
         envs[j] = Some(&mut slot.env);
     }
-    advance_group(&mut envs, &inputs);
-    let references = group_references(&envs, &inputs);
+    advance_group::<W, L>(&mut envs, &inputs);
+    let references = group_references::<W, L>(&envs, &inputs);
     let mut final_rows = final_obs.iter_mut();
     for (j, slot) in group.iter_mut().enumerate() {
         // One row per slot in same-step mode, none in the others.
@@ -304,23 +305,41 @@ fn step_group(
     Ok(())
 }
 
+/// Whether the calling `multiversion` clone steps lane groups of eight in [`F64x8`] (true) or of
+/// four in [`F64x4`] (false), as a constant of the clone: eight with 512-bit registers (one per
+/// value), four otherwise.
+///
+/// With AVX2 eight lanes are two registers per value, and the plant's live values then spill to
+/// the stack: on an AVX2 Zen 3, groups of four took 3–7 % less CPU time per kernel step than groups
+/// of eight, while on an AVX-512 Xeon eight lanes were 1.2–1.3× faster than four
+/// (docs/performance.md). Either way every lane computes the single environment's bits.
+macro_rules! wide_groups {
+    () => {
+        multiversion::target::selected_target!().supports_feature_str("avx512f")
+    };
+}
+
 /// Integrates the plants of a lane group together: lane j takes `envs[j]` where `inputs[j]` is
 /// set ([`Env::begin_step`] returned it), else a copy of a stepped lane with zero substeps (left
 /// unchanged, discarded); then the stepped environments get their new plant states back.
 #[inline(always)]
-fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInput>; WIDTH]) {
+fn advance_group<const W: usize, L: Real>(
+    envs: &mut [Option<&mut Env>; W],
+    inputs: &[Option<PlantInput>; W],
+) {
+    debug_assert_eq!(W, L::LANES, "one environment per lane");
     let Some(any) = inputs.iter().position(Option::is_some) else {
         return;
     };
     let source = |j: usize| if inputs[j].is_some() { j } else { any };
-    let zeros = [BatchLanes::splat(0.0); 3];
-    let mut state = PlantLanes::<BatchLanes> { q: zeros, qd: zeros, actuator_torque: zeros };
+    let zeros = [L::splat(0.0); 3];
+    let mut state = PlantLanes::<L> { q: zeros, qd: zeros, actuator_torque: zeros };
     let (mut tau, mut dist) = (zeros, zeros);
     let mut params = {
         let env = envs[any].as_mut().expect("a stepped lane has its environment");
-        ParamLanes::<BatchLanes>::splat(env.plant_mut().1)
+        ParamLanes::<L>::splat(env.plant_mut().1)
     };
-    let mut min_substeps = [0u32; WIDTH];
+    let mut min_substeps = [0u32; W];
     let dt_s = envs[any].as_ref().expect("a stepped lane has its environment").config().dt_s;
     for (j, min) in min_substeps.iter_mut().enumerate() {
         let k = source(j);
@@ -329,26 +348,26 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
         let (plant, p) = env.plant_mut();
         let input = inputs[k].as_ref().expect("the source lane is stepped");
         for i in 0..3 {
-            state.q[i].0[j] = plant.q[i];
-            state.qd[i].0[j] = plant.qd[i];
-            state.actuator_torque[i].0[j] = plant.actuator_torque[i];
-            tau[i].0[j] = input.tau_sat[i];
-            dist[i].0[j] = input.disturbance[i];
-            params.viscous[i].0[j] = p.viscous_nms_per_rad[i];
-            params.coulomb[i].0[j] = p.coulomb_nm[i];
-            params.torque_gain[i].0[j] = p.torque_gain[i];
+            state.q[i].set_lane(j, plant.q[i]);
+            state.qd[i].set_lane(j, plant.qd[i]);
+            state.actuator_torque[i].set_lane(j, plant.actuator_torque[i]);
+            tau[i].set_lane(j, input.tau_sat[i]);
+            dist[i].set_lane(j, input.disturbance[i]);
+            params.viscous[i].set_lane(j, p.viscous_nms_per_rad[i]);
+            params.coulomb[i].set_lane(j, p.coulomb_nm[i]);
+            params.torque_gain[i].set_lane(j, p.torque_gain[i]);
         }
-        params.rotor.ixx.0[j] = p.inertia.ixx;
-        params.rotor.iyy.0[j] = p.inertia.iyy;
-        params.rotor.izz.0[j] = p.inertia.izz;
-        params.coulomb_velocity.0[j] = p.coulomb_velocity_rad_s;
-        params.lag.0[j] = p.actuator_lag_s;
-        params.unbalance.0[j] = p.unbalance_nm;
+        params.rotor.ixx.set_lane(j, p.inertia.ixx);
+        params.rotor.iyy.set_lane(j, p.inertia.iyy);
+        params.rotor.izz.set_lane(j, p.inertia.izz);
+        params.coulomb_velocity.set_lane(j, p.coulomb_velocity_rad_s);
+        params.lag.set_lane(j, p.actuator_lag_s);
+        params.unbalance.set_lane(j, p.unbalance_nm);
     }
     let demand = substep_demand_lanes(&state.q, &params, dt_s);
-    let substeps = BatchLanes::from_fn(|j| {
+    let substeps = L::from_fn(|j| {
         if inputs[j].is_some() {
-            f64::from(substep_count(demand.0[j], min_substeps[j]))
+            f64::from(substep_count(demand.lane(j), min_substeps[j]))
         } else {
             0.0
         }
@@ -358,9 +377,9 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
         let (Some(env), Some(_)) = (env, inputs[j]) else { continue };
         let (plant, _) = env.plant_mut();
         for i in 0..3 {
-            plant.q[i] = state.q[i].0[j];
-            plant.qd[i] = state.qd[i].0[j];
-            plant.actuator_torque[i] = state.actuator_torque[i].0[j];
+            plant.q[i] = state.q[i].lane(j);
+            plant.qd[i] = state.qd[i].lane(j);
+            plant.actuator_torque[i] = state.actuator_torque[i].lane(j);
         }
     }
 }
@@ -370,16 +389,16 @@ fn advance_group(envs: &mut [Option<&mut Env>; WIDTH], inputs: &[Option<PlantInp
 /// environment then samples its own trajectory). Lanes without a stepped environment repeat a
 /// stepped one.
 #[inline(always)]
-fn group_references(
-    envs: &[Option<&mut Env>; WIDTH],
-    inputs: &[Option<PlantInput>; WIDTH],
-) -> Option<ReferenceLanes> {
+fn group_references<const W: usize, L: Real>(
+    envs: &[Option<&mut Env>; W],
+    inputs: &[Option<PlantInput>; W],
+) -> Option<ReferenceLanes<L>> {
     let any = inputs.iter().position(Option::is_some)?;
     let config = envs[any].as_deref()?.config();
     let TrajectorySpec::MultiSine(spec) = &config.trajectory else { return None };
-    let mut episodes = [None; WIDTH];
-    let mut t_s = BatchLanes::splat(0.0);
-    for j in 0..WIDTH {
+    let mut episodes = [None; W];
+    let mut t_s = L::splat(0.0);
+    for j in 0..W {
         let env = envs[if inputs[j].is_some() { j } else { any }].as_deref()?;
         // The batch's environments share one configuration; `step_lanes`' may not.
         if !Arc::ptr_eq(env.config(), config) {
@@ -388,17 +407,18 @@ fn group_references(
         let Trajectory::MultiSine(m) = env.trajectory() else { return None };
         episodes[j] = Some(m);
         // The time after this step, as `Env::finish_step` forms it.
-        t_s.0[j] = f64::from(env.step_index() + 1) * config.dt_s;
+        t_s.set_lane(j, f64::from(env.step_index() + 1) * config.dt_s);
     }
     let episodes = episodes.map(|m| m.expect("every lane was set"));
-    Some(MultiSineLanes::gather(spec, &episodes).sample(t_s))
+    Some(MultiSineLanes::<L>::gather(spec, &episodes).sample(t_s))
 }
 
 /// Steps independent environments (each with its own configuration's `dt_s`; all must share it)
-/// in lane groups of [`WIDTH`], as [`Env::step`] steps each alone, bit for bit: `actions[i]` and
-/// `offsets_nm[i]` for `envs[i]`, its outcome into `outcomes[i]` (`None` where its episode was
-/// already over: that environment is left as it is). For loops that keep their own
-/// environments, such as the closed-loop evaluation of a controller over several episodes.
+/// in lane groups of eight ([`WIDTH`](crate::lanes::WIDTH)), as [`Env::step`] steps each alone,
+/// bit for bit: `actions[i]` and `offsets_nm[i]` for `envs[i]`, its outcome into `outcomes[i]`
+/// (`None` where its episode was already over: that environment is left as it is). For loops
+/// that keep their own environments, such as the closed-loop evaluation of a controller over
+/// several episodes.
 ///
 /// Runtime-dispatched like the batch ([`BatchEnv`]). Panics if the slices' lengths differ.
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
@@ -412,18 +432,31 @@ pub fn step_lanes(
         envs.len() == actions.len() && envs.len() == offsets_nm.len() && envs.len() == outcomes.len(),
         "step_lanes: one action, offset and outcome per environment"
     );
-    for (g, group) in envs.chunks_mut(WIDTH).enumerate() {
-        let first = g * WIDTH;
-        let mut inputs: [Option<PlantInput>; WIDTH] = [None; WIDTH];
+    // Groups of eight whatever the instruction set: unlike the batch (`step_run`), the closed
+    // loop measured about 10 % more CPU time with groups of four on AVX2 (docs/performance.md).
+    step_lanes_in::<8, F64x8>(envs, actions, offsets_nm, outcomes);
+}
+
+/// [`step_lanes`] in groups of `W` environments over lanes of `L`.
+#[inline(always)]
+fn step_lanes_in<const W: usize, L: Real>(
+    envs: &mut [Env],
+    actions: &[Vec3],
+    offsets_nm: &[Vec3],
+    outcomes: &mut [Option<StepOutcome>],
+) {
+    for (g, group) in envs.chunks_mut(W).enumerate() {
+        let first = g * W;
+        let mut inputs: [Option<PlantInput>; W] = [None; W];
         for (j, env) in group.iter_mut().enumerate() {
             inputs[j] = env.begin_step(&actions[first + j], &offsets_nm[first + j]).ok();
         }
-        let mut lanes: [Option<&mut Env>; WIDTH] = [const { None }; WIDTH];
+        let mut lanes: [Option<&mut Env>; W] = [const { None }; W];
         for (j, env) in group.iter_mut().enumerate() {
             lanes[j] = Some(env);
         }
-        advance_group(&mut lanes, &inputs);
-        let references = group_references(&lanes, &inputs);
+        advance_group::<W, L>(&mut lanes, &inputs);
+        let references = group_references::<W, L>(&lanes, &inputs);
         for (j, env) in group.iter_mut().enumerate() {
             let reference = references.map(|r| r.lane(j));
             outcomes[first + j] =
@@ -447,17 +480,35 @@ fn step_run<'a>(
     actions: &[f64],
     offsets: Option<&[f64]>,
     mode: AutoresetMode,
+    out: Option<StepBuffers<'a>>,
+) -> Result<(), usize> {
+    if wide_groups!() {
+        step_run_in::<8, F64x8>(slots, final_obs, first, actions, offsets, mode, out)
+    } else {
+        step_run_in::<4, F64x4>(slots, final_obs, first, actions, offsets, mode, out)
+    }
+}
+
+/// [`step_run`] in lane groups of `W` environments over lanes of `L`.
+#[inline(always)]
+fn step_run_in<'a, const W: usize, L: Real>(
+    slots: &mut [Slot],
+    final_obs: &mut [[f32; OBS_DIM]],
+    first: usize,
+    actions: &[f64],
+    offsets: Option<&[f64]>,
+    mode: AutoresetMode,
     mut out: Option<StepBuffers<'a>>,
 ) -> Result<(), usize> {
-    let mut final_groups = final_obs.chunks_mut(WIDTH);
-    for (g, group) in slots.chunks_mut(WIDTH).enumerate() {
+    let mut final_groups = final_obs.chunks_mut(W);
+    for (g, group) in slots.chunks_mut(W).enumerate() {
         let final_group = final_groups.next().unwrap_or_default();
-        step_group(group, final_group, first + g * WIDTH, actions, offsets, mode)?;
+        step_group::<W, L>(group, final_group, first + g * W, actions, offsets, mode)?;
         // Each group's rows right after its step, while its slots are in cache (a second pass
         // over the run would read every slot again: 35 MB at N = 16384 on one thread).
         if let Some(out) = out.as_mut() {
             for (j, slot) in group.iter().enumerate() {
-                slot.write_row(out, g * WIDTH + j);
+                slot.write_row(out, g * W + j);
             }
         }
     }
@@ -799,5 +850,106 @@ mod tests {
         let BatchError::ThreadPool { threads: 4, ref reason } = err else { panic!("{err:?}") };
         assert!(reason.contains("no more threads (test)"), "{reason}");
         assert!(err.to_string().starts_with("could not start a pool of 4 threads (`threads` = 4)"), "{err}");
+    }
+
+    /// The batch's `multiversion` clones step one group width each (eight with AVX-512, four
+    /// otherwise), so this CPU runs only one of them in the batch: both widths of the group step
+    /// run here, in the baseline instruction set, against lone environments, bit for bit. The episodes end at one horizon and only some
+    /// are reset, so groups mix stepped lanes with lanes that ride along (and the last group of
+    /// 21 environments is short for both widths).
+    #[test]
+    fn groups_of_four_and_of_eight_give_each_environment_its_lone_bits() {
+        for preset in ["uncertain", "stress", "noisy"] {
+            let mut config = EnvConfig::preset(preset).unwrap();
+            config.horizon_steps = 40;
+            let config = Arc::new(config);
+            let n = 21;
+            let envs = || (0..n).map(|i| Env::new(Arc::clone(&config), 500 + i as u64)).collect::<Vec<_>>();
+            let (mut lone, mut four, mut eight) = (envs(), envs(), envs());
+            let (mut out4, mut out8) = (vec![None; n], vec![None; n]);
+            let offsets = vec![Vec3::new(0.01, -0.02, 0.0); n];
+            for step in 0..150u32 {
+                let actions: Vec<Vec3> = (0..n)
+                    .map(|i| {
+                        let x = f64::from(step * 31 + i as u32 * 17 % 23) * 0.37;
+                        Vec3::new(x.sin(), (1.3 * x).cos(), 0.5 * (0.7 * x).sin())
+                    })
+                    .collect();
+                step_lanes_in::<4, F64x4>(&mut four, &actions, &offsets, &mut out4);
+                step_lanes_in::<8, F64x8>(&mut eight, &actions, &offsets, &mut out8);
+                for i in 0..n {
+                    let expected = lone[i].step(&actions[i], &offsets[i]).ok();
+                    for (width, env, got) in [(4, &four[i], out4[i]), (8, &eight[i], out8[i])] {
+                        let at = format!("{preset}, width {width}, step {step}, environment {i}");
+                        assert_eq!(format!("{got:?}"), format!("{expected:?}"), "{at}: outcome");
+                        let bits = |o: &[f32; OBS_DIM]| o.map(f32::to_bits);
+                        assert_eq!(bits(env.observation()), bits(lone[i].observation()), "{at}: observation");
+                        let state = |e: &Env| [e.state().q, e.state().qd, e.state().actuator_torque];
+                        for (a, b) in state(env).iter().zip(state(&lone[i])) {
+                            assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "{at}: plant state");
+                        }
+                    }
+                }
+                // A third of the ended episodes start again; the others stay over.
+                let restart: Vec<usize> = (0..n).filter(|i| i % 3 == 0 && lone[*i].is_done()).collect();
+                for i in restart {
+                    let seed = Some(u64::from(step) * 100 + i as u64);
+                    for env in [&mut lone[i], &mut four[i], &mut eight[i]] {
+                        env.reset(seed);
+                    }
+                }
+            }
+            assert!(lone.iter().any(Env::is_done) && lone.iter().any(|e| !e.is_done()));
+        }
+    }
+
+    /// The batch's run of groups (`step_run_in`) at both widths against lone environments in
+    /// next-step autoreset mode, bit for bit; each environment was stepped alone for a few steps
+    /// first, so the episodes end (and the next steps reset them) at different steps.
+    #[test]
+    fn runs_of_groups_of_four_and_of_eight_step_as_lone_environments() {
+        let mut config = EnvConfig::preset("uncertain").unwrap();
+        config.horizon_steps = 30;
+        let config = Arc::new(config);
+        let n = 21;
+        let action = |step: u32, i: usize| {
+            let x = f64::from(step * 7 + i as u32 * 13 % 19) * 0.41;
+            Vec3::new(x.cos(), (0.9 * x).sin(), -0.3 * x.sin())
+        };
+        let lone_env = |i: usize| {
+            let mut env = Env::new(Arc::clone(&config), 900 + i as u64);
+            for step in 0..i as u32 {
+                env.step(&action(step, i), &Vec3::zeros()).unwrap();
+            }
+            env
+        };
+        let mut lone: Vec<Env> = (0..n).map(lone_env).collect();
+        let mut four: Vec<Slot> = (0..n).map(|i| Slot::new(lone_env(i))).collect();
+        let mut eight: Vec<Slot> = (0..n).map(|i| Slot::new(lone_env(i))).collect();
+        let mut reset_steps = std::collections::BTreeSet::new();
+        for step in 0..90u32 {
+            let actions: Vec<f64> = (0..n).flat_map(|i| action(step, i).as_slice().to_vec()).collect();
+            let mode = AutoresetMode::NextStep;
+            step_run_in::<4, F64x4>(&mut four, &mut [], 0, &actions, None, mode, None).unwrap();
+            step_run_in::<8, F64x8>(&mut eight, &mut [], 0, &actions, None, mode, None).unwrap();
+            for (i, env) in lone.iter_mut().enumerate() {
+                let (reset, outcome) = if env.is_done() {
+                    env.reset(None);
+                    reset_steps.insert(step);
+                    (true, NO_OUTCOME)
+                } else {
+                    (false, OutcomeRow::of(&env.step(&action(step, i), &Vec3::zeros()).unwrap()))
+                };
+                for (width, slot) in [(4, &four[i]), (8, &eight[i])] {
+                    let at = format!("width {width}, step {step}, environment {i}");
+                    assert_eq!(slot.was_reset, reset, "{at}: reset");
+                    assert_eq!(format!("{:?}", slot.outcome), format!("{outcome:?}"), "{at}: outcome");
+                    let bits = |o: &[f32; OBS_DIM]| o.map(f32::to_bits);
+                    assert_eq!(bits(slot.env.observation()), bits(env.observation()), "{at}: observation");
+                    assert_eq!(slot.env.state().q.map(f64::to_bits), env.state().q.map(f64::to_bits), "{at}");
+                }
+            }
+        }
+        assert!(reset_steps.len() > 10, "resets at steps {reset_steps:?}");
     }
 }

@@ -24,11 +24,14 @@ use std::ops::{Add, BitAnd, BitOr, BitXor, Div, Mul, Neg, Shl, Sub};
 
 pub mod math;
 
-/// Environments per lane group of the batch: [`BatchLanes`] holds one value of each.
+/// Environments per lane group in the widest case: [`BatchLanes`] holds one value of each.
 ///
-/// Eight, not four: with two AVX2 registers (or one AVX-512 register) per value, the independent
-/// halves hide the latency of the divisions and polynomial chains, which four lanes leave exposed
-/// (1.2–1.3× the throughput of four lanes, same bits; docs/performance.md).
+/// The batch's clones for AVX-512 step groups of eight (one register per value: the independent
+/// lanes hide the latency of the divisions and polynomial chains, 1.2–1.3× the throughput of four
+/// lanes); its AVX2 and SSE4.1 clones step groups of four in [`F64x4`], where eight lanes are two
+/// registers per value (3–7 % less CPU time per kernel step on an AVX2 Zen 3). The closed loop's
+/// `step_lanes` keeps groups of eight everywhere (faster there). Same bits either way
+/// (docs/performance.md).
 pub const WIDTH: usize = 8;
 
 /// The lane type of the batch's groups.
@@ -61,6 +64,12 @@ pub trait Real:
 
     /// `v` in every lane.
     fn splat(v: f64) -> Self;
+    /// The lanes `f(0), f(1), …, f(LANES − 1)`.
+    fn from_fn(f: impl FnMut(usize) -> f64) -> Self;
+    /// The value in lane `j` (`j < LANES`).
+    fn lane(self, j: usize) -> f64;
+    /// Sets lane `j` (`j < LANES`) to `v`.
+    fn set_lane(&mut self, j: usize, v: f64);
     /// `v` in every lane.
     fn splat_bits(v: u64) -> Self::Bits;
     /// |x|.
@@ -111,6 +120,20 @@ impl Real for f64 {
     #[inline(always)]
     fn splat(v: f64) -> Self {
         v
+    }
+    #[inline(always)]
+    fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
+        f(0)
+    }
+    #[inline(always)]
+    fn lane(self, j: usize) -> f64 {
+        debug_assert_eq!(j, 0, "one lane");
+        self
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, j: usize, v: f64) {
+        debug_assert_eq!(j, 0, "one lane");
+        *self = v;
     }
     #[inline(always)]
     fn splat_bits(v: u64) -> u64 {
@@ -314,14 +337,6 @@ pub struct $u(pub [u64; $n]);
 #[repr(C, align($align))]
 pub struct $m(pub [u64; $n]);
 
-impl $f {
-    /// The lanes `f(0), f(1), …`.
-    #[inline(always)]
-    pub fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
-        $f(lanes_of!($n, |i| f(i)))
-    }
-}
-
 impl $m {
     #[inline(always)]
     fn from_bools(f: impl Fn(usize) -> bool) -> Self {
@@ -369,6 +384,18 @@ impl Real for $f {
     #[inline(always)]
     fn splat(v: f64) -> Self {
         $f([v; $n])
+    }
+    #[inline(always)]
+    fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
+        $f(lanes_of!($n, |i| f(i)))
+    }
+    #[inline(always)]
+    fn lane(self, j: usize) -> f64 {
+        self.0[j]
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, j: usize, v: f64) {
+        self.0[j] = v;
     }
     #[inline(always)]
     fn splat_bits(v: u64) -> $u {

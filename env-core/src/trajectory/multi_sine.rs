@@ -10,7 +10,7 @@ use super::limits::{
 };
 use super::{default_true, uniform, unit_scale, Reference, Trajectory, TrajectoryLimits};
 use crate::error::{check_positive, check_range, ConfigError};
-use crate::lanes::{math, BatchLanes, F64x4, Real, V3, WIDTH};
+use crate::lanes::{math, BatchLanes, F64x4, Real, V3};
 use crate::Vec3;
 
 /// Most sinusoidal components per axis of a multi-sine.
@@ -197,67 +197,72 @@ pub struct MultiSineTrajectory {
 /// The multi-sines of a lane group, one episode per lane, all of one spec
 /// ([`MultiSineLanes::gather`]), sampled together: component k of axis i of every lane is one
 /// lane of a single sin/cos call. Each lane gives the bits of [`MultiSineSpec::sample`] (the same
-/// element-wise operations in the same order; test).
+/// element-wise operations in the same order; test), for any lane type `L`.
 #[derive(Clone, Copy, Debug)]
-pub struct MultiSineLanes<'a> {
+pub struct MultiSineLanes<'a, L: Real = BatchLanes> {
     spec: &'a MultiSineSpec,
     /// s_i per lane.
-    scale: V3<BatchLanes>,
+    scale: V3<L>,
     /// φ_ik per lane.
-    phase: [[BatchLanes; MAX_COMPONENTS]; 3],
+    phase: [[L; MAX_COMPONENTS]; 3],
 }
 
 /// A reference per lane (see [`Reference`]).
 #[derive(Clone, Copy, Debug)]
-pub struct ReferenceLanes {
+pub struct ReferenceLanes<L: Real = BatchLanes> {
     /// q_d, rad.
-    pub q: V3<BatchLanes>,
+    pub q: V3<L>,
     /// q̇_d, rad/s.
-    pub qd: V3<BatchLanes>,
+    pub qd: V3<L>,
     /// q̈_d, rad/s².
-    pub qdd: V3<BatchLanes>,
+    pub qdd: V3<L>,
 }
 
-impl ReferenceLanes {
+impl<L: Real> ReferenceLanes<L> {
     /// Lane `j`'s reference.
     #[inline(always)]
     pub fn lane(&self, j: usize) -> Reference {
-        let v = |x: &V3<BatchLanes>| Vec3::new(x[0].0[j], x[1].0[j], x[2].0[j]);
+        let v = |x: &V3<L>| Vec3::new(x[0].lane(j), x[1].lane(j), x[2].lane(j));
         Reference { q: v(&self.q), qd: v(&self.qd), qdd: v(&self.qdd) }
     }
 }
 
-impl<'a> MultiSineLanes<'a> {
-    /// The episodes `lanes[j]` of `spec` in lane j.
+impl<'a, L: Real> MultiSineLanes<'a, L> {
+    /// The episodes `lanes[j]` of `spec` in lane j. Panics unless there is one per lane.
     #[inline(always)]
-    pub fn gather(spec: &'a MultiSineSpec, lanes: &[&MultiSineTrajectory; WIDTH]) -> Self {
+    pub fn gather(spec: &'a MultiSineSpec, lanes: &[&MultiSineTrajectory]) -> Self {
+        assert_eq!(lanes.len(), L::LANES, "one episode per lane");
+        let phases = |i: usize| {
+            let of = |k: usize| L::from_fn(|j| lanes[j].phase[i][k]);
+            [of(0), of(1), of(2), of(3)]
+        };
+        let scale = |i: usize| L::from_fn(|j| lanes[j].scale[i]);
         MultiSineLanes {
             spec,
-            scale: std::array::from_fn(|i| BatchLanes::from_fn(|j| lanes[j].scale[i])),
-            phase: std::array::from_fn(|i| {
-                std::array::from_fn(|k| BatchLanes::from_fn(|j| lanes[j].phase[i][k]))
-            }),
+            scale: [scale(0), scale(1), scale(2)],
+            phase: [phases(0), phases(1), phases(2)],
         }
     }
 
     /// The references at `t` (s, per lane): [`MultiSineSpec::sample`] in every lane.
     #[inline(always)]
-    pub fn sample(&self, t: BatchLanes) -> ReferenceLanes {
+    pub fn sample(&self, t: L) -> ReferenceLanes<L> {
         let spec = self.spec;
-        let zero = BatchLanes::splat(0.0);
-        let mut q = spec.offset_rad.map(BatchLanes::splat);
+        let zero = L::splat(0.0);
+        let o = spec.offset_rad;
+        let mut q = [L::splat(o[0]), L::splat(o[1]), L::splat(o[2])];
         let (mut qd, mut qdd) = ([zero; 3], [zero; 3]);
         for i in 0..3 {
             for k in 0..spec.components(i) {
-                let w = BatchLanes::splat(spec.omega(i, k));
-                let a = self.scale[i] * BatchLanes::splat(spec.amplitude_rad[i][k]);
+                let w = L::splat(spec.omega(i, k));
+                let a = self.scale[i] * L::splat(spec.amplitude_rad[i][k]);
                 let (s, c) = math::sin_cos(w * t + self.phase[i][k]);
                 q[i] = q[i] + a * s;
                 qd[i] = qd[i] + a * w * c;
                 qdd[i] = qdd[i] - a * w * w * s;
             }
         }
-        let spin = BatchLanes::splat(spec.spin_rate_rad_s);
+        let spin = L::splat(spec.spin_rate_rad_s);
         q[2] = q[2] + spin * t;
         qd[2] = qd[2] + spin;
         ReferenceLanes { q, qd, qdd }
@@ -269,6 +274,7 @@ mod tests {
     use super::super::tests::expect_field;
     use super::super::{preset_multi_sine, TrajectorySpec};
     use super::*;
+    use crate::lanes::WIDTH;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
@@ -350,12 +356,21 @@ mod tests {
                     other => panic!("{other:?}"),
                 });
             let t = BatchLanes::from_fn(|_| rng.random_range(0.0..100.0));
-            let lanes = MultiSineLanes::gather(&spec, &episodes.each_ref()).sample(t);
+            let refs = episodes.each_ref();
+            let lanes = MultiSineLanes::gather(&spec, &refs).sample(t);
+            // The same group as two halves of four lanes (how groups run without 512-bit vectors).
+            let half = |h: usize| {
+                let t = F64x4::from_fn(|j| t.0[4 * h + j]);
+                MultiSineLanes::<F64x4>::gather(&spec, &refs[4 * h..4 * h + 4]).sample(t)
+            };
+            let halves = [half(0), half(1)];
             for (j, m) in episodes.iter().enumerate() {
-                let (single, lane) = (spec.sample(m, t.0[j]), lanes.lane(j));
-                for (a, b) in [(single.q, lane.q), (single.qd, lane.qd), (single.qdd, lane.qdd)] {
-                    for i in 0..3 {
-                        assert_eq!(a[i].to_bits(), b[i].to_bits(), "lane {j} axis {i}: {a:?} vs {b:?}");
+                let single = spec.sample(m, t.0[j]);
+                for lane in [lanes.lane(j), halves[j / 4].lane(j % 4)] {
+                    for (a, b) in [(single.q, lane.q), (single.qd, lane.qd), (single.qdd, lane.qdd)] {
+                        for i in 0..3 {
+                            assert_eq!(a[i].to_bits(), b[i].to_bits(), "lane {j} axis {i}: {a:?} vs {b:?}");
+                        }
                     }
                 }
             }
