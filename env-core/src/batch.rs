@@ -327,7 +327,7 @@ fn advance_group<const W: usize, L: Real>(
     envs: &mut [Option<&mut Env>; W],
     inputs: &[Option<PlantInput>; W],
 ) {
-    debug_assert_eq!(W, L::LANES, "one environment per lane");
+    const { assert!(W == L::LANES, "one environment per lane") };
     let Some(any) = inputs.iter().position(Option::is_some) else {
         return;
     };
