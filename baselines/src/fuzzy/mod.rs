@@ -20,6 +20,7 @@
 //! Modules, one concern each:
 //! * [`membership`]: membership functions (triangle with optional shoulder, trapezoid, Gaussian);
 //! * [`variable`]: linguistic variables (named terms over a universe; the paper's seven terms);
+//! * [`ladder`]: sparse fuzzification of neighbouring triangles (at most two terms fire);
 //! * [`rules`]: the rule table (the paper's 7 × 7 anti-diagonal default, user tables);
 //! * [`defuzz`]: centroid (COG) and bisector-of-area (COA) defuzzification;
 //! * [`engine`]: the inference engine and the control-surface helper;
@@ -40,6 +41,7 @@
 
 pub mod defuzz;
 pub mod engine;
+pub mod ladder;
 pub mod lookup;
 pub mod membership;
 pub mod rules;
@@ -47,6 +49,7 @@ pub mod variable;
 
 pub use defuzz::Defuzzifier;
 pub use engine::{control_surface, Aggregation, And, FiredRule, MamdaniEngine};
+pub use ladder::TermLadder;
 pub use lookup::LookupSurface;
 pub use membership::{MembershipFunction, Shoulder};
 pub use rules::{NamedRuleTable, RuleTable};
