@@ -45,6 +45,7 @@ use super::defuzz::Defuzzifier;
 use super::rules::RuleTable;
 use super::variable::{LinguisticVariable, LinguisticVariableRepr};
 use super::{even_grid, MAX_OUTPUT_POINTS, MAX_TERMS, PAPER_OUTPUT_POINTS};
+use kernel::MaxMinCentroid;
 
 /// Output universes up to this size use a smaller stack buffer in [`MamdaniEngine::infer`].
 const SMALL_UNIVERSE: usize = 32;
@@ -127,6 +128,9 @@ pub struct MamdaniEngine {
     out_mu: Vec<f64>,
     /// Per output term, the first and last point with a positive degree.
     out_support: Vec<(usize, usize)>,
+    /// The max-min / centroid kernel when the configuration is its own, re-derived whenever the
+    /// configuration changes ([`MaxMinCentroid::of`]).
+    kernel: Option<Box<MaxMinCentroid>>,
 }
 
 impl MamdaniEngine {
@@ -166,6 +170,7 @@ impl MamdaniEngine {
             universe: Vec::new(),
             out_mu: Vec::new(),
             out_support: Vec::new(),
+            kernel: None,
         };
         engine.discretize(output_points)?;
         Ok(engine)
@@ -189,18 +194,21 @@ impl MamdaniEngine {
     /// Sets the AND operator.
     pub fn with_and_op(mut self, and_op: And) -> Self {
         self.and_op = and_op;
+        self.refresh_kernel();
         self
     }
 
     /// Sets the aggregation.
     pub fn with_aggregation(mut self, aggregation: Aggregation) -> Self {
         self.aggregation = aggregation;
+        self.refresh_kernel();
         self
     }
 
     /// Sets the defuzzifier.
     pub fn with_defuzzifier(mut self, defuzz: Defuzzifier) -> Self {
         self.defuzz = defuzz;
+        self.refresh_kernel();
         self
     }
 
@@ -242,7 +250,13 @@ impl MamdaniEngine {
         self.universe = universe;
         self.out_mu = out_mu;
         self.out_support = out_support;
+        self.refresh_kernel();
         Ok(())
+    }
+
+    /// Derives the kernel for the current configuration.
+    fn refresh_kernel(&mut self) {
+        self.kernel = MaxMinCentroid::of(self).map(Box::new);
     }
 
     /// Input variable x (rows of the rule table).
@@ -291,11 +305,36 @@ impl MamdaniEngine {
     }
 
     /// Crisp output `u*(x, y)`; no heap allocation. 0.0 when no rule fires, NaN for a NaN input.
+    ///
+    /// In the paper's configuration — AND = min, max-min, centroid, input terms that are
+    /// ladders ([`TermLadder`](super::TermLadder): the paper's seven terms, any evenly spaced
+    /// triangles) and at most 32 output points — it runs on a kernel of its own that visits only
+    /// the four rules that can fire (`fuzzy::engine::kernel`); otherwise by
+    /// [`infer_general`](Self::infer_general). Both give the same bits (tested on random inputs
+    /// and configurations).
     #[inline]
     pub fn infer(&self, x: f64, y: f64) -> f64 {
         if x.is_nan() || y.is_nan() {
             return f64::NAN;
         }
+        match &self.kernel {
+            Some(kernel) => kernel.infer(x, y),
+            None => self.infer_dense(x, y),
+        }
+    }
+
+    /// [`infer`](Self::infer) by the general path, whatever the configuration: every term
+    /// fuzzified, every rule visited, the aggregate in a buffer, the defuzzifier over it (the
+    /// reference of the kernel).
+    pub fn infer_general(&self, x: f64, y: f64) -> f64 {
+        if x.is_nan() || y.is_nan() {
+            return f64::NAN;
+        }
+        self.infer_dense(x, y)
+    }
+
+    #[inline]
+    fn infer_dense(&self, x: f64, y: f64) -> f64 {
         // A small buffer for the usual coarse universes saves zeroing 2 KiB per call.
         if self.universe.len() <= SMALL_UNIVERSE {
             self.infer_in::<SMALL_UNIVERSE>(x, y)
@@ -526,5 +565,6 @@ impl Serialize for MamdaniEngine {
     }
 }
 
+mod kernel;
 #[cfg(test)]
 mod tests;

@@ -310,3 +310,148 @@ fn infer_does_not_allocate() {
     assert_eq!(counted.count_total, 0, "infer allocated");
     assert!(acc.is_finite());
 }
+
+/// Engines on which `infer` takes the max-min / centroid kernel: the paper's, 5 and 9 terms,
+/// other universes, other output resolutions, inputs without shoulders, narrower input supports,
+/// a scrambled rule table, different x and y variables.
+fn kernel_engines() -> Vec<(String, MamdaniEngine)> {
+    let names = |n: usize| (0..n).map(|k| format!("T{k}")).collect::<Vec<_>>();
+    let even = |n: usize, lo: f64, hi: f64, shoulders: bool| {
+        let names = names(n);
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        LinguisticVariable::evenly_spaced("v", &names, lo, hi, shoulders).unwrap()
+    };
+    let engine = |x: LinguisticVariable, y: LinguisticVariable, u: LinguisticVariable, rules: RuleTable| {
+        MamdaniEngine::new(x.with_name("x"), y.with_name("y"), u.with_name("u"), rules).unwrap()
+    };
+    let mut out = vec![("paper".to_string(), MamdaniEngine::paper_default())];
+    for n in [3, 5, 9] {
+        let rules = RuleTable::anti_diagonal(n).unwrap();
+        out.push((
+            format!("{n} terms"),
+            engine(even(n, -1.0, 1.0, true), even(n, -1.0, 1.0, true), even(n, -1.0, 1.0, false), rules),
+        ));
+    }
+    let rules = RuleTable::paper_default();
+    out.push((
+        "other universes".into(),
+        engine(even(7, -2.0, 3.0, true), even(7, -0.5, 0.25, true), even(7, -0.3, 1.7, false), rules.clone()),
+    ));
+    out.push((
+        "no shoulders".into(),
+        engine(
+            even(7, -1.0, 1.0, false),
+            even(7, -1.0, 1.0, false),
+            even(7, -1.0, 1.0, false),
+            rules.clone(),
+        ),
+    ));
+    for points in [7, 19, 25, 31] {
+        out.push((
+            format!("{points} points"),
+            MamdaniEngine::paper_default().with_output_points(points).unwrap(),
+        ));
+    }
+    // Narrower input supports (still a ladder) and a scrambled table.
+    let narrow = LinguisticVariable::new(
+        "v",
+        -1.0,
+        1.0,
+        (0..5)
+            .map(|k| {
+                let b = -1.0 + 0.5 * k as f64;
+                let (a, c) = (if k == 0 { b - 0.5 } else { b - 0.3 }, if k == 4 { b + 0.5 } else { b + 0.4 });
+                Term { name: format!("N{k}"), mf: MembershipFunction::triangle(a, b, c).unwrap() }
+            })
+            .collect(),
+    )
+    .unwrap();
+    let scrambled =
+        RuleTable::new((0..5).map(|i| (0..5).map(|j| (3 * i + 5 * j + 1) % 5).collect()).collect()).unwrap();
+    out.push((
+        "narrow, scrambled".into(),
+        engine(narrow.clone(), even(5, 0.0, 2.0, true), even(5, -1.0, 1.0, false), scrambled),
+    ));
+    let rect = RuleTable::new((0..5).map(|i| (0..3).map(|j| (i + j) % 5).collect()).collect()).unwrap();
+    out.push(("5 × 3".into(), engine(narrow, even(3, -1.0, 1.0, true), even(5, -1.0, 1.0, false), rect)));
+    out
+}
+
+/// Inputs at and beside every breakpoint of `v`, at ±0, ±∞, huge and NaN.
+fn edge_inputs(v: &LinguisticVariable) -> Vec<f64> {
+    let mut xs =
+        vec![0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY, f64::MAX, f64::MIN, f64::NAN, 1e-300, -1e-300];
+    for term in v.terms() {
+        if let MembershipFunction::Triangle { a, b, c, .. } = term.mf {
+            xs.extend(
+                [a, b, c, 0.5 * (a + b), 0.5 * (b + c)].iter().flat_map(|&p| [p, p.next_down(), p.next_up()]),
+            );
+        }
+    }
+    xs
+}
+
+#[test]
+fn the_kernel_is_chosen_exactly_for_its_configuration() {
+    for (name, e) in kernel_engines() {
+        assert!(e.kernel.is_some(), "{name}");
+    }
+    let base = MamdaniEngine::paper_default();
+    assert!(base.clone().with_and_op(And::Product).kernel.is_none());
+    assert!(base.clone().with_aggregation(Aggregation::SumMin).kernel.is_none());
+    assert!(base.clone().with_defuzzifier(Defuzzifier::CenterOfArea).kernel.is_none());
+    assert!(base.clone().with_output_points(33).unwrap().kernel.is_none());
+    // Back to the kernel's configuration: re-derived.
+    let back = base.clone().with_aggregation(Aggregation::SumMin).with_aggregation(Aggregation::MaxMin);
+    assert_eq!(back, base);
+    assert!(back.kernel.is_some());
+    // Through JSON too.
+    let loaded: MamdaniEngine = serde_json::from_str(&serde_json::to_string(&base).unwrap()).unwrap();
+    assert!(loaded.kernel.is_some());
+    // Gaussian inputs are no ladder.
+    let g = |m: f64| MembershipFunction::gaussian(m, 0.4).unwrap();
+    let terms =
+        ["N", "Z", "P"].iter().zip([g(-1.0), g(0.0), g(1.0)]).map(|(n, mf)| Term { name: n.to_string(), mf });
+    let gx = LinguisticVariable::new("x", -1.0, 1.0, terms.collect()).unwrap();
+    let v3 = LinguisticVariable::evenly_spaced("u", &["N", "Z", "P"], -1.0, 1.0, false).unwrap();
+    let e = MamdaniEngine::new(gx, v3.clone(), v3, RuleTable::anti_diagonal(3).unwrap()).unwrap();
+    assert!(e.kernel.is_none());
+}
+
+#[test]
+fn the_kernel_gives_the_general_bits_at_the_edges() {
+    for (name, e) in kernel_engines() {
+        let (xs, ys) = (edge_inputs(e.input_x()), edge_inputs(e.input_y()));
+        for &x in &xs {
+            for &y in &ys {
+                let (fast, general) = (e.infer(x, y), e.infer_general(x, y));
+                assert_eq!(
+                    fast.to_bits(),
+                    general.to_bits(),
+                    "{name} at ({x:e}, {y:e}): {fast} vs {general}"
+                );
+            }
+        }
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(20_000))]
+
+    /// Random inputs over and beyond the universes (and exactly on the breakpoints) on every
+    /// kernel engine.
+    #[test]
+    fn the_kernel_gives_the_general_bits(
+        engine in proptest::sample::select(kernel_engines()),
+        x in -4.0..4.0f64,
+        y in -4.0..4.0f64,
+        snap in proptest::prelude::any::<(bool, bool, proptest::sample::Index, proptest::sample::Index)>(),
+    ) {
+        let (name, e) = engine;
+        let (edge_x, edge_y) = (edge_inputs(e.input_x()), edge_inputs(e.input_y()));
+        let x = if snap.0 { *snap.2.get(&edge_x) } else { x };
+        let y = if snap.1 { *snap.3.get(&edge_y) } else { y };
+        let (fast, general) = (e.infer(x, y), e.infer_general(x, y));
+        proptest::prop_assert_eq!(fast.to_bits(), general.to_bits(), "{} at ({:e}, {:e})", name, x, y);
+    }
+}
