@@ -10,9 +10,12 @@
 //! (faster reaching).
 
 use env_core::error::ConfigError;
+use env_core::lanes::{F64x4, Real};
+use multiversion::multiversion;
 
 use crate::fuzzy::defuzz::centroid;
-use crate::fuzzy::LinguisticVariable;
+use crate::fuzzy::lanes::{positive_part, MaxMinOutput, TriangleLanes, LANES};
+use crate::fuzzy::{LinguisticVariable, MAX_TERMS};
 
 /// Points of the discretized output universe.
 pub const SUPERVISOR_OUTPUT_POINTS: usize = 21;
@@ -21,10 +24,17 @@ pub const SUPERVISOR_OUTPUT_POINTS: usize = 21;
 #[derive(Clone, Debug, PartialEq)]
 pub struct FuzzySupervisor {
     input: LinguisticVariable,
+    /// The input's three triangles, each in all lanes, for [`alpha_lanes`](Self::alpha_lanes).
+    input_lanes: [TriangleLanes; OUTPUT_TERMS],
     universe: [f64; SUPERVISOR_OUTPUT_POINTS],
     /// μ_k(u_p) of the three output terms.
-    out_mu: [[f64; SUPERVISOR_OUTPUT_POINTS]; 3],
+    out_mu: [[f64; SUPERVISOR_OUTPUT_POINTS]; OUTPUT_TERMS],
+    /// The output side prepared for [`alpha_lanes`](Self::alpha_lanes).
+    output_lanes: MaxMinOutput,
 }
+
+/// The input and output terms of the supervisor.
+const OUTPUT_TERMS: usize = 3;
 
 impl FuzzySupervisor {
     /// The supervisor with output universe [`alpha_min`, `alpha_max`] (0 < α_min < α_max).
@@ -46,7 +56,13 @@ impl FuzzySupervisor {
         let universe: [f64; SUPERVISOR_OUTPUT_POINTS] =
             std::array::from_fn(|p| alpha_min + (alpha_max - alpha_min) * p as f64 / (n - 1) as f64);
         let out_mu = std::array::from_fn(|k| std::array::from_fn(|p| output.degree(k, universe[p])));
-        Ok(Self { input, universe, out_mu })
+        // The degrees on the positive universe are +0.0 or positive, which `alpha_lanes` needs.
+        let output_lanes = MaxMinOutput::new(&universe, OUTPUT_TERMS, |k, p| out_mu[k][p])
+            .expect("output degrees are +0.0 or positive");
+        let input_lanes = std::array::from_fn(|k| {
+            TriangleLanes::splat(&input.terms()[k].mf).expect("evenly spaced terms are triangles")
+        });
+        Ok(Self { input, input_lanes, universe, out_mu, output_lanes })
     }
 
     /// The input variable (for inspection and plots).
@@ -54,9 +70,38 @@ impl FuzzySupervisor {
         &self.input
     }
 
-    /// α(r) for r = |s|/Φ_s ≥ 0 (a NaN input gives the middle of the universe).
+    /// α(r) for r = |s|/Φ_s ≥ 0 (a NaN input gives the middle of the universe); see
+    /// [`alpha_lanes`](Self::alpha_lanes).
     #[inline]
     pub fn alpha(&self, r: f64) -> f64 {
+        self.alpha_lanes([r])[0]
+    }
+
+    /// α(r_l) for `L` inputs (the controller's three axes), each with the bits of
+    /// [`alpha_general`](Self::alpha_general), four at a time in the lanes of a vector.
+    ///
+    /// The three input terms' degrees come with the general degree's bits
+    /// ([`TriangleLanes::degree`]), +0.0 where not positive (the general path skips those),
+    /// and are the output terms' strengths W_k; [`MaxMinOutput::centroid`] then forms the
+    /// max-min aggregate inside the centroid's sums, which is the general path's aggregate and
+    /// centroid because every operand is +0.0 or positive (the output degrees on the positive
+    /// universe are, checked at construction).
+    #[inline]
+    pub fn alpha_lanes<const L: usize>(&self, r: [f64; L]) -> [f64; L] {
+        let mut out = [0.0; L];
+        for start in (0..L).step_by(LANES) {
+            let lane = |l: usize| r.get(start + l).map_or(0.0, |&r| if r.is_nan() { 1.0 } else { r.abs() });
+            let alpha = alpha_kernel(self, F64x4::from_fn(lane));
+            for (l, o) in out.iter_mut().enumerate().skip(start).take(LANES) {
+                *o = alpha.0[l - start];
+            }
+        }
+        out
+    }
+
+    /// [`alpha`](Self::alpha) by the general path (the reference of the lanes): the three input
+    /// terms fuzzified, the fired output terms clipped into a buffer, its centroid.
+    pub fn alpha_general(&self, r: f64) -> f64 {
         let r = if r.is_nan() { 1.0 } else { r.abs() };
         let mut w = [0.0; 3];
         self.input.fuzzify_into(r, &mut w);
@@ -72,9 +117,68 @@ impl FuzzySupervisor {
     }
 }
 
+/// [`FuzzySupervisor::alpha_lanes`] on one vector of inputs (not NaN, ≥ 0), compiled for the
+/// CPU's widest instruction set.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
+fn alpha_kernel(s: &FuzzySupervisor, r: F64x4) -> F64x4 {
+    let mut w = [F64x4::splat(0.0); MAX_TERMS];
+    for (w, t) in w.iter_mut().zip(&s.input_lanes) {
+        *w = positive_part(t.degree(r));
+    }
+    s.output_lanes.centroid(&w)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// Inputs at and beside the input terms' breakpoints 0, 1, 2 (and midpoints), at ±0, ±∞,
+    /// huge, NaN, tiny.
+    fn edges() -> Vec<f64> {
+        let mut r =
+            vec![f64::INFINITY, f64::NEG_INFINITY, f64::MAX, f64::MIN, f64::NAN, 1e-300, -1e-300, -0.0];
+        for p in [0.0, 0.5, 1.0, 1.5, 2.0, 3.0, -1.0, -2.0] {
+            r.extend([p, f64::next_down(p), f64::next_up(p)]);
+        }
+        r
+    }
+
+    fn supervisors() -> Vec<FuzzySupervisor> {
+        [(0.5, 1.5), (0.1, 10.0), (1.0, 1.0 + 1e-9), (2.0, 3.0)]
+            .iter()
+            .map(|&(lo, hi)| FuzzySupervisor::new(lo, hi).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn lanes_give_the_general_bits_at_the_edges() {
+        for s in supervisors() {
+            for r in edges() {
+                assert_eq!(s.alpha(r).to_bits(), s.alpha_general(r).to_bits(), "r {r:e}");
+            }
+            let rs: [f64; 7] = std::array::from_fn(|k| edges()[3 * k + 1]);
+            for (a, &r) in s.alpha_lanes(rs).iter().zip(&rs) {
+                assert_eq!(a.to_bits(), s.alpha_general(r).to_bits(), "r {r:e}");
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(20_000))]
+
+        #[test]
+        fn lanes_give_the_general_bits(
+            r in prop::array::uniform3(prop_oneof![-3.0..3.0f64, prop::sample::select(edges())]),
+            which in 0usize..4,
+        ) {
+            let s = &supervisors()[which];
+            let alpha = s.alpha_lanes(r);
+            for (a, &r) in alpha.iter().zip(&r) {
+                prop_assert_eq!(a.to_bits(), s.alpha_general(r).to_bits(), "r {:e}", r);
+            }
+        }
+    }
 
     #[test]
     fn alpha_is_monotone_and_inside_the_universe() {

@@ -21,6 +21,8 @@
 //! * [`membership`]: membership functions (triangle with optional shoulder, trapezoid, Gaussian);
 //! * [`variable`]: linguistic variables (named terms over a universe; the paper's seven terms);
 //! * [`ladder`]: sparse fuzzification of neighbouring triangles (at most two terms fire);
+//! * [`lanes`]: degrees and the max-min centroid of four evaluations at a time, with the bits
+//!   of the scalar path (the AFLSMC supervisor's three axes);
 //! * [`rules`]: the rule table (the paper's 7 × 7 anti-diagonal default, user tables);
 //! * [`defuzz`]: centroid (COG) and bisector-of-area (COA) defuzzification;
 //! * [`engine`]: the inference engine and the control-surface helper;
@@ -42,6 +44,7 @@
 pub mod defuzz;
 pub mod engine;
 pub mod ladder;
+pub mod lanes;
 pub mod lookup;
 pub mod membership;
 pub mod rules;
