@@ -272,8 +272,9 @@ impl Aflsmc {
     fn update_alpha(&mut self, e: &Vec3, ed: &Vec3) {
         let Some(sup) = &self.supervisor else { return };
         let g = &self.gains;
-        let raw =
-            Vec3::from_fn(|j, _| sup.alpha(((ed[j] + g.lambda[j] * e[j]) / g.supervisor_scale[j]).abs()));
+        let r: [f64; 3] =
+            std::array::from_fn(|j| ((ed[j] + g.lambda[j] * e[j]) / g.supervisor_scale[j]).abs());
+        let raw = Vec3::from(sup.alpha_lanes(r));
         if !self.alpha_primed || g.alpha_filter_s == 0.0 {
             self.alpha = raw;
             self.alpha_primed = true;
@@ -299,13 +300,38 @@ impl Controller for Aflsmc {
     }
 
     fn act(&mut self, obs: &DecodedObservation) -> Vec3 {
+        let accel = self.commanded_acceleration(obs);
+        let tau = self.model.inverse_dynamics(&obs.q, &obs.qd, &accel);
+        self.finish_act(obs, tau)
+    }
+}
+
+impl Aflsmc {
+    /// The scaled surface slopes λ'_j = α_j·λ_j of the current supervisor factor, 1/s.
+    #[inline]
+    fn scaled_lambda(&self) -> Vec3 {
+        Vec3::from_fn(|j, _| self.gains.lambda[j] * self.alpha[j])
+    }
+
+    /// The first half of [`Controller::act`]: the supervisor factor α updated, and the returned
+    /// acceleration a = q̈_d − Λ'ė, rad/s², whose nominal inverse dynamics Ĥ(q)·a + v̂
+    /// [`finish_act`](Self::finish_act) takes (the closed loop evaluates it for a lane group at
+    /// once).
+    #[inline]
+    pub fn commanded_acceleration(&mut self, obs: &DecodedObservation) -> Vec3 {
+        self.update_alpha(&obs.e, &obs.ed);
+        obs.qdd_ref - self.scaled_lambda().component_mul(&obs.ed)
+    }
+
+    /// The second half of [`Controller::act`]: τ = `tau` + u_sw − f̂ (and the adaptation step),
+    /// with `tau` = Ĥ(q)·a + v̂ (N·m) at the acceleration the preceding
+    /// [`commanded_acceleration`](Self::commanded_acceleration) of the same `obs` returned.
+    #[inline]
+    pub fn finish_act(&mut self, obs: &DecodedObservation, mut tau: Vec3) -> Vec3 {
         let (e, ed) = (obs.e, obs.ed);
-        self.update_alpha(&e, &ed);
-        let g = &self.gains;
-        let lam = Vec3::from_fn(|j, _| g.lambda[j] * self.alpha[j]);
+        let lam = self.scaled_lambda();
         let s = ed + lam.component_mul(&e);
-        let accel = obs.qdd_ref - lam.component_mul(&ed);
-        let mut tau = self.model.inverse_dynamics(&obs.q, &obs.qd, &accel);
+        let g = &self.gains;
         for j in 0..3 {
             let k = g.k[j] * self.alpha[j];
             let switching = match &self.surface {

@@ -50,11 +50,11 @@ impl AnyController {
 
     /// Whether [`act`](Controller::act) is [`commanded_acceleration`](Self::commanded_acceleration),
     /// the nominal inverse dynamics Ĥ(q)·a + v̂(q, q̇) at it, then [`finish_act`](Self::finish_act):
-    /// plain SMC and CTC (not behind a filter or an estimator). The closed loop then evaluates
+    /// plain SMC, AFLSMC and CTC (not behind a filter or an estimator). The closed loop then evaluates
     /// the inverse dynamics of a whole lane group at once
     /// ([`inverse_dynamics_group`](crate::model::inverse_dynamics_group)).
     pub fn splits_at_inverse_dynamics(&self) -> bool {
-        matches!(self, Self::Smc(_) | Self::Ctc(_))
+        matches!(self, Self::Smc(_) | Self::Aflsmc(_) | Self::Ctc(_))
     }
 
     /// The first half of `act` (see [`splits_at_inverse_dynamics`](Self::splits_at_inverse_dynamics)):
@@ -64,6 +64,7 @@ impl AnyController {
     pub fn commanded_acceleration(&mut self, obs: &DecodedObservation) -> Vec3 {
         match self {
             Self::Smc(c) => c.commanded_acceleration(obs),
+            Self::Aflsmc(c) => c.commanded_acceleration(obs),
             Self::Ctc(c) => c.commanded_acceleration(obs),
             _ => panic!("commanded_acceleration: {} does not split at the inverse dynamics", self.kind()),
         }
@@ -76,6 +77,7 @@ impl AnyController {
     pub fn finish_act(&mut self, obs: &DecodedObservation, tau: Vec3) -> Vec3 {
         match self {
             Self::Smc(c) => c.finish_act(tau),
+            Self::Aflsmc(c) => c.finish_act(obs, tau),
             Self::Ctc(c) => c.finish_act(obs, tau),
             _ => panic!("finish_act: {} does not split at the inverse dynamics", self.kind()),
         }

@@ -206,7 +206,7 @@ pub fn evaluate(
 /// The episodes of up to [`WIDTH`] seeds stepped together, their plants in the lanes of one group
 /// ([`step_lanes`]): each episode's result is what [`run_episode`] gives for its seed, bit for bit
 /// (the lanes compute what one environment computes; tested). A law that starts from the nominal
-/// inverse dynamics ([`AnyController::splits_at_inverse_dynamics`]: SMC, CTC) has it evaluated for
+/// inverse dynamics ([`AnyController::splits_at_inverse_dynamics`]: SMC, AFLSMC, CTC) has it evaluated for
 /// the group's lanes at once ([`inverse_dynamics_group`], the same bits as each lane's own).
 fn run_lane_group(
     config: &Arc<EnvConfig>,

@@ -285,8 +285,9 @@ fn evaluate_residual_is_identical_for_any_thread_count() {
 /// `evaluate` steps its episodes in lane groups of eight (`env_core::batch::step_lanes`); every
 /// episode's metrics and termination are bit for bit those of the episode run alone, for every
 /// group remainder (1–9 seeds), thread count and scenario (stress fails episodes early, so lanes
-/// end at different steps). SMC and CTC take the split path (the group's nominal inverse dynamics
-/// at once, `baselines::model::inverse_dynamics_group`), AFLSMC the per-lane `act`.
+/// end at different steps). SMC, AFLSMC and CTC take the split path (the group's nominal inverse
+/// dynamics at once, `baselines::model::inverse_dynamics_group`), AFLSMC on its lookup surface
+/// too.
 #[test]
 fn lane_group_evaluation_equals_single_episodes() {
     let bits = |m: &env_core::metrics::EpisodeMetrics| format!("{m:?}");
@@ -294,15 +295,17 @@ fn lane_group_evaluation_equals_single_episodes() {
         let mut config = EnvConfig::preset(name).unwrap();
         config.horizon_steps = 600;
         let config = Arc::new(config);
-        for preset in ["smc", "smc_integral", "aflsmc", "ctc"] {
-            let spec = ControllerSpec::preset(preset).unwrap();
+        let mut specs: Vec<(&str, ControllerSpec)> =
+            ["smc", "smc_integral", "aflsmc", "ctc"].iter().map(|&p| (p, spec(p))).collect();
+        specs.push(("aflsmc lookup", spec("aflsmc").with_overrides(r#"{"fuzzy_lookup": true}"#).unwrap()));
+        for (preset, spec) in &specs {
             let all: Vec<u64> = (0..9).map(|k| 500 + 7 * k).collect();
             for n in [1, 4, 5, 9] {
                 for threads in [1, 2] {
-                    let results = evaluate(&config, &spec, &all[..n], threads).unwrap();
+                    let results = evaluate(&config, spec, &all[..n], threads).unwrap();
                     assert_eq!(results.len(), n);
                     for (result, &seed) in results.iter().zip(&all[..n]) {
-                        let alone = run_episode(&config, &spec, seed).unwrap();
+                        let alone = run_episode(&config, spec, seed).unwrap();
                         assert_eq!(result.seed, seed);
                         assert_eq!(result.termination, alone.termination, "{name} {preset} seed {seed}");
                         assert_eq!(
