@@ -10,6 +10,7 @@ import json
 import os
 import pickle
 import shutil
+import signal
 import stat
 import subprocess
 import sys
@@ -498,6 +499,13 @@ def test_broken_pipe_is_quiet():
     assert err == b""
 
 
+def _default_sigint() -> None:
+    # A test run started in the background of a non-interactive shell (`make test &`, nohup)
+    # inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler: the child
+    # must start with the disposition of an interactive terminal, whatever the runner's.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_is_exit_130_and_one_line(tmp_path: Path):
     run = subprocess.run(
         [CLI, *_evaluate("sg_slow_policy:interrupt", tmp_path / "out")],
@@ -505,6 +513,7 @@ def test_ctrl_c_is_exit_130_and_one_line(tmp_path: Path):
         capture_output=True,
         text=True,
         timeout=120,
+        preexec_fn=_default_sigint,
     )
     assert run.returncode == 130
     assert "interrupted" in _one_line(run.stderr)
