@@ -299,7 +299,7 @@ fn step_group<const W: usize, L: Real>(
         // One row per slot in same-step mode, none in the others.
         let final_row = final_rows.next();
         if let Some(input) = inputs[j] {
-            slot.finish(&row(actions, first + j), &input, references.map(|r| r.lane(j)), final_row);
+            slot.finish(&row(actions, first + j), &input, references.as_ref().map(|r| r.lane(j)), final_row);
         }
     }
     Ok(())
@@ -458,7 +458,7 @@ fn step_lanes_in<const W: usize, L: Real>(
         advance_group::<W, L>(&mut lanes, &inputs);
         let references = group_references::<W, L>(&lanes, &inputs);
         for (j, env) in group.iter_mut().enumerate() {
-            let reference = references.map(|r| r.lane(j));
+            let reference = references.as_ref().map(|r| r.lane(j));
             outcomes[first + j] =
                 inputs[j].map(|input| env.finish_step(&actions[first + j], &input, reference));
         }
