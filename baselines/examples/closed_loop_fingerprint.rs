@@ -21,6 +21,8 @@
 //! ```
 //!
 //! Every line names a section or combination with its own hash; the last line is the total.
+//! `tests/results_pinned.rs` runs the three sections and holds the total to the value pinned for
+//! the current `PHYSICS_VERSION`.
 
 use std::sync::Arc;
 
@@ -71,7 +73,7 @@ const EXTRA_SPECS: [(&str, &str, &str); 7] = [
 ];
 
 /// Every controller spec of the fingerprint.
-fn specs() -> Vec<(String, ControllerSpec)> {
+pub fn specs() -> Vec<(String, ControllerSpec)> {
     let mut v: Vec<_> = ControllerSpec::preset_names()
         .iter()
         .map(|n| (n.to_string(), ControllerSpec::preset(n).expect("preset")))
@@ -93,7 +95,7 @@ fn config(scenario: &str, horizon_steps: Option<u32>) -> Arc<EnvConfig> {
 }
 
 /// Section 1: closed loops of every scenario × spec.
-fn closed_loop_section(specs: &[(String, ControllerSpec)]) -> u64 {
+pub fn closed_loop_section(specs: &[(String, ControllerSpec)]) -> u64 {
     let mut total = Fnv::new();
     for scenario in SCENARIO_PRESETS {
         let config = config(scenario, Some(1500));
@@ -156,7 +158,7 @@ fn residual_rollout(h: &mut Fnv, env: &mut ResidualEnv, rng: &mut XorShift, step
 }
 
 /// Section 2: one residual environment per scenario × spec × scale.
-fn residual_env_section(specs: &[(String, ControllerSpec)]) -> u64 {
+pub fn residual_env_section(specs: &[(String, ControllerSpec)]) -> u64 {
     let mut total = Fnv::new();
     for scenario in SCENARIO_PRESETS {
         let config = config(scenario, Some(400));
@@ -186,7 +188,7 @@ fn residual_env_section(specs: &[(String, ControllerSpec)]) -> u64 {
 }
 
 /// Section 3: residual batches.
-fn residual_batch_section() -> u64 {
+pub fn residual_batch_section() -> u64 {
     let mut total = Fnv::new();
     let n = 3;
     for scenario in ["disturbed", "noisy", "stress"] {

@@ -18,7 +18,9 @@
 //! ```
 //!
 //! Every line names a section or combination with its own hash, so a mismatch points at its cause;
-//! the last line is the total. Everything is built from presets and JSON, not from Rust struct
+//! the last line is the total. `tests/results_pinned.rs` runs sections 1 and 3 (the results, not
+//! the error messages' wording) and holds them to the values pinned for the current
+//! `PHYSICS_VERSION`. Everything is built from presets and JSON, not from Rust struct
 //! literals, so the example survives refactors of the spec types unchanged.
 
 use std::sync::Arc;
@@ -95,7 +97,7 @@ const INVALID_SPECS: [&str; 12] = [
 ];
 
 /// Every spec of the fingerprint: name, spec, limits.
-fn specs() -> Vec<(String, TrajectorySpec, TrajectoryLimits)> {
+pub fn specs() -> Vec<(String, TrajectorySpec, TrajectoryLimits)> {
     let mut v: Vec<_> = PRESET_NAMES
         .iter()
         .map(|n| {
@@ -118,7 +120,7 @@ fn specs() -> Vec<(String, TrajectorySpec, TrajectoryLimits)> {
 }
 
 /// Section 1: JSON and samples of every spec.
-fn trajectory_section(specs: &[(String, TrajectorySpec, TrajectoryLimits)]) -> u64 {
+pub fn trajectory_section(specs: &[(String, TrajectorySpec, TrajectoryLimits)]) -> u64 {
     let mut h = Fnv::new();
     for (name, spec, limits) in specs {
         h.str(name);
@@ -191,7 +193,7 @@ fn rollout(h: &mut Fnv, env: &mut Env, actions: &mut XorShift, steps: u32) {
 }
 
 /// Section 3: episodes of every scenario × spec; prints one line per combination.
-fn episode_section(specs: &[(String, TrajectorySpec, TrajectoryLimits)]) -> u64 {
+pub fn episode_section(specs: &[(String, TrajectorySpec, TrajectoryLimits)]) -> u64 {
     let mut total = Fnv::new();
     for scenario in SCENARIO_PRESETS {
         for (index, (name, spec, limits)) in specs.iter().enumerate() {
