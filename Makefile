@@ -45,8 +45,13 @@ run: build
 
 test: test-rust test-python test-gym12
 
+# The unit, integration and doc tests. The examples (benchmarks and fingerprints, documented
+# commands) are not linked here, which saves about a minute of a fresh machine's build: `make lint`
+# type-checks them (clippy --all-targets), and the fingerprint examples run inside the
+# results_pinned tests.
 test-rust:
-	cargo test --workspace --release
+	cargo test --workspace --release --tests
+	cargo test --workspace --release --doc
 
 test-python: build
 	$(VENV)/bin/pytest -q tests
