@@ -90,7 +90,7 @@ impl FuzzySupervisor {
     pub fn alpha_lanes<const L: usize>(&self, r: [f64; L]) -> [f64; L] {
         let mut out = [0.0; L];
         for start in (0..L).step_by(LANES) {
-            let lane = |l: usize| r.get(start + l).map_or(0.0, |&r| if r.is_nan() { 1.0 } else { r.abs() });
+            let lane = |l: usize| r.get(start + l).map_or(0.0, |&r| input_of(r));
             let alpha = alpha_kernel(self, F64x4::from_fn(lane));
             for (l, o) in out.iter_mut().enumerate().skip(start).take(LANES) {
                 *o = alpha.0[l - start];
@@ -102,7 +102,7 @@ impl FuzzySupervisor {
     /// [`alpha`](Self::alpha) by the general path (the reference of the lanes): the three input
     /// terms fuzzified, the fired output terms clipped into a buffer, its centroid.
     pub fn alpha_general(&self, r: f64) -> f64 {
-        let r = if r.is_nan() { 1.0 } else { r.abs() };
+        let r = input_of(r);
         let mut w = [0.0; 3];
         self.input.fuzzify_into(r, &mut w);
         let mut agg = [0.0; SUPERVISOR_OUTPUT_POINTS];
@@ -114,6 +114,17 @@ impl FuzzySupervisor {
             }
         }
         centroid(&self.universe, &agg)
+    }
+}
+
+/// The input the terms see for r: |r|, and 1 (the middle term's peak, so the middle of the
+/// output universe) for NaN.
+#[inline]
+fn input_of(r: f64) -> f64 {
+    if r.is_nan() {
+        1.0
+    } else {
+        r.abs()
     }
 }
 

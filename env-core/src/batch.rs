@@ -854,9 +854,9 @@ mod tests {
 
     /// The batch's `multiversion` clones step one group width each (eight with AVX-512, four
     /// otherwise), so this CPU runs only one of them in the batch: both widths of the group step
-    /// run here, in the baseline instruction set, against lone environments, bit for bit. The episodes end at one horizon and only some
-    /// are reset, so groups mix stepped lanes with lanes that ride along (and the last group of
-    /// 21 environments is short for both widths).
+    /// run here, in the baseline instruction set, against lone environments, bit for bit. The
+    /// episodes end at one horizon and only some are reset, so groups mix stepped lanes with
+    /// lanes that ride along (and the last group of 21 environments is short for both widths).
     #[test]
     fn groups_of_four_and_of_eight_give_each_environment_its_lone_bits() {
         for preset in ["uncertain", "stress", "noisy"] {
