@@ -153,7 +153,7 @@ fn residual_rollout(h: &mut Fnv, env: &mut ResidualEnv, rng: &mut XorShift, step
     }
     h.metrics(&env.env().running_metrics());
     if let Some(m) = env.env().last_episode_metrics() {
-        h.metrics(m);
+        h.metrics(&m);
     }
 }
 
@@ -239,7 +239,7 @@ pub fn residual_batch_section() -> u64 {
                             f.iter().for_each(|x| h.f32(*x));
                         }
                         if let Some(m) = batch.batch().final_metrics(i) {
-                            h.metrics(m);
+                            h.metrics(&m);
                         }
                         h.vec3(batch.batch().env(i).applied_torque());
                     }

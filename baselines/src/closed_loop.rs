@@ -138,7 +138,7 @@ pub fn run_with<C: Controller + ?Sized>(
             break outcome.termination;
         }
     };
-    let metrics = *env.last_episode_metrics().expect("a finished episode has metrics");
+    let metrics = env.last_episode_metrics().expect("a finished episode has metrics");
     EpisodeResult { seed, metrics, termination }
 }
 
@@ -239,7 +239,7 @@ fn run_lane_group(
         step_lanes(&mut envs, &actions, &offsets, &mut outcomes);
         for (i, outcome) in outcomes.iter().enumerate() {
             if let Some(o) = outcome.filter(|o| o.terminated || o.truncated) {
-                let metrics = *envs[i].last_episode_metrics().expect("a finished episode has metrics");
+                let metrics = envs[i].last_episode_metrics().expect("a finished episode has metrics");
                 results[i] = Some(EpisodeResult { seed: seeds[i], metrics, termination: o.termination });
             }
         }
@@ -321,7 +321,7 @@ pub fn run_residual_with(
             break outcome.termination;
         }
     };
-    let metrics = *env.env().last_episode_metrics().expect("a finished episode has metrics");
+    let metrics = env.env().last_episode_metrics().expect("a finished episode has metrics");
     Ok(EpisodeResult { seed, metrics, termination })
 }
 
@@ -387,7 +387,7 @@ pub fn run_policy_with(
             break outcome.termination;
         }
     };
-    let metrics = *env.env().last_episode_metrics().expect("a finished episode has metrics");
+    let metrics = env.env().last_episode_metrics().expect("a finished episode has metrics");
     Ok(EpisodeResult { seed, metrics, termination })
 }
 

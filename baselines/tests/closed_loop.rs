@@ -202,7 +202,7 @@ fn batched_predict_path_matches_the_closed_loop_bit_for_bit() {
                 envs.step(&a, None).unwrap();
                 for (i, f) in finals.iter_mut().enumerate() {
                     if let Some(m) = envs.final_metrics(i) {
-                        *f = Some(*m);
+                        *f = Some(m);
                     }
                 }
             }

@@ -148,7 +148,7 @@ fn estimated_controllers_match_the_batched_path_bit_for_bit() {
             envs.step(&a, None).unwrap();
             for (i, f) in finals.iter_mut().enumerate() {
                 if let Some(m) = envs.final_metrics(i) {
-                    *f = Some(*m);
+                    *f = Some(m);
                 }
             }
         }

@@ -64,7 +64,7 @@ fn reference_loop(
             break;
         }
     }
-    *env.env().last_episode_metrics().unwrap()
+    env.env().last_episode_metrics().unwrap()
 }
 
 #[test]

@@ -22,8 +22,11 @@ use closed_loop_fingerprint as fp;
 use env_core::fingerprint::Fnv;
 use env_core::PHYSICS_VERSION;
 
-/// (physics version, the example's total fingerprint).
-const PINNED: &[(u32, u64)] = &[(3, 0x6930_87e4_3df1_574d)];
+/// (physics version, the example's total fingerprint). v3's was 693087e43df1574d until
+/// `Env::last_episode_metrics` stopped reporting an ended episode once the next one has stepped
+/// (the residual section hashes it after such steps); the old code hashing only the metrics of
+/// ended episodes gives this value too, so no result moved.
+const PINNED: &[(u32, u64)] = &[(3, 0x38c2_2ff7_85ef_5979)];
 
 #[test]
 #[cfg_attr(

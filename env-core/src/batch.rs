@@ -337,7 +337,7 @@ fn advance_group<const W: usize, L: Real>(
     let (mut tau, mut dist) = (zeros, zeros);
     let mut params = {
         let env = envs[any].as_mut().expect("a stepped lane has its environment");
-        ParamLanes::<L>::splat(env.plant_mut().1)
+        ParamLanes::<L>::splat(&env.plant_mut().1)
     };
     let mut min_substeps = [0u32; W];
     let dt_s = envs[any].as_ref().expect("a stepped lane has its environment").config().dt_s;
@@ -776,7 +776,7 @@ impl BatchEnv {
 
     /// Metrics of the episode of environment `i` that ended in the last step. Panics if
     /// `i >= len()`.
-    pub fn final_metrics(&self, i: usize) -> Option<&EpisodeMetrics> {
+    pub fn final_metrics(&self, i: usize) -> Option<EpisodeMetrics> {
         let slot = &self.slots[i];
         if slot.ended {
             slot.env.last_episode_metrics()

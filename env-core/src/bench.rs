@@ -450,14 +450,13 @@ mod tests {
     /// environment fails here, not only in the bench's memory table.
     #[test]
     fn state_sizes_stay_within_their_budget() {
-        use crate::metrics::{EpisodeMetrics, MetricsAccumulator};
-        use crate::scenario::SampledScenario;
+        use crate::metrics::MetricsAccumulator;
+        use crate::scenario::ScenarioDraw;
         use crate::trajectory::Trajectory;
         let parts = [
-            ("sampled scenario", size_of::<SampledScenario>()),
+            ("scenario draw", size_of::<ScenarioDraw>()),
             ("trajectory", size_of::<Trajectory>()),
             ("metrics accumulator", size_of::<MetricsAccumulator>()),
-            ("last metrics", size_of::<Option<EpisodeMetrics>>()),
             ("env", size_of::<Env>()),
             ("batch slot", size_of::<crate::batch::Slot>()),
         ];
@@ -466,8 +465,8 @@ mod tests {
         }
         assert!(size_of::<Trajectory>() <= 128, "{parts:?}");
         assert!(size_of::<MetricsAccumulator>() <= 232, "{parts:?}");
-        assert!(size_of::<Env>() <= 1224, "{parts:?}");
-        assert!(size_of::<crate::batch::Slot>() <= 1256, "{parts:?}");
+        assert!(size_of::<Env>() <= 1064, "{parts:?}");
+        assert!(size_of::<crate::batch::Slot>() <= 1096, "{parts:?}");
     }
 
     #[test]

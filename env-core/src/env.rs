@@ -12,7 +12,7 @@ use crate::params::PlantParams;
 use crate::plant::{advance_substeps, saturate, substeps_for, PlantState};
 use crate::reward::RewardTerms;
 use crate::rng::EnvRng;
-use crate::scenario::SampledScenario;
+use crate::scenario::{SampledScenario, ScenarioDraw};
 use crate::trajectory::{Reference, Trajectory};
 use crate::Vec3;
 
@@ -117,15 +117,20 @@ pub struct Env {
     rng: EnvRng,
     /// The episode's true plant, disturbance and sensors; the disturbance noise and the sensor
     /// memory (previous angles, delay line) run in place.
-    sampled: SampledScenario,
+    sampled: ScenarioDraw,
     trajectory: Trajectory,
     state: PlantState,
     step_index: u32,
     prev_action: Vec3,
     applied_torque: Vec3,
     obs: [f32; OBS_DIM],
+    /// The running episode's metrics; after an episode ended, its totals until the first step of
+    /// the next one (`ended_metrics_kept`), which are [`Env::last_episode_metrics`].
     metrics: MetricsAccumulator,
-    last_metrics: Option<EpisodeMetrics>,
+    /// `metrics` holds the totals of the episode that ended, not (yet) the running one's: set by a
+    /// reset after the end, cleared by the next step (so that an environment keeps no second
+    /// accumulator or copy of the ended episode's metrics).
+    ended_metrics_kept: bool,
     done: bool,
     episode_seed: Option<u64>,
 }
@@ -135,7 +140,7 @@ impl Env {
     /// [`EnvConfig::from_json`] validate; a hand-built one should pass [`EnvConfig::validate`]).
     pub fn new(config: Arc<EnvConfig>, seed: u64) -> Self {
         let mut rng = EnvRng::seed_from_u64(seed);
-        let sampled = config.scenario.sample(&mut rng);
+        let sampled = config.scenario.draw(&mut rng);
         let trajectory = config.trajectory.instantiate(&mut rng, &config.trajectory_limits);
         let metrics = MetricsAccumulator::new(&config.metrics, config.dt_s);
         let mut env = Env {
@@ -147,7 +152,7 @@ impl Env {
             applied_torque: Vec3::zeros(),
             obs: [0.0; OBS_DIM],
             metrics,
-            last_metrics: None,
+            ended_metrics_kept: false,
             done: false,
             episode_seed: None,
             rng,
@@ -165,7 +170,7 @@ impl Env {
         }
         self.episode_seed = seed;
         let config = Arc::clone(&self.config);
-        self.sampled = config.scenario.sample(&mut self.rng);
+        self.sampled = config.scenario.draw(&mut self.rng);
         self.trajectory = config.trajectory.instantiate(&mut self.rng, &config.trajectory_limits);
         let reference = config.trajectory.sample(&self.trajectory, 0.0);
         let (da, dr) = (config.scenario.initial_angle_offset_rad, config.scenario.initial_rate_offset_rad_s);
@@ -176,7 +181,12 @@ impl Env {
         self.step_index = 0;
         self.prev_action = Vec3::zeros();
         self.applied_torque = Vec3::zeros();
-        self.metrics.reset();
+        // The ended episode's totals stay until the next step (`last_episode_metrics`); a reset
+        // in the middle of an episode drops the running one's.
+        self.ended_metrics_kept |= self.done;
+        if !self.ended_metrics_kept {
+            self.metrics.reset();
+        }
         self.done = false;
         let (qm, qdm) = self.sampled.sensor.reset(&q0, &qd0, config.dt_s, &mut self.rng);
         encode(&mut self.obs, &config.observation, &qm, &qdm, &reference, &self.prev_action);
@@ -190,9 +200,10 @@ impl Env {
     /// [−1, 1]³ (the Python layer validates it); the saturation models the actuator.
     pub fn step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<StepOutcome, EpisodeOver> {
         let input = self.begin_step(action, offset_nm)?;
-        let (config, plant) = (&*self.config, &self.sampled.plant);
-        let substeps = substeps_for(&self.state.q, plant, config.dt_s, config.substeps);
-        advance_substeps(&mut self.state, &input.tau_sat, &input.disturbance, plant, config.dt_s, substeps);
+        let config = &*self.config;
+        let plant = self.sampled.plant.params(&config.scenario.nominal);
+        let substeps = substeps_for(&self.state.q, &plant, config.dt_s, config.substeps);
+        advance_substeps(&mut self.state, &input.tau_sat, &input.disturbance, &plant, config.dt_s, substeps);
         Ok(self.finish_step(action, &input, None))
     }
 
@@ -204,10 +215,15 @@ impl Env {
         if self.done {
             return Err(EpisodeOver);
         }
+        if self.ended_metrics_kept {
+            self.metrics.reset();
+            self.ended_metrics_kept = false;
+        }
         let config = &*self.config;
-        let plant = &self.sampled.plant;
+        let plant = &config.scenario.nominal;
         let t0 = f64::from(self.step_index) * config.dt_s;
         let tau_cmd = offset_nm + Vec3::from_fn(|i, _| action[i] * plant.torque_limit_nm[i]);
+        // The limits are the nominal model's (a drawn plant keeps them).
         let tau_sat = saturate(&tau_cmd, plant);
         let disturbance = self.sampled.disturbance.torque(t0);
         Ok(PlantInput { tau_sat, disturbance })
@@ -216,8 +232,8 @@ impl Env {
     /// The plant state and parameters the batch integrates (between `begin_step` and
     /// `finish_step`).
     #[inline]
-    pub(crate) fn plant_mut(&mut self) -> (&mut PlantState, &PlantParams) {
-        (&mut self.state, &self.sampled.plant)
+    pub(crate) fn plant_mut(&mut self) -> (&mut PlantState, PlantParams) {
+        (&mut self.state, self.sampled.plant.params(&self.config.scenario.nominal))
     }
 
     /// The second half of [`Env::step`], after the plant has been advanced with `input`:
@@ -232,7 +248,7 @@ impl Env {
         reference: Option<Reference>,
     ) -> StepOutcome {
         let config = &*self.config;
-        let plant = &self.sampled.plant;
+        let tau_limit_nm = &config.scenario.nominal.torque_limit_nm;
         let tau_sat = input.tau_sat;
         self.sampled.disturbance.advance(config.dt_s, &mut self.rng);
         self.step_index += 1;
@@ -251,14 +267,7 @@ impl Env {
             });
             let e = angle_error(&self.state.q, &reference.q);
             let ed = self.state.qd - reference.qd;
-            self.metrics.push(
-                &e,
-                &tau_sat,
-                &self.state.qd,
-                &plant.torque_limit_nm,
-                &config.metrics,
-                config.dt_s,
-            );
+            self.metrics.push(&e, &tau_sat, &self.state.qd, tau_limit_nm, &config.metrics, config.dt_s);
             let (qm, qdm) =
                 self.sampled.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
             let terms =
@@ -270,10 +279,7 @@ impl Env {
         if terminated {
             self.metrics.mark_failed();
         }
-        if terminated || truncated {
-            self.done = true;
-            self.last_metrics = Some(self.metrics.finish(config.dt_s));
-        }
+        self.done = terminated || truncated;
         StepOutcome { reward: terms.total(), terms, terminated, truncated, termination }
     }
 
@@ -295,8 +301,8 @@ impl Env {
 
     /// True plant, disturbance and sensors of the current episode (never in the observation), the
     /// disturbance noise and the sensors' memory at their current values.
-    pub fn sampled(&self) -> &SampledScenario {
-        &self.sampled
+    pub fn sampled(&self) -> SampledScenario {
+        self.sampled.scenario(&self.config.scenario.nominal)
     }
 
     /// True state of the plant.
@@ -311,7 +317,8 @@ impl Env {
     pub fn reference(&self) -> Reference {
         // Every step with a finite state records its error in the metrics, the others end the
         // episode: the recorded steps are the index of the current observation.
-        let t_s = f64::from(self.metrics.steps()) * self.config.dt_s;
+        let steps = if self.ended_metrics_kept { 0 } else { self.metrics.steps() };
+        let t_s = f64::from(steps) * self.config.dt_s;
         self.config.trajectory.sample(&self.trajectory, t_s)
     }
 
@@ -337,12 +344,24 @@ impl Env {
 
     /// Metrics of the running episode so far.
     pub fn running_metrics(&self) -> EpisodeMetrics {
-        self.metrics.finish(self.config.dt_s)
+        self.running_accumulator().finish(self.config.dt_s)
     }
 
-    /// Metrics of the last finished episode.
-    pub fn last_episode_metrics(&self) -> Option<&EpisodeMetrics> {
-        self.last_metrics.as_ref()
+    /// The running episode's accumulator: a cleared one while `metrics` still holds the ended
+    /// episode's totals.
+    fn running_accumulator(&self) -> MetricsAccumulator {
+        let mut metrics = self.metrics;
+        if self.ended_metrics_kept {
+            metrics.reset();
+        }
+        metrics
+    }
+
+    /// Metrics of the episode that ended last, from its last step until the first step of the
+    /// next episode (resets in between keep them); `None` before an episode ended and once the
+    /// next one has taken a step.
+    pub fn last_episode_metrics(&self) -> Option<EpisodeMetrics> {
+        (self.done || self.ended_metrics_kept).then(|| self.metrics.finish(self.config.dt_s))
     }
 
     /// The seed passed to the last reset, if any.

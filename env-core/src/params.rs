@@ -1,4 +1,4 @@
-//! Physical parameters of the actuator: the nominal model and a sampled true plant.
+//! Physical parameters of the actuator: the nominal model and the values of a sampled true plant.
 
 use serde::{Deserialize, Serialize};
 
@@ -64,5 +64,42 @@ impl PlantParams {
 impl Default for PlantParams {
     fn default() -> Self {
         Self::NOMINAL
+    }
+}
+
+/// The values of a true plant drawn at a reset; the rest of it is the nominal model's
+/// ([`SampledPlant::params`]). An environment keeps these 72 bytes instead of the 144 of a
+/// [`PlantParams`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampledPlant {
+    /// Principal inertia, kg·m²: the nominal one times the scale drawn for each axis.
+    pub inertia: Inertia,
+    /// Scale s of the nominal viscous and Coulomb friction, dimensionless.
+    pub friction_scale: f64,
+    /// Torque gain per axis: the nominal gain times the gain error drawn for the axis.
+    pub torque_gain: [f64; 3],
+    /// Time constant of the current loop, s.
+    pub actuator_lag_s: f64,
+    /// Unbalance m·g·d, N·m.
+    pub unbalance_nm: f64,
+}
+
+impl SampledPlant {
+    /// The true plant: the drawn values, friction b·s and τc·s per axis (the products the draw
+    /// itself formed before, so the same bits), the smoothing velocity and torque limits of
+    /// `nominal`.
+    #[inline(always)]
+    pub fn params(&self, nominal: &PlantParams) -> PlantParams {
+        let s = self.friction_scale;
+        PlantParams {
+            inertia: self.inertia,
+            viscous_nms_per_rad: nominal.viscous_nms_per_rad.map(|b| b * s),
+            coulomb_nm: nominal.coulomb_nm.map(|c| c * s),
+            coulomb_velocity_rad_s: nominal.coulomb_velocity_rad_s,
+            torque_gain: self.torque_gain,
+            actuator_lag_s: self.actuator_lag_s,
+            torque_limit_nm: nominal.torque_limit_nm,
+            unbalance_nm: self.unbalance_nm,
+        }
     }
 }

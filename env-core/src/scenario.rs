@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::disturbance::{Disturbance, DisturbanceSpec};
 use crate::error::{check_range, ConfigError};
 use crate::interval::Interval;
-use crate::params::PlantParams;
+use crate::params::{PlantParams, SampledPlant};
 use crate::sensor::{Sensor, SensorSpec, VelocitySource};
 
 /// Names of the built-in scenario presets (docs/design.md#scenarios).
@@ -41,6 +41,29 @@ pub struct ScenarioSpec {
     pub disturbance: DisturbanceSpec,
     /// Sensor imperfections.
     pub sensor: SensorSpec,
+}
+
+/// Everything drawn at a reset as an environment keeps it: the drawn values of the true plant
+/// (the rest is the nominal model's), the disturbance and the sensors with their running state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScenarioDraw {
+    /// The drawn values of the true plant.
+    pub plant: SampledPlant,
+    /// Disturbance realization.
+    pub disturbance: Disturbance,
+    /// Sensor parameters.
+    pub sensor: Sensor,
+}
+
+impl ScenarioDraw {
+    /// The full scenario, the true plant completed from the spec's `nominal` model.
+    pub fn scenario(&self, nominal: &PlantParams) -> SampledScenario {
+        SampledScenario {
+            plant: self.plant.params(nominal),
+            disturbance: self.disturbance,
+            sensor: self.sensor,
+        }
+    }
 }
 
 /// Everything drawn at a reset: the true plant, the disturbance and the sensors.
@@ -163,26 +186,28 @@ impl ScenarioSpec {
     ///
     /// The number of draws does not depend on which ranges are degenerate, so one seed gives
     /// the same stream of episodes whatever the preset's widths.
-    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> SampledScenario {
+    pub fn draw<R: Rng + ?Sized>(&self, rng: &mut R) -> ScenarioDraw {
         let n = &self.nominal;
         let scale = [
             self.inertia_scale[0].sample(rng),
             self.inertia_scale[1].sample(rng),
             self.inertia_scale[2].sample(rng),
         ];
-        let friction = self.friction_scale.sample(rng);
+        let friction_scale = self.friction_scale.sample(rng);
         let gain = [self.torque_gain.sample(rng), self.torque_gain.sample(rng), self.torque_gain.sample(rng)];
-        let plant = PlantParams {
+        let plant = SampledPlant {
             inertia: n.inertia.scaled(scale),
-            viscous_nms_per_rad: n.viscous_nms_per_rad.map(|b| b * friction),
-            coulomb_nm: n.coulomb_nm.map(|c| c * friction),
-            coulomb_velocity_rad_s: n.coulomb_velocity_rad_s,
+            friction_scale,
             torque_gain: [n.torque_gain[0] * gain[0], n.torque_gain[1] * gain[1], n.torque_gain[2] * gain[2]],
             actuator_lag_s: self.actuator_lag_s.sample(rng),
-            torque_limit_nm: n.torque_limit_nm,
             unbalance_nm: self.unbalance_nm.sample(rng),
         };
-        SampledScenario { plant, disturbance: self.disturbance.sample(rng), sensor: self.sensor.sample(rng) }
+        ScenarioDraw { plant, disturbance: self.disturbance.sample(rng), sensor: self.sensor.sample(rng) }
+    }
+
+    /// [`ScenarioSpec::draw`] with the true plant completed ([`ScenarioDraw::scenario`]).
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> SampledScenario {
+        self.draw(rng).scenario(&self.nominal)
     }
 }
 

@@ -63,8 +63,7 @@ impl SensorSpec {
             encoder_resolution_rad: self.encoder_resolution_rad,
             velocity: self.velocity,
             delay_steps: self.delay_steps,
-            previous_angles: Vec3::zeros(),
-            delayed: (Vec3::zeros(), Vec3::zeros()),
+            latest: (Vec3::zeros(), Vec3::zeros()),
         }
     }
 }
@@ -82,10 +81,11 @@ pub struct Sensor {
     pub velocity: VelocitySource,
     /// Delay, control steps.
     pub delay_steps: u32,
+    /// The latest measured sample (angles, rates): the previous angles of the finite difference
+    /// and, with a delay of one step, the sample the next measurement returns (one memory for
+    /// both, 24 bytes less than two).
     #[serde(skip)]
-    previous_angles: Vec3,
-    #[serde(skip)]
-    delayed: (Vec3, Vec3),
+    latest: (Vec3, Vec3),
 }
 
 impl Sensor {
@@ -104,13 +104,21 @@ impl Sensor {
         })
     }
 
-    fn measure_rates<R: Rng + ?Sized>(&self, angles: &Vec3, qd: &Vec3, dt_s: f64, rng: &mut R) -> Vec3 {
+    /// The rates at the measured `angles`; `previous` are the angles measured one period before.
+    fn measure_rates<R: Rng + ?Sized>(
+        &self,
+        angles: &Vec3,
+        previous: &Vec3,
+        qd: &Vec3,
+        dt_s: f64,
+        rng: &mut R,
+    ) -> Vec3 {
         match self.velocity {
             VelocitySource::Noisy if self.rate_noise_rad_s > 0.0 => {
                 Vec3::from_fn(|i, _| qd[i] + self.rate_noise_rad_s * rng.sample::<f64, _>(StandardNormal))
             }
             VelocitySource::Noisy => *qd,
-            VelocitySource::FiniteDifference => (angles - self.previous_angles) / dt_s,
+            VelocitySource::FiniteDifference => (angles - previous) / dt_s,
         }
     }
 
@@ -118,10 +126,8 @@ impl Sensor {
     /// been moving at q̇ for one period, and the delay line holds the first measurement.
     pub fn reset<R: Rng + ?Sized>(&mut self, q: &Vec3, qd: &Vec3, dt_s: f64, rng: &mut R) -> (Vec3, Vec3) {
         let angles = self.measure_angles(q, rng);
-        self.previous_angles = angles - qd * dt_s;
-        let rates = self.measure_rates(&angles, qd, dt_s, rng);
-        self.previous_angles = angles;
-        self.delayed = (angles, rates);
+        let rates = self.measure_rates(&angles, &(angles - qd * dt_s), qd, dt_s, rng);
+        self.latest = (angles, rates);
         (angles, rates)
     }
 
@@ -129,12 +135,12 @@ impl Sensor {
     /// delayed) measured angles and rates.
     pub fn measure<R: Rng + ?Sized>(&mut self, q: &Vec3, qd: &Vec3, dt_s: f64, rng: &mut R) -> (Vec3, Vec3) {
         let angles = self.measure_angles(q, rng);
-        let rates = self.measure_rates(&angles, qd, dt_s, rng);
-        self.previous_angles = angles;
+        let rates = self.measure_rates(&angles, &self.latest.0, qd, dt_s, rng);
+        let previous = std::mem::replace(&mut self.latest, (angles, rates));
         if self.delay_steps == 0 {
             (angles, rates)
         } else {
-            std::mem::replace(&mut self.delayed, (angles, rates))
+            previous
         }
     }
 }

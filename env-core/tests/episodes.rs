@@ -243,6 +243,34 @@ fn leaving_the_workspace_terminates_with_reason() {
 }
 
 #[test]
+fn the_ended_episodes_metrics_last_until_the_next_episode_steps() {
+    let mut cfg = EnvConfig::preset("uncertain").unwrap();
+    cfg.horizon_steps = 40;
+    let mut env = Env::new(Arc::new(cfg), 5);
+    assert_eq!(env.last_episode_metrics(), None, "no episode has ended yet");
+    for k in 0..40 {
+        env.step(&action(k, 0), &Vec3::zeros()).unwrap();
+    }
+    assert!(env.is_done());
+    let ended = env.last_episode_metrics().expect("the episode ended");
+    assert_eq!(ended.steps, 40);
+    assert_eq!(env.running_metrics(), ended, "until a reset the running metrics are the ended ones");
+    // Resets (with or without a seed) keep them; the new episode's own metrics start empty.
+    env.reset(None);
+    env.reset(Some(9));
+    assert_eq!(env.last_episode_metrics(), Some(ended));
+    assert_eq!(env.running_metrics().steps, 0);
+    assert_eq!(env.reference(), Env::new(Arc::clone(env.config()), 9).reference(), "time 0 again");
+    // The next episode's first step drops them and counts from one.
+    env.step(&action(0, 0), &Vec3::zeros()).unwrap();
+    assert_eq!(env.last_episode_metrics(), None);
+    assert_eq!(env.running_metrics().steps, 1);
+    // A reset in the middle of an episode keeps nothing of it.
+    env.reset(None);
+    assert_eq!((env.last_episode_metrics(), env.running_metrics().steps), (None, 0));
+}
+
+#[test]
 fn non_finite_action_ends_with_non_finite_reason_and_finite_observation() {
     let mut env = Env::new(config("nominal"), 3);
     let out = env.step(&Vec3::new(f64::NAN, 0.0, 0.0), &Vec3::zeros()).unwrap();

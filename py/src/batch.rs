@@ -345,24 +345,24 @@ fn leaf_column<'py>(
     let n = envs.len();
     let sampled = |i: usize| envs.env(i).sampled();
     Ok(match leaf {
-        Leaf::F64(get) => fill_rows(filled.f64(py), rows, |i| get(sampled(i)))?.into_any(),
+        Leaf::F64(get) => fill_rows(filled.f64(py), rows, |i| get(&sampled(i)))?.into_any(),
         Leaf::Axes(get) => {
             let col = filled.axes(py);
             // SAFETY: `col` was just created (`FilledArrays`); nothing else can view its data yet.
             let values = unsafe { col.as_slice_mut()? };
             for &i in rows {
-                values[3 * i..3 * i + 3].copy_from_slice(&get(sampled(i)));
+                values[3 * i..3 * i + 3].copy_from_slice(&get(&sampled(i)));
             }
             col.into_any()
         }
-        Leaf::Int(get) => fill_rows(filled.i64(py), rows, |i| get(sampled(i)))?.into_any(),
+        Leaf::Int(get) => fill_rows(filled.i64(py), rows, |i| get(&sampled(i)))?.into_any(),
         Leaf::Name(get) => {
             let col = none_column(py, n)?;
             // SAFETY: `col` was just created here; nothing else can view its data yet. Its
             // elements are valid references (None); each assignment releases the one it replaces.
             let values = unsafe { col.as_slice_mut()? };
             for &i in rows {
-                values[i] = PyString::intern(py, get(sampled(i))).into_any().unbind();
+                values[i] = PyString::intern(py, get(&sampled(i))).into_any().unbind();
             }
             col.into_any()
         }
@@ -410,7 +410,7 @@ fn params_dict<'py>(
 /// Whether the reset info of the environments in `rows` takes the native path (every parameter
 /// finite; see `true_params_info`).
 fn params_native(envs: &BatchEnv, rows: &[usize]) -> bool {
-    rows.iter().all(|&i| all_finite(TRUE_PARAMS, envs.env(i).sampled()))
+    rows.iter().all(|&i| all_finite(TRUE_PARAMS, &envs.env(i).sampled()))
 }
 
 /// The zeroed arrays `true_params_info` takes for the environments in `rows`, given whether their
@@ -1032,7 +1032,7 @@ impl PyBatchEnv {
     /// Metrics of the episodes that ended in the last step: `(mask (N,) bool, metrics (N, 9)
     /// float64)` with columns in the order of `METRIC_NAMES`, rows of other environments zero.
     fn final_metrics<'py>(&self, py: Python<'py>) -> PyResult<Masked<'py, f64>> {
-        self.metrics_rows(py, |i| self.envs().final_metrics(i).copied())
+        self.metrics_rows(py, |i| self.envs().final_metrics(i))
     }
 
     /// Metrics of the running episodes so far, `(N, 9)` float64 (see `final_metrics`).
@@ -1040,14 +1040,15 @@ impl PyBatchEnv {
         Ok(self.metrics_rows(py, |i| Some(self.envs().env(i).running_metrics()))?.1)
     }
 
-    /// Metrics of environment `index`'s last finished episode as a dict, or None.
+    /// Metrics of environment `index`'s episode that ended last as a dict (kept through resets
+    /// until its next episode's first step), or None.
     fn episode_metrics<'py>(
         &self,
         py: Python<'py>,
         index: usize,
     ) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
         self.check_index(index)?;
-        self.envs().env(index).last_episode_metrics().map(|m| metrics_dict(py, m)).transpose()
+        self.envs().env(index).last_episode_metrics().map(|m| metrics_dict(py, &m)).transpose()
     }
 
     /// Which environments the last step reset instead of stepping (next-step autoreset), (N,) bool.
@@ -1095,7 +1096,7 @@ impl PyBatchEnv {
     /// The true parameters of environment `index`'s current episode, as JSON.
     fn true_params_json(&self, index: usize) -> PyResult<String> {
         self.check_index(index)?;
-        Ok(sampled_json(self.envs().env(index).sampled()))
+        Ok(sampled_json(&self.envs().env(index).sampled()))
     }
 
     fn __repr__(&self) -> String {

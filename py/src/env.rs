@@ -119,7 +119,7 @@ impl PyEnv {
 
     /// The true plant, disturbance and sensor parameters of this episode, as JSON.
     fn true_params_json(&self) -> String {
-        sampled_json(self.env.env().sampled())
+        sampled_json(&self.env.env().sampled())
     }
 
     /// True state `(q, qd)` of the plant, two float64 arrays (3,), rad and rad/s.
@@ -169,9 +169,10 @@ impl PyEnv {
         metrics_dict(py, &self.env.env().running_metrics())
     }
 
-    /// Metrics of the last finished episode, or None.
+    /// Metrics of the episode that ended last, kept through resets until the next episode's first
+    /// step; None before an episode ended and after that step.
     fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        self.env.env().last_episode_metrics().map(|m| metrics_dict(py, m)).transpose()
+        self.env.env().last_episode_metrics().map(|m| metrics_dict(py, &m)).transpose()
     }
 
     /// The residual controller's spec (residual action mode), or None.
