@@ -50,8 +50,9 @@ def test_one_pass_check_reports_what_the_general_path_reports(dtype: type, clip:
     assert kind is ValueError and "`actions` must have shape (6, 3), got shape (7, 3)" in text
 
 
-@pytest.mark.parametrize("layout", ["c", "fortran", "strided", "list", "int"])
+@pytest.mark.parametrize("layout", ["c", "float32", "fortran", "strided", "list", "int"])
 def test_every_action_layout_steps_the_same(layout: str) -> None:
+    # "c" and "float32" are read in place by the stepping threads, the others copied first.
     rng = np.random.default_rng(3)
     actions = rng.uniform(-1.0, 1.0, (10, N, 3))
     ref, env = SphericalVectorEnv(num_envs=N), SphericalVectorEnv(num_envs=N)
@@ -60,9 +61,12 @@ def test_every_action_layout_steps_the_same(layout: str) -> None:
     for a in actions:
         if layout == "int":
             a = np.round(a).astype(np.int64)
+        elif layout == "float32":
+            a = a.astype(np.float32)
         want = ref.step(np.ascontiguousarray(a, dtype=np.float64))
         given = {
             "c": a,
+            "float32": a,
             "fortran": np.asfortranarray(a),
             "strided": np.repeat(a, 2, axis=0)[::2],
             "list": a.tolist(),

@@ -18,7 +18,7 @@
 //! the action scaled by s (s = 1: exactly the wrapped environment). These are what the Python
 //! `Env` and `BatchEnv` step.
 
-use env_core::batch::{AutoresetMode, BatchEnv, BatchError, StepBuffers};
+use env_core::batch::{ActionRows, AutoresetMode, BatchEnv, BatchError, StepBuffers};
 use env_core::env::{Env, EpisodeOver, StepOutcome};
 use env_core::error::ConfigError;
 use env_core::observation::OBS_DIM;
@@ -191,14 +191,14 @@ impl ResidualBatch {
     /// With autoreset disabled and controllers, an environment whose episode is over is reported
     /// ([`BatchError::EpisodeOver`]) before any controller acts, so their states are untouched.
     pub fn step(&mut self, actions: &[f64], offsets: Option<&[f64]>) -> Result<(), BatchError> {
-        self.step_with(actions, offsets, None)
+        self.step_with(ActionRows::f64(actions), offsets, None)
     }
 
-    /// [`ResidualBatch::step`], with each environment writing its rows of `out` in place
-    /// ([`BatchEnv::step_into`]).
+    /// [`ResidualBatch::step`], with each environment reading its row of `actions` (float32 or
+    /// float64) and writing its rows of `out` in place ([`BatchEnv::step_into`]).
     pub fn step_into(
         &mut self,
-        actions: &[f64],
+        actions: ActionRows<'_>,
         offsets: Option<&[f64]>,
         out: StepBuffers<'_>,
     ) -> Result<(), BatchError> {
@@ -207,23 +207,26 @@ impl ResidualBatch {
 
     fn step_with(
         &mut self,
-        actions: &[f64],
+        actions: ActionRows<'_>,
         offsets: Option<&[f64]>,
         out: Option<StepBuffers<'_>>,
     ) -> Result<(), BatchError> {
-        let step = |batch: &mut BatchEnv, actions: &[f64], offsets: Option<&[f64]>, out| match out {
+        let step = |batch: &mut BatchEnv, actions: ActionRows<'_>, offsets: Option<&[f64]>, out| match out {
             Some(out) => batch.step_into(actions, offsets, out),
-            None => batch.step(actions, offsets),
+            None => batch.step_rows(actions, offsets),
         };
         self.batch.check_inputs(actions, offsets)?;
         let n = self.batch.len();
         let actions = if self.scaled.is_empty() {
             actions
         } else {
-            for (s, a) in self.scaled.iter_mut().zip(actions) {
-                *s = a * self.action_scale;
+            for (i, s) in self.scaled.chunks_exact_mut(3).enumerate() {
+                let a = actions.row(i);
+                for k in 0..3 {
+                    s[k] = a[k] * self.action_scale;
+                }
             }
-            &self.scaled
+            ActionRows::f64(&self.scaled)
         };
         let Some(r) = &mut self.residual else {
             return step(&mut self.batch, actions, offsets, out);

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use env_core::batch::{AutoresetMode, BatchEnv, StepBuffers};
+use env_core::batch::{ActionRows, AutoresetMode, BatchEnv, StepBuffers};
 use env_core::config::EnvConfig;
 use env_core::env::Env;
 use env_core::observation::OBS_DIM;
@@ -59,7 +59,7 @@ fn batch_step(c: &mut Criterion) {
                         reward_terms: &mut terms,
                         termination: &mut codes,
                     };
-                    batch.step_into(black_box(&actions), None, out).unwrap()
+                    batch.step_into(ActionRows::f64(black_box(&actions)), None, out).unwrap()
                 })
             });
         }

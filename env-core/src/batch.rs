@@ -11,6 +11,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::action_rows::ActionRows;
 use crate::config::EnvConfig;
 use crate::share::share_runs;
 use multiversion::multiversion;
@@ -277,7 +278,7 @@ fn step_group<const W: usize, L: Real>(
     group: &mut [Slot],
     final_obs: &mut [[f32; OBS_DIM]],
     first: usize,
-    actions: &[f64],
+    actions: ActionRows<'_>,
     offsets: Option<&[f64]>,
     mode: AutoresetMode,
 ) -> Result<(), usize> {
@@ -286,7 +287,7 @@ fn step_group<const W: usize, L: Real>(
     for (j, slot) in group.iter_mut().enumerate() {
         let i = first + j;
         let offset = offsets.map_or(Vec3::zeros(), |o| row(o, i));
-        inputs[j] = slot.begin(&row(actions, i), &offset, mode).map_err(|EpisodeOver| i)?;
+        inputs[j] = slot.begin(&actions.row(i), &offset, mode).map_err(|EpisodeOver| i)?;
     }
     let mut envs: [Option<&mut Env>; W] = [const { None }; W];
     for (j, slot) in group.iter_mut().enumerate() {
@@ -299,7 +300,7 @@ fn step_group<const W: usize, L: Real>(
         // One row per slot in same-step mode, none in the others.
         let final_row = final_rows.next();
         if let Some(input) = inputs[j] {
-            slot.finish(&row(actions, first + j), &input, references.as_ref().map(|r| r.lane(j)), final_row);
+            slot.finish(&actions.row(first + j), &input, references.as_ref().map(|r| r.lane(j)), final_row);
         }
     }
     Ok(())
@@ -473,11 +474,11 @@ fn step_lanes_in<const W: usize, L: Real>(
 /// (`multiversion`; the baseline x86-64 build otherwise), so that a wheel built for any x86-64
 /// uses the widest vectors it finds. Every clone computes the same bits ([`crate::lanes`]).
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
-fn step_run<'a>(
+fn step_run<'a, 'b>(
     slots: &mut [Slot],
     final_obs: &mut [[f32; OBS_DIM]],
     first: usize,
-    actions: &[f64],
+    actions: ActionRows<'b>,
     offsets: Option<&[f64]>,
     mode: AutoresetMode,
     out: Option<StepBuffers<'a>>,
@@ -495,7 +496,7 @@ fn step_run_in<'a, const W: usize, L: Real>(
     slots: &mut [Slot],
     final_obs: &mut [[f32; OBS_DIM]],
     first: usize,
-    actions: &[f64],
+    actions: ActionRows<'_>,
     offsets: Option<&[f64]>,
     mode: AutoresetMode,
     mut out: Option<StepBuffers<'a>>,
@@ -624,15 +625,21 @@ impl BatchEnv {
     /// The results stay in the batch ([`BatchEnv::write_step`] gathers them); [`BatchEnv::step_into`]
     /// writes them into the caller's buffers as it goes.
     pub fn step(&mut self, actions: &[f64], offsets: Option<&[f64]>) -> Result<(), BatchError> {
+        self.step_rows(ActionRows::f64(actions), offsets)
+    }
+
+    /// [`BatchEnv::step`] with the actions as [`ActionRows`] (float32 or float64, clipped or not).
+    pub fn step_rows(&mut self, actions: ActionRows<'_>, offsets: Option<&[f64]>) -> Result<(), BatchError> {
         self.check_inputs(actions, offsets)?;
         self.run(actions, offsets, None)
     }
 
-    /// [`BatchEnv::step`], with each environment writing its rows of `out` right after its step,
-    /// on the thread that stepped it (no serial gather afterwards).
+    /// [`BatchEnv::step`], with each environment reading its row of `actions` (float32 or float64,
+    /// [`ActionRows`]) and writing its rows of `out` right after its step, on the thread that
+    /// stepped it (no conversion before, no serial gather afterwards).
     pub fn step_into(
         &mut self,
-        actions: &[f64],
+        actions: ActionRows<'_>,
         offsets: Option<&[f64]>,
         out: StepBuffers<'_>,
     ) -> Result<(), BatchError> {
@@ -642,7 +649,7 @@ impl BatchEnv {
     }
 
     /// Checks that `actions` (and `offsets`, if given) hold N×3 values, naming the argument.
-    pub fn check_inputs(&self, actions: &[f64], offsets: Option<&[f64]>) -> Result<(), BatchError> {
+    pub fn check_inputs(&self, actions: ActionRows<'_>, offsets: Option<&[f64]>) -> Result<(), BatchError> {
         let n = self.slots.len();
         if actions.len() != 3 * n {
             return Err(BatchError::Shape { name: "actions", expected: 3 * n, got: actions.len() });
@@ -660,7 +667,7 @@ impl BatchEnv {
     /// more than it saves; the results are the same).
     fn run(
         &mut self,
-        actions: &[f64],
+        actions: ActionRows<'_>,
         offsets: Option<&[f64]>,
         out: Option<StepBuffers<'_>>,
     ) -> Result<(), BatchError> {
@@ -930,8 +937,10 @@ mod tests {
         for step in 0..90u32 {
             let actions: Vec<f64> = (0..n).flat_map(|i| action(step, i).as_slice().to_vec()).collect();
             let mode = AutoresetMode::NextStep;
-            step_run_in::<4, F64x4>(&mut four, &mut [], 0, &actions, None, mode, None).unwrap();
-            step_run_in::<8, F64x8>(&mut eight, &mut [], 0, &actions, None, mode, None).unwrap();
+            step_run_in::<4, F64x4>(&mut four, &mut [], 0, ActionRows::f64(&actions), None, mode, None)
+                .unwrap();
+            step_run_in::<8, F64x8>(&mut eight, &mut [], 0, ActionRows::f64(&actions), None, mode, None)
+                .unwrap();
             for (i, env) in lone.iter_mut().enumerate() {
                 let (reset, outcome) = if env.is_done() {
                     env.reset(None);

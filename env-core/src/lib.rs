@@ -13,6 +13,7 @@
 //! * [`simulate`](mod@simulate): the plant open loop under a torque sequence, with ablation
 //!   switches; [`bench`](mod@bench): the profiling harness behind `spherical-gym bench`;
 //!   [`fingerprint`]: the bit-exact hash the refactor checks (`--example fingerprint`) use.
+pub mod action_rows;
 pub mod batch;
 pub mod bench;
 pub mod config;

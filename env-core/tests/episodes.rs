@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use env_core::batch::{AutoresetMode, BatchEnv, StepBuffers};
+use env_core::batch::{ActionRows, AutoresetMode, BatchEnv, StepBuffers};
 use env_core::config::EnvConfig;
 use env_core::env::{Env, Termination};
 use env_core::observation::OBS_DIM;
@@ -111,7 +111,7 @@ fn check_batch_against_lone_envs(cfg: &Arc<EnvConfig>, n: usize, steps: u32) {
                     termination: &mut codes,
                 };
                 if into {
-                    batch.step_into(&actions, None, out).unwrap();
+                    batch.step_into(ActionRows::f64(&actions), None, out).unwrap();
                 } else {
                     batch.step(&actions, None).unwrap();
                     batch.write_step(out).unwrap();

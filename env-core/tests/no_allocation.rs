@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use env_core::batch::{AutoresetMode, BatchEnv, StepBuffers};
+use env_core::batch::{ActionRows, AutoresetMode, BatchEnv, StepBuffers};
 use env_core::config::EnvConfig;
 use env_core::env::Env;
 use env_core::observation::OBS_DIM;
@@ -48,7 +48,7 @@ fn stepping_does_not_allocate() {
                         reward_terms: &mut terms,
                         termination: &mut codes,
                     };
-                    batch.step_into(&actions, None, out).unwrap();
+                    batch.step_into(ActionRows::f64(&actions), None, out).unwrap();
                 }
             }
         });

@@ -14,7 +14,7 @@
 
 use std::sync::Arc;
 
-use env_core::batch::{AutoresetMode, BatchEnv, StepBuffers};
+use env_core::batch::{ActionRows, AutoresetMode, BatchEnv, StepBuffers};
 use env_core::config::{EnvConfig, MAX_DT_S, MIN_DT_S};
 use env_core::env::{Env, Termination};
 use env_core::observation::{MIN_SCALE, OBS_DIM};
@@ -298,7 +298,7 @@ proptest! {
             };
             // Both ways of getting the rows: written in place, and gathered afterwards.
             if k % 2 == 0 {
-                batch.step_into(&flat, None, buffers).unwrap();
+                batch.step_into(ActionRows::f64(&flat), None, buffers).unwrap();
             } else {
                 batch.step(&flat, None).unwrap();
                 batch.write_step(buffers).unwrap();

@@ -3,13 +3,16 @@
 use std::sync::Arc;
 
 use baselines::residual::{check_action_scale, ResidualBatch};
-use env_core::batch::{AutoresetMode, BatchEnv, StepBuffers};
+use env_core::batch::{ActionRows, AutoresetMode, BatchEnv, StepBuffers};
 use env_core::metrics::EpisodeMetrics;
 use env_core::observation::OBS_DIM;
 use env_core::reward::RewardTerms;
 use env_core::scenario::SampledScenario;
 use env_core::sensor::VelocitySource;
-use numpy::{Element, PyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use numpy::{
+    Element, PyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
+    PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString, PyTuple};
 
@@ -504,42 +507,68 @@ where
     unsafe { PyArray::<f32, D>::new(py, dims, false) }
 }
 
-/// Reads the normalized actions (N, 3) into `out` as float64, checking them as
-/// [`read_f64`] and [`check_unit_range`] do (or clipping them to [-1, 1] with `clip`).
+/// The actions of one step as `step_arrays` hands them to the batch: the caller's own array, read
+/// in place by the stepping threads, or the float64 copy `read_actions` made.
+enum StepActions<'py> {
+    /// A C-contiguous float32 array of shape (N, 3) whose values passed the check.
+    F32(PyReadonlyArray2<'py, f32>),
+    /// A C-contiguous float64 array of shape (N, 3) whose values passed the check.
+    F64(PyReadonlyArray2<'py, f64>),
+    /// Anything else, converted, checked (or clipped) into the binding's buffer.
+    Copied,
+}
+
+impl StepActions<'_> {
+    /// The rows the batch reads: the caller's values (clipped as they are read with `clip`), or
+    /// `copy`.
+    fn rows<'a>(&'a self, copy: &'a [f64], clip: bool) -> ActionRows<'a> {
+        let in_place = match self {
+            // `read_actions` only keeps C-contiguous views, whose `as_slice` is `Ok`.
+            StepActions::F32(view) => ActionRows::f32(view.as_slice().expect("C-contiguous")),
+            StepActions::F64(view) => ActionRows::f64(view.as_slice().expect("C-contiguous")),
+            StepActions::Copied => return ActionRows::f64(copy),
+        };
+        if clip {
+            in_place.clipped()
+        } else {
+            in_place
+        }
+    }
+}
+
+/// Reads the normalized actions (N, 3), checking them as [`read_f64`] and [`check_unit_range`] do
+/// (or clipping them to [-1, 1] with `clip`).
 ///
-/// A C-contiguous float32 or float64 array of the right shape (what the vector env gets) takes
-/// one pass: convert, and check range and finiteness together (clip: clamp and check
-/// finiteness). Anything else, and every input that fails the check, goes the general way, so
-/// that the error and its message are exactly those of `read_f64` then `check_unit_range`.
-fn read_actions(actions: &Bound<'_, PyAny>, n: usize, clip: bool, out: &mut Vec<f64>) -> PyResult<()> {
+/// A C-contiguous float32 or float64 array of the right shape (what the vector env gets) is read
+/// in place: one pass checks range and finiteness together (clip: finiteness), and the stepping
+/// threads read the rows from the array itself (clipping them as they read with `clip`), so the
+/// binding keeps no copy of 24 bytes per environment. Anything else, and every input that fails
+/// the check, goes the general way into `copy`, so that the error and its message are exactly
+/// those of `read_f64` then `check_unit_range`.
+///
+/// Like NumPy's own functions that release the GIL, the step reads the array while other Python
+/// threads may run: writing to it from another thread during `step` is a data race on the values.
+fn read_actions<'py>(
+    actions: &Bound<'py, PyAny>,
+    n: usize,
+    clip: bool,
+    copy: &mut Vec<f64>,
+) -> PyResult<StepActions<'py>> {
     // The fast path below casts to an ndarray, which a masked array is: refuse it first.
     refuse_masked(actions, "actions")?;
-    fn one_pass<T: Copy + Into<f64>>(values: &[T], clip: bool, out: &mut Vec<f64>) -> bool {
-        out.clear();
-        out.reserve(values.len());
-        let mut ok = true;
+    fn passes<T: Copy + Into<f64>>(values: &[T], clip: bool) -> bool {
         if clip {
-            out.extend(values.iter().map(|&v| {
-                let v: f64 = v.into();
-                ok &= v.is_finite();
-                v.clamp(-1.0, 1.0)
-            }));
+            values.iter().fold(true, |ok, &v| ok & v.into().is_finite())
         } else {
             // In [-1, 1] implies finite (NaN and ±inf fail the comparison).
-            out.extend(values.iter().map(|&v| {
-                let v: f64 = v.into();
-                ok &= (-1.0..=1.0).contains(&v);
-                v
-            }));
+            values.iter().fold(true, |ok, &v| ok & (-1.0..=1.0).contains(&v.into()))
         }
-        ok
     }
-    fn fast<T: Element + Copy + Into<f64>>(
-        actions: &Bound<'_, PyAny>,
+    fn in_place<'py, T: Element + Copy + Into<f64>>(
+        actions: &Bound<'py, PyAny>,
         n: usize,
         clip: bool,
-        out: &mut Vec<f64>,
-    ) -> Option<bool> {
+    ) -> Option<PyReadonlyArray2<'py, T>> {
         let array = actions.cast::<PyArray2<T>>().ok()?;
         if array.shape() != [n, 3] {
             return None;
@@ -550,14 +579,17 @@ fn read_actions(actions: &Bound<'_, PyAny>, n: usize, clip: bool, out: &mut Vec<
         if !view.is_c_contiguous() {
             return None;
         }
-        Some(one_pass(view.as_slice().ok()?, clip, out))
+        passes(view.as_slice().ok()?, clip).then_some(view)
     }
-    let checked = fast::<f32>(actions, n, clip, out).or_else(|| fast::<f64>(actions, n, clip, out));
-    if checked == Some(true) {
-        return Ok(());
+    if let Some(view) = in_place::<f32>(actions, n, clip) {
+        return Ok(StepActions::F32(view));
     }
-    let shape = read_f64(actions, &Spec { name: "actions", shape: &[Some(n), Some(3)], labels: &[] }, out)?;
-    check_unit_range("actions", out, &shape, clip)
+    if let Some(view) = in_place::<f64>(actions, n, clip) {
+        return Ok(StepActions::F64(view));
+    }
+    let shape = read_f64(actions, &Spec { name: "actions", shape: &[Some(n), Some(3)], labels: &[] }, copy)?;
+    check_unit_range("actions", copy, &shape, clip)?;
+    Ok(StepActions::Copied)
 }
 
 /// Appends to `out` the rows (ascending) where `a` or `b` is true, skipping each block of 64 rows
@@ -576,9 +608,10 @@ fn rows_where_either(a: &[bool], b: &[bool], out: &mut Vec<usize>) {
 /// Most environments in one batch.
 const MAX_ENVS: usize = 1 << 20;
 
-/// Bytes of the binding's own buffers per environment: the validated actions and the torque
-/// offsets read from Python (3 + 3 f64), reported by `env_state_breakdown`.
-pub const BUFFER_BYTES_PER_ENV: usize = 6 * std::mem::size_of::<f64>();
+/// Bytes of the binding's own buffers per environment, reported by `env_state_breakdown`: none.
+/// The batch reads a vector env's actions in place (`read_actions`); the float64 copies of
+/// actions in any other form and of torque offsets grow only when a step is given them.
+pub const BUFFER_BYTES_PER_ENV: usize = 0;
 
 fn mode_name(mode: AutoresetMode) -> &'static str {
     match mode {
@@ -672,7 +705,7 @@ impl PyBatchEnv {
         offsets: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<[Bound<'py, PyAny>; 6]> {
         let n = self.envs().len();
-        read_actions(actions, n, self.action_clip, &mut self.actions)?;
+        let step_actions = read_actions(actions, n, self.action_clip, &mut self.actions)?;
         let with_offsets = match offsets {
             Some(o) if !o.is_none() => {
                 read_f64(
@@ -711,7 +744,8 @@ impl PyBatchEnv {
                     termination: termination.as_slice_mut()?,
                 }
             };
-            let (batch, a, o) = (&mut self.batch, &self.actions, &self.offsets);
+            let (batch, o) = (&mut self.batch, &self.offsets);
+            let a = step_actions.rows(&self.actions, self.action_clip);
             // A failed step may have stepped some environments: forget which are over.
             self.ended_known = false;
             py.detach(|| batch.step_into(a, with_offsets.then_some(o.as_slice()), out))
@@ -772,8 +806,8 @@ impl PyBatchEnv {
             config,
             action_clip,
             seed,
-            actions: vec![0.0; 3 * n],
-            offsets: vec![0.0; 3 * n],
+            actions: Vec::new(),
+            offsets: Vec::new(),
             ended_rows: Vec::with_capacity(n),
             terminated_codes: Vec::with_capacity(n),
             info_rows: Vec::with_capacity(n),
