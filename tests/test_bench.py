@@ -244,18 +244,18 @@ def test_env_state_bytes_breakdown_is_consistent() -> None:
     parts = _native.env_state_breakdown()
     assert _native.env_state_bytes() == parts["total"] == parts["slot"] + parts["binding"]
     assert parts["env"] <= parts["slot"]
-    # Regression guard at the current layout: 1096 B (1304 B before the environment kept only the
-    # drawn values of its plant, one sensor memory and no copy of the ended episode's metrics, and
-    # the binding read the actions in place; 2160 B before the one-block generator,
+    # Regression guard at the current layout: 1016 B (1304 B before the environment kept only the
+    # drawn values of its plant, one sensor memory, no copy of the ended episode's metrics, of the
+    # applied torque or of the metrics' filter, and the slot no outcome row, and the binding read
+    # the actions in place; 2160 B before the one-block generator,
     # env-core/src/rng.rs, the sensor copy in Env and the slot's copy of the final metrics; 1784 B
     # before the multi-sine kept only its draws, the slot its f32 outcome row and the batch its
     # same-step final observations beside the slots; 1400 B before the reference was sampled on
     # request and the metrics accumulator read its settings from the configuration;
     # docs/performance.md).
-    assert _native.env_state_bytes() <= 1096
+    assert _native.env_state_bytes() <= 1016
 
 
-@pytest.mark.xfail(strict=True, reason="target not met: 1096 B per env (docs/performance.md)")
 def test_env_state_bytes_meets_the_one_kib_target() -> None:
     assert _native.env_state_bytes() <= 1024
 

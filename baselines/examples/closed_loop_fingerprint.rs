@@ -146,7 +146,7 @@ fn residual_rollout(h: &mut Fnv, env: &mut ResidualEnv, rng: &mut XorShift, step
         env.env().observation().iter().for_each(|x| h.f32(*x));
         h.vec3(&env.env().state().q);
         h.vec3(&env.env().state().qd);
-        h.vec3(env.env().applied_torque());
+        h.vec3(&env.env().applied_torque());
         if out.terminated || out.truncated {
             break;
         }
@@ -241,7 +241,7 @@ pub fn residual_batch_section() -> u64 {
                         if let Some(m) = batch.batch().final_metrics(i) {
                             h.metrics(&m);
                         }
-                        h.vec3(batch.batch().env(i).applied_torque());
+                        h.vec3(&batch.batch().env(i).applied_torque());
                     }
                 }
                 line.u64(h.0);

@@ -181,7 +181,7 @@ pub fn trace_with<C: Controller + ?Sized>(
         trace.q.push(env.state().q.into());
         trace.q_d.push(env.reference().q.into());
         trace.tau_cmd.push((*tau_cmd).into());
-        trace.tau.push((*env.applied_torque()).into());
+        trace.tau.push(env.applied_torque().into());
     });
     (result, trace)
 }
@@ -431,7 +431,7 @@ pub fn run_policy_trace(
         trace.q.push(env.state().q.into());
         trace.q_d.push(env.reference().q.into());
         trace.tau_cmd.push((*tau_cmd).into());
-        trace.tau.push((*env.applied_torque()).into());
+        trace.tau.push(env.applied_torque().into());
     })?;
     Ok((result, trace))
 }

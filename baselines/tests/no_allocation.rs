@@ -30,6 +30,8 @@ fn batched_act_does_not_allocate() {
     let mut specs: Vec<ControllerSpec> =
         ControllerSpec::all_preset_names().iter().map(|n| ControllerSpec::preset(n).unwrap()).collect();
     specs.extend([estimated, levant]);
+    // The first step allocates the batch's outcome column (once).
+    envs.step(&a64, None).unwrap();
     for spec in specs {
         let name = spec.to_json();
         let mut batch = ControllerBatch::new(&spec, &config.scenario.nominal, config.dt_s, n).unwrap();
@@ -65,6 +67,8 @@ fn residual_stepping_does_not_allocate() {
         let batch = BatchEnv::new(Arc::clone(&config), n, 1, AutoresetMode::NextStep, 1).unwrap();
         let mut batch = ResidualBatch::new(batch, 0.5, Some(&spec)).unwrap();
         let mut env = ResidualEnv::new(Env::new(Arc::clone(&config), 1), 0.5, Some(&spec)).unwrap();
+        // The first step allocates the batch's outcome column (once).
+        batch.step(&actions, None).unwrap();
         let counted = allocation_counter::measure(|| {
             for k in 0..500 {
                 batch.step(&actions, (k % 2 == 0).then_some(offsets.as_slice())).unwrap();

@@ -180,7 +180,7 @@ fn rollout(h: &mut Fnv, env: &mut Env, actions: &mut XorShift, steps: u32) {
         h.reference(&env.reference());
         h.vec3(&env.state().q);
         h.vec3(&env.state().qd);
-        h.vec3(env.applied_torque());
+        h.vec3(&env.applied_torque());
     }
     for m in env.running_metrics().to_array() {
         h.f64(m);

@@ -2,9 +2,9 @@
 //!
 //! Environments are independent (each owns its generator), so the results are identical to
 //! stepping them one by one, for any thread count. Stepping on the calling thread (`threads` = 1,
-//! or a batch of at most one run of 64) allocates nothing: outcomes are written into
-//! per-environment slots, and [`BatchEnv::write_step`] gathers them into the caller's contiguous
-//! buffers. A step on several threads makes one small allocation per helper thread and one for
+//! or a batch of at most one run of 64) allocates nothing after the first step: outcomes are
+//! written into the caller's buffers ([`BatchEnv::step_into`]) or the batch's outcome column
+//! ([`BatchEnv::step`], allocated at the first), which [`BatchEnv::write_step`] gathers. A step on several threads makes one small allocation per helper thread and one for
 //! their shared record ([`crate::share`]), whatever N.
 
 use std::sync::Arc;
@@ -16,7 +16,7 @@ use crate::config::EnvConfig;
 use crate::share::share_runs;
 use multiversion::multiversion;
 
-use crate::env::{Env, EpisodeOver, PlantInput, StepOutcome, Termination};
+use crate::env::{Env, EpisodeOver, PlantInput, Shared, StepOutcome, Termination};
 use crate::lanes::{F64x4, F64x8, Real};
 use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
@@ -157,11 +157,11 @@ impl std::fmt::Display for BatchError {
 
 impl std::error::Error for BatchError {}
 
-/// Per-environment result of the last step.
+/// An environment of the batch and what the last step did to it (its outcome row is the caller's
+/// buffers' or the batch's outcome column, [`StepRows`]).
 #[derive(Clone, Debug)]
 pub(crate) struct Slot {
     env: Env,
-    outcome: OutcomeRow,
     /// An episode ended in this step: its metrics are the environment's
     /// [`Env::last_episode_metrics`] (kept through the same-step reset), and in same-step mode
     /// its last observation is the batch's `final_obs` row.
@@ -199,20 +199,19 @@ const NO_OUTCOME: OutcomeRow =
 
 impl Slot {
     fn new(env: Env) -> Self {
-        Slot { env, outcome: NO_OUTCOME, ended: false, was_reset: false }
+        Slot { env, ended: false, was_reset: false }
     }
 
     /// Forgets the results of the last step.
     fn clear(&mut self) {
-        self.outcome = NO_OUTCOME;
         self.ended = false;
         self.was_reset = false;
     }
 
     /// The first half of a step: resets the environment where its episode is over in next-step
-    /// mode (`None`: nothing to integrate), else the plant's inputs ([`Env::begin_step`]). (In
-    /// same-step mode an episode never stays over, so only a disabled autoreset reports
-    /// [`EpisodeOver`]; the outcome of the step before is then kept.)
+    /// mode (`None`: nothing to integrate, the step's outcome is [`NO_OUTCOME`]), else the plant's
+    /// inputs ([`Env::begin_step`]). (In same-step mode an episode never stays over, so only a
+    /// disabled autoreset reports [`EpisodeOver`].)
     #[inline]
     fn begin(
         &mut self,
@@ -224,15 +223,15 @@ impl Slot {
         self.was_reset = false;
         if self.env.is_done() && mode == AutoresetMode::NextStep {
             self.env.reset(None);
-            self.outcome = NO_OUTCOME;
             self.was_reset = true;
             return Ok(None);
         }
         self.env.begin_step(action, offset).map(Some)
     }
 
-    /// The second half of a step, after the plant was advanced with `input`. In same-step mode
-    /// `final_obs` is this slot's row of the batch's final observations (`None` in the others).
+    /// The second half of a step, after the plant was advanced with `input`; returns its outcome.
+    /// In same-step mode `final_obs` is this slot's row of the batch's final observations (`None`
+    /// in the others).
     #[inline]
     fn finish(
         &mut self,
@@ -240,9 +239,8 @@ impl Slot {
         input: &PlantInput,
         reference: Option<Reference>,
         final_obs: Option<&mut [f32; OBS_DIM]>,
-    ) {
+    ) -> OutcomeRow {
         let outcome = self.env.finish_step(action, input, reference);
-        self.outcome = OutcomeRow::of(&outcome);
         if outcome.terminated || outcome.truncated {
             self.ended = true;
             if let Some(row) = final_obs {
@@ -250,12 +248,12 @@ impl Slot {
                 self.env.reset(None);
             }
         }
+        OutcomeRow::of(&outcome)
     }
 
-    /// Writes this slot's results into row `i` of the output buffers.
+    /// Writes this slot's observation and the step's outcome `o` into row `i` of the buffers.
     #[inline]
-    fn write_row(&self, out: &mut StepBuffers<'_>, i: usize) {
-        let o = &self.outcome;
+    fn write_row(&self, out: &mut StepBuffers<'_>, i: usize, o: &OutcomeRow) {
         out.obs[OBS_DIM * i..OBS_DIM * (i + 1)].copy_from_slice(self.env.observation());
         out.rewards[i] = o.reward;
         out.terminated[i] = o.terminated;
@@ -268,8 +266,8 @@ impl Slot {
 /// Steps one lane group (at most `W` slots, the first of them environment `first`): each
 /// environment's step up to the plant, the plants of the group integrated together in
 /// [`advance_lanes`] over lanes of `L` (`L::LANES == W`), then each environment's step after the
-/// plant. Returns the index of an environment stepped after its episode ended (autoreset
-/// disabled).
+/// plant. Returns the outcomes of the group's steps ([`NO_OUTCOME`] for a reset), or the index of
+/// an environment stepped after its episode ended (autoreset disabled).
 ///
 /// Lanes of environments that were reset instead of stepped, and the lanes past the end of a
 /// short group, carry a copy of a stepped lane with zero substeps (left unchanged, discarded).
@@ -281,7 +279,7 @@ fn step_group<const W: usize, L: Real>(
     actions: ActionRows<'_>,
     offsets: Option<&[f64]>,
     mode: AutoresetMode,
-) -> Result<(), usize> {
+) -> Result<[OutcomeRow; W], usize> {
     let row = |v: &[f64], i: usize| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
     let mut inputs: [Option<PlantInput>; W] = [None; W];
     for (j, slot) in group.iter_mut().enumerate() {
@@ -296,14 +294,16 @@ fn step_group<const W: usize, L: Real>(
     advance_group::<W, L>(&mut envs, &inputs);
     let references = group_references::<W, L>(&envs, &inputs);
     let mut final_rows = final_obs.iter_mut();
+    let mut outcomes = [NO_OUTCOME; W];
     for (j, slot) in group.iter_mut().enumerate() {
         // One row per slot in same-step mode, none in the others.
         let final_row = final_rows.next();
         if let Some(input) = inputs[j] {
-            slot.finish(&actions.row(first + j), &input, references.as_ref().map(|r| r.lane(j)), final_row);
+            let reference = references.as_ref().map(|r| r.lane(j));
+            outcomes[j] = slot.finish(&actions.row(first + j), &input, reference, final_row);
         }
     }
-    Ok(())
+    Ok(outcomes)
 }
 
 /// Whether the calling `multiversion` clone steps lane groups of eight in [`F64x8`] (true) or of
@@ -481,7 +481,7 @@ fn step_run<'a, 'b>(
     actions: ActionRows<'b>,
     offsets: Option<&[f64]>,
     mode: AutoresetMode,
-    out: Option<StepBuffers<'a>>,
+    out: StepRows<'a>,
 ) -> Result<(), usize> {
     if wide_groups!() {
         step_run_in::<8, F64x8>(slots, final_obs, first, actions, offsets, mode, out)
@@ -499,21 +499,34 @@ fn step_run_in<'a, const W: usize, L: Real>(
     actions: ActionRows<'_>,
     offsets: Option<&[f64]>,
     mode: AutoresetMode,
-    mut out: Option<StepBuffers<'a>>,
+    mut out: StepRows<'a>,
 ) -> Result<(), usize> {
     let mut final_groups = final_obs.chunks_mut(W);
     for (g, group) in slots.chunks_mut(W).enumerate() {
         let final_group = final_groups.next().unwrap_or_default();
-        step_group::<W, L>(group, final_group, first + g * W, actions, offsets, mode)?;
+        let outcomes = step_group::<W, L>(group, final_group, first + g * W, actions, offsets, mode)?;
         // Each group's rows right after its step, while its slots are in cache (a second pass
         // over the run would read every slot again: 35 MB at N = 16384 on one thread).
-        if let Some(out) = out.as_mut() {
-            for (j, slot) in group.iter().enumerate() {
-                slot.write_row(out, g * W + j);
+        match &mut out {
+            StepRows::Buffers(out) => {
+                for (j, slot) in group.iter().enumerate() {
+                    slot.write_row(out, g * W + j, &outcomes[j]);
+                }
+            }
+            StepRows::Kept(column) => {
+                column[g * W..g * W + group.len()].copy_from_slice(&outcomes[..group.len()]);
             }
         }
     }
     Ok(())
+}
+
+/// Where a run of slots leaves its step's results: the caller's buffers ([`BatchEnv::step_into`])
+/// or the batch's outcome column ([`BatchEnv::step`]; the observations stay in the environments,
+/// [`BatchEnv::write_step`] gathers both).
+enum StepRows<'a> {
+    Buffers(StepBuffers<'a>),
+    Kept(&'a mut [OutcomeRow]),
 }
 
 /// Contiguous output buffers of one batched step (row i belongs to environment i).
@@ -556,6 +569,9 @@ pub struct BatchEnv {
     /// The observations that ended the episodes of the last step, row i for environment i where
     /// its slot `ended` (same-step mode; empty in the others, which keep no final observation).
     final_obs: Vec<[f32; OBS_DIM]>,
+    /// The outcomes of the last [`BatchEnv::step`], row i for environment i: empty until the first
+    /// such step (a batch stepped only with [`BatchEnv::step_into`] never holds them).
+    outcomes: Vec<OutcomeRow>,
     mode: AutoresetMode,
     pool: Option<Arc<rayon::ThreadPool>>,
     threads: usize,
@@ -576,10 +592,13 @@ impl BatchEnv {
         threads: usize,
     ) -> Result<Self, BatchError> {
         let pool = thread_pool(threads)?.map(Arc::new);
-        let slots =
-            (0..n).map(|i| Slot::new(Env::new(Arc::clone(&config), seed.wrapping_add(i as u64)))).collect();
+        // One copy of the configuration's derived constants for all (`Env::new` makes one each).
+        let shared = Arc::new(Shared::new(config));
+        let slots = (0..n)
+            .map(|i| Slot::new(Env::with_shared(Arc::clone(&shared), seed.wrapping_add(i as u64))))
+            .collect();
         let final_obs = if mode == AutoresetMode::SameStep { vec![[0.0; OBS_DIM]; n] } else { Vec::new() };
-        Ok(Self { slots, final_obs, mode, pool, threads })
+        Ok(Self { slots, final_obs, outcomes: Vec::new(), mode, pool, threads })
     }
 
     /// Number of environments.
@@ -619,6 +638,9 @@ impl BatchEnv {
         let slot = &mut self.slots[i];
         slot.env.reset(seed);
         slot.clear();
+        if let Some(outcome) = self.outcomes.get_mut(i) {
+            *outcome = NO_OUTCOME;
+        }
     }
 
     /// Steps every environment with normalized actions (N×3) and optional torque offsets (N×3, N·m).
@@ -631,7 +653,12 @@ impl BatchEnv {
     /// [`BatchEnv::step`] with the actions as [`ActionRows`] (float32 or float64, clipped or not).
     pub fn step_rows(&mut self, actions: ActionRows<'_>, offsets: Option<&[f64]>) -> Result<(), BatchError> {
         self.check_inputs(actions, offsets)?;
-        self.run(actions, offsets, None)
+        // The outcome column, at the first such step (the only allocation of the batch's steps).
+        self.outcomes.resize(self.slots.len(), NO_OUTCOME);
+        let mut outcomes = std::mem::take(&mut self.outcomes);
+        let result = self.run(actions, offsets, StepRows::Kept(&mut outcomes));
+        self.outcomes = outcomes;
+        result
     }
 
     /// [`BatchEnv::step`], with each environment reading its row of `actions` (float32 or float64,
@@ -645,7 +672,9 @@ impl BatchEnv {
     ) -> Result<(), BatchError> {
         self.check_inputs(actions, offsets)?;
         check_buffers(&out, self.slots.len())?;
-        self.run(actions, offsets, Some(out))
+        // The outcomes are the caller's now: the column (if any) holds no step's any more.
+        self.outcomes.clear();
+        self.run(actions, offsets, StepRows::Buffers(out))
     }
 
     /// Checks that `actions` (and `offsets`, if given) hold N×3 values, naming the argument.
@@ -669,7 +698,7 @@ impl BatchEnv {
         &mut self,
         actions: ActionRows<'_>,
         offsets: Option<&[f64]>,
-        out: Option<StepBuffers<'_>>,
+        out: StepRows<'_>,
     ) -> Result<(), BatchError> {
         let mode = self.mode;
         if mode == AutoresetMode::Disabled {
@@ -686,7 +715,7 @@ impl BatchEnv {
         } else {
             let pool = self.pool.as_deref();
             let step = |(c, (run, finals)): (usize, (&mut [Slot], &mut [[f32; OBS_DIM]])),
-                        rows: Option<StepBuffers<'_>>| {
+                        rows: StepRows<'_>| {
                 step_run(run, finals, c * PAR_MIN_LEN, actions, offsets, mode, rows)
             };
             // Each run's rows of the final observations (empty slices outside same-step mode).
@@ -694,8 +723,11 @@ impl BatchEnv {
             let with_finals =
                 slots.chunks_mut(PAR_MIN_LEN).map(move |run| (run, final_runs.next().unwrap_or_default()));
             match out {
-                None => share_runs(pool, with_finals.enumerate(), |run| step(run, None)),
-                Some(out) => {
+                StepRows::Kept(column) => {
+                    let runs = with_finals.zip(column.chunks_mut(PAR_MIN_LEN)).enumerate();
+                    share_runs(pool, runs, |(c, (run, rows))| step((c, run), StepRows::Kept(rows)))
+                }
+                StepRows::Buffers(out) => {
                     let runs = with_finals
                         .zip(out.obs.chunks_mut(PAR_MIN_LEN * OBS_DIM))
                         .zip(out.rewards.chunks_mut(PAR_MIN_LEN))
@@ -719,7 +751,7 @@ impl BatchEnv {
                                 reward_terms,
                                 termination,
                             };
-                            step((c, run), Some(rows))
+                            step((c, run), StepRows::Buffers(rows))
                         },
                     )
                 }
@@ -764,11 +796,13 @@ impl BatchEnv {
         Ok(())
     }
 
-    /// Gathers the last step's results into contiguous buffers.
+    /// Gathers the results of the last [`BatchEnv::step`] into contiguous buffers: the current
+    /// observations and the step's outcome rows (after a reset, or a [`BatchEnv::step_into`] that
+    /// wrote its rows to its own buffers, those of no step: zero reward, no flags).
     pub fn write_step(&self, mut out: StepBuffers<'_>) -> Result<(), BatchError> {
         check_buffers(&out, self.slots.len())?;
         for (i, slot) in self.slots.iter().enumerate() {
-            slot.write_row(&mut out, i);
+            slot.write_row(&mut out, i, self.outcomes.get(i).unwrap_or(&NO_OUTCOME));
         }
         Ok(())
     }
@@ -934,12 +968,14 @@ mod tests {
         let mut four: Vec<Slot> = (0..n).map(|i| Slot::new(lone_env(i))).collect();
         let mut eight: Vec<Slot> = (0..n).map(|i| Slot::new(lone_env(i))).collect();
         let mut reset_steps = std::collections::BTreeSet::new();
+        let (mut four_out, mut eight_out) = (vec![NO_OUTCOME; n], vec![NO_OUTCOME; n]);
         for step in 0..90u32 {
             let actions: Vec<f64> = (0..n).flat_map(|i| action(step, i).as_slice().to_vec()).collect();
             let mode = AutoresetMode::NextStep;
-            step_run_in::<4, F64x4>(&mut four, &mut [], 0, ActionRows::f64(&actions), None, mode, None)
+            let rows = ActionRows::f64(&actions);
+            step_run_in::<4, F64x4>(&mut four, &mut [], 0, rows, None, mode, StepRows::Kept(&mut four_out))
                 .unwrap();
-            step_run_in::<8, F64x8>(&mut eight, &mut [], 0, ActionRows::f64(&actions), None, mode, None)
+            step_run_in::<8, F64x8>(&mut eight, &mut [], 0, rows, None, mode, StepRows::Kept(&mut eight_out))
                 .unwrap();
             for (i, env) in lone.iter_mut().enumerate() {
                 let (reset, outcome) = if env.is_done() {
@@ -949,10 +985,10 @@ mod tests {
                 } else {
                     (false, OutcomeRow::of(&env.step(&action(step, i), &Vec3::zeros()).unwrap()))
                 };
-                for (width, slot) in [(4, &four[i]), (8, &eight[i])] {
+                for (width, slot, got) in [(4, &four[i], &four_out[i]), (8, &eight[i], &eight_out[i])] {
                     let at = format!("width {width}, step {step}, environment {i}");
                     assert_eq!(slot.was_reset, reset, "{at}: reset");
-                    assert_eq!(format!("{:?}", slot.outcome), format!("{outcome:?}"), "{at}: outcome");
+                    assert_eq!(format!("{got:?}"), format!("{outcome:?}"), "{at}: outcome");
                     let bits = |o: &[f32; OBS_DIM]| o.map(f32::to_bits);
                     assert_eq!(bits(slot.env.observation()), bits(env.observation()), "{at}: observation");
                     assert_eq!(slot.env.state().q.map(f64::to_bits), env.state().q.map(f64::to_bits), "{at}");

@@ -464,9 +464,9 @@ mod tests {
             println!("{name:>20}: {bytes} B");
         }
         assert!(size_of::<Trajectory>() <= 128, "{parts:?}");
-        assert!(size_of::<MetricsAccumulator>() <= 232, "{parts:?}");
-        assert!(size_of::<Env>() <= 1064, "{parts:?}");
-        assert!(size_of::<crate::batch::Slot>() <= 1096, "{parts:?}");
+        assert!(size_of::<MetricsAccumulator>() <= 208, "{parts:?}");
+        assert!(size_of::<Env>() <= 1008, "{parts:?}");
+        assert!(size_of::<crate::batch::Slot>() <= 1016, "{parts:?}");
     }
 
     #[test]

@@ -6,7 +6,7 @@ use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
 use crate::config::EnvConfig;
-use crate::metrics::{EpisodeMetrics, MetricsAccumulator};
+use crate::metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConstants};
 use crate::observation::{angle_error, encode, OBS_DIM};
 use crate::params::PlantParams;
 use crate::plant::{advance_substeps, saturate, substeps_for, PlantState};
@@ -106,6 +106,23 @@ impl std::fmt::Display for EpisodeOver {
 
 impl std::error::Error for EpisodeOver {}
 
+/// What the environments of one configuration share: the configuration and the constants derived
+/// from it once (each environment keeps one pointer to it).
+#[derive(Debug)]
+pub(crate) struct Shared {
+    config: Arc<EnvConfig>,
+    /// The metrics' filter, copper-loss coefficient and control period.
+    metrics: MetricsConstants,
+}
+
+impl Shared {
+    /// `config` with its derived constants.
+    pub(crate) fn new(config: Arc<EnvConfig>) -> Self {
+        let metrics = MetricsConstants::new(&config.metrics, config.dt_s);
+        Shared { config, metrics }
+    }
+}
+
 /// A single spherical-actuator environment.
 ///
 /// All randomness comes from one ChaCha8 generator ([`EnvRng`], the stream of
@@ -113,7 +130,7 @@ impl std::error::Error for EpisodeOver {}
 /// same seed gives the same episode bit for bit; without a seed the generator continues.
 #[derive(Clone, Debug)]
 pub struct Env {
-    config: Arc<EnvConfig>,
+    shared: Arc<Shared>,
     rng: EnvRng,
     /// The episode's true plant, disturbance and sensors; the disturbance noise and the sensor
     /// memory (previous angles, delay line) run in place.
@@ -122,7 +139,6 @@ pub struct Env {
     state: PlantState,
     step_index: u32,
     prev_action: Vec3,
-    applied_torque: Vec3,
     obs: [f32; OBS_DIM],
     /// The running episode's metrics; after an episode ended, its totals until the first step of
     /// the next one (`ended_metrics_kept`), which are [`Env::last_episode_metrics`].
@@ -132,31 +148,41 @@ pub struct Env {
     /// accumulator or copy of the ended episode's metrics).
     ended_metrics_kept: bool,
     done: bool,
-    episode_seed: Option<u64>,
+    /// The seed of the last reset where `seeded` (an `Option<u64>` in two fields: the flag packs
+    /// with the other flags, 8 bytes less).
+    episode_seed: u64,
+    seeded: bool,
 }
 
 impl Env {
     /// A new environment, reset with `seed`. `config` must be valid ([`EnvConfig::preset`] and
     /// [`EnvConfig::from_json`] validate; a hand-built one should pass [`EnvConfig::validate`]).
     pub fn new(config: Arc<EnvConfig>, seed: u64) -> Self {
+        Self::with_shared(Arc::new(Shared::new(config)), seed)
+    }
+
+    /// A new environment of `shared`'s configuration, reset with `seed` (the batch's
+    /// environments share one [`Shared`]).
+    pub(crate) fn with_shared(shared: Arc<Shared>, seed: u64) -> Self {
+        let config = &shared.config;
         let mut rng = EnvRng::seed_from_u64(seed);
         let sampled = config.scenario.draw(&mut rng);
         let trajectory = config.trajectory.instantiate(&mut rng, &config.trajectory_limits);
-        let metrics = MetricsAccumulator::new(&config.metrics, config.dt_s);
+        let metrics = MetricsAccumulator::new();
         let mut env = Env {
             sampled,
             trajectory,
             state: PlantState::at(Vec3::zeros(), Vec3::zeros()),
             step_index: 0,
             prev_action: Vec3::zeros(),
-            applied_torque: Vec3::zeros(),
             obs: [0.0; OBS_DIM],
             metrics,
             ended_metrics_kept: false,
             done: false,
-            episode_seed: None,
+            episode_seed: 0,
+            seeded: false,
             rng,
-            config,
+            shared,
         };
         env.reset(Some(seed));
         env
@@ -168,8 +194,9 @@ impl Env {
         if let Some(seed) = seed {
             self.rng = EnvRng::seed_from_u64(seed);
         }
-        self.episode_seed = seed;
-        let config = Arc::clone(&self.config);
+        (self.episode_seed, self.seeded) = (seed.unwrap_or(0), seed.is_some());
+        let shared = Arc::clone(&self.shared);
+        let config = &*shared.config;
         self.sampled = config.scenario.draw(&mut self.rng);
         self.trajectory = config.trajectory.instantiate(&mut self.rng, &config.trajectory_limits);
         let reference = config.trajectory.sample(&self.trajectory, 0.0);
@@ -180,7 +207,6 @@ impl Env {
         self.state = PlantState::at(q0, qd0);
         self.step_index = 0;
         self.prev_action = Vec3::zeros();
-        self.applied_torque = Vec3::zeros();
         // The ended episode's totals stay until the next step (`last_episode_metrics`); a reset
         // in the middle of an episode drops the running one's.
         self.ended_metrics_kept |= self.done;
@@ -200,7 +226,7 @@ impl Env {
     /// [−1, 1]³ (the Python layer validates it); the saturation models the actuator.
     pub fn step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<StepOutcome, EpisodeOver> {
         let input = self.begin_step(action, offset_nm)?;
-        let config = &*self.config;
+        let config = &*self.shared.config;
         let plant = self.sampled.plant.params(&config.scenario.nominal);
         let substeps = substeps_for(&self.state.q, &plant, config.dt_s, config.substeps);
         advance_substeps(&mut self.state, &input.tau_sat, &input.disturbance, &plant, config.dt_s, substeps);
@@ -219,7 +245,7 @@ impl Env {
             self.metrics.reset();
             self.ended_metrics_kept = false;
         }
-        let config = &*self.config;
+        let config = &*self.shared.config;
         let plant = &config.scenario.nominal;
         let t0 = f64::from(self.step_index) * config.dt_s;
         let tau_cmd = offset_nm + Vec3::from_fn(|i, _| action[i] * plant.torque_limit_nm[i]);
@@ -233,7 +259,7 @@ impl Env {
     /// `finish_step`).
     #[inline]
     pub(crate) fn plant_mut(&mut self) -> (&mut PlantState, PlantParams) {
-        (&mut self.state, self.sampled.plant.params(&self.config.scenario.nominal))
+        (&mut self.state, self.sampled.plant.params(&self.shared.config.scenario.nominal))
     }
 
     /// The second half of [`Env::step`], after the plant has been advanced with `input`:
@@ -247,19 +273,20 @@ impl Env {
         input: &PlantInput,
         reference: Option<Reference>,
     ) -> StepOutcome {
-        let config = &*self.config;
+        let config = &*self.shared.config;
         let tau_limit_nm = &config.scenario.nominal.torque_limit_nm;
         let tau_sat = input.tau_sat;
         self.sampled.disturbance.advance(config.dt_s, &mut self.rng);
         self.step_index += 1;
-        self.applied_torque = tau_sat;
 
         let termination = Termination::of(&self.state, config);
         let terminated = termination.is_some();
         let truncated = !terminated && self.step_index >= config.horizon_steps;
 
         let terms = if termination == Some(Termination::NonFinite) {
-            // Keep the last finite observation; the reward is the penalty alone.
+            // Keep the last finite observation; the reward is the penalty alone. The step's
+            // errors are not counted, its torque is the applied one.
+            self.metrics.hold_torque(&tau_sat);
             RewardTerms { termination: -config.reward.termination_penalty, ..RewardTerms::default() }
         } else {
             let reference = reference.unwrap_or_else(|| {
@@ -267,7 +294,7 @@ impl Env {
             });
             let e = angle_error(&self.state.q, &reference.q);
             let ed = self.state.qd - reference.qd;
-            self.metrics.push(&e, &tau_sat, &self.state.qd, tau_limit_nm, &config.metrics, config.dt_s);
+            self.metrics.push(&self.shared.metrics, &e, &tau_sat, &self.state.qd, tau_limit_nm);
             let (qm, qdm) =
                 self.sampled.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
             let terms =
@@ -296,13 +323,13 @@ impl Env {
 
     /// The configuration.
     pub fn config(&self) -> &Arc<EnvConfig> {
-        &self.config
+        &self.shared.config
     }
 
     /// True plant, disturbance and sensors of the current episode (never in the observation), the
     /// disturbance noise and the sensors' memory at their current values.
     pub fn sampled(&self) -> SampledScenario {
-        self.sampled.scenario(&self.config.scenario.nominal)
+        self.sampled.scenario(&self.shared.config.scenario.nominal)
     }
 
     /// True state of the plant.
@@ -318,13 +345,19 @@ impl Env {
         // Every step with a finite state records its error in the metrics, the others end the
         // episode: the recorded steps are the index of the current observation.
         let steps = if self.ended_metrics_kept { 0 } else { self.metrics.steps() };
-        let t_s = f64::from(steps) * self.config.dt_s;
-        self.config.trajectory.sample(&self.trajectory, t_s)
+        let t_s = f64::from(steps) * self.shared.config.dt_s;
+        self.shared.config.trajectory.sample(&self.trajectory, t_s)
     }
 
     /// Torque command applied in the last step (after saturation), N·m.
-    pub fn applied_torque(&self) -> &Vec3 {
-        &self.applied_torque
+    pub fn applied_torque(&self) -> Vec3 {
+        // The metrics' filter memory holds it (pushed, or held after a non-finite state), zero
+        // before the episode's first step.
+        if self.ended_metrics_kept {
+            Vec3::zeros()
+        } else {
+            self.metrics.last_torque()
+        }
     }
 
     /// Control steps taken in this episode.
@@ -334,7 +367,7 @@ impl Env {
 
     /// Simulated time of this episode, s.
     pub fn time_s(&self) -> f64 {
-        f64::from(self.step_index) * self.config.dt_s
+        f64::from(self.step_index) * self.shared.config.dt_s
     }
 
     /// The episode is over (terminated or truncated).
@@ -344,7 +377,7 @@ impl Env {
 
     /// Metrics of the running episode so far.
     pub fn running_metrics(&self) -> EpisodeMetrics {
-        self.running_accumulator().finish(self.config.dt_s)
+        self.running_accumulator().finish(&self.shared.metrics)
     }
 
     /// The running episode's accumulator: a cleared one while `metrics` still holds the ended
@@ -361,11 +394,11 @@ impl Env {
     /// next episode (resets in between keep them); `None` before an episode ended and once the
     /// next one has taken a step.
     pub fn last_episode_metrics(&self) -> Option<EpisodeMetrics> {
-        (self.done || self.ended_metrics_kept).then(|| self.metrics.finish(self.config.dt_s))
+        (self.done || self.ended_metrics_kept).then(|| self.metrics.finish(&self.shared.metrics))
     }
 
     /// The seed passed to the last reset, if any.
     pub fn episode_seed(&self) -> Option<u64> {
-        self.episode_seed
+        self.seeded.then_some(self.episode_seed)
     }
 }

@@ -130,13 +130,33 @@ impl HighPass {
     }
 }
 
-/// Streaming accumulator of [`EpisodeMetrics`]. It keeps the high-pass filter of the
-/// configuration it was made with, not the configuration: [`push`](Self::push) and
-/// [`finish`](Self::finish) take the same [`MetricsConfig`] and control period (an environment
-/// holds them in its shared configuration, so that each of many environments keeps 24 bytes less).
+/// The constants [`MetricsAccumulator`] works with: the high-pass filter of `hf_power` (from the
+/// cut-off and the control period), the copper-loss coefficient and the control period. Made once
+/// per configuration ([`MetricsConstants::new`]) and shared by its environments, so that an
+/// accumulator is only its sums and filter memory.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MetricsAccumulator {
+pub struct MetricsConstants {
     filter: HighPass,
+    copper_loss_w_per_nm2: f64,
+    dt_s: f64,
+}
+
+impl MetricsConstants {
+    /// The constants of `config` at control period `dt_s` (s).
+    pub fn new(config: &MetricsConfig, dt_s: f64) -> Self {
+        MetricsConstants {
+            filter: HighPass::butterworth(config.hf_cutoff_hz, dt_s),
+            copper_loss_w_per_nm2: config.copper_loss_w_per_nm2,
+            dt_s,
+        }
+    }
+}
+
+/// Streaming accumulator of [`EpisodeMetrics`]: sums and filter memory only, the constants are
+/// the caller's ([`MetricsConstants`], the same for every [`push`](Self::push) and
+/// [`finish`](Self::finish) of an episode).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct MetricsAccumulator {
     steps: u32,
     sum_sq_err: f64,
     max_abs_err: f64,
@@ -148,7 +168,7 @@ pub struct MetricsAccumulator {
     sum_sq_tau: Vec3,
     sum_sq_high: f64,
     // Filter memory per axis: x[k−1], x[k−2], y[k−1], y[k−2]; x[k−1] is also the previous
-    // torque of the total variation.
+    // torque of the total variation and the environment's applied torque (`last_torque`).
     x1: Vec3,
     x2: Vec3,
     y1: Vec3,
@@ -157,56 +177,26 @@ pub struct MetricsAccumulator {
 }
 
 impl MetricsAccumulator {
-    /// An empty accumulator for control period `dt_s`.
-    pub fn new(config: &MetricsConfig, dt_s: f64) -> Self {
-        Self::with_filter(HighPass::butterworth(config.hf_cutoff_hz, dt_s))
-    }
-
-    fn with_filter(filter: HighPass) -> Self {
-        let z = Vec3::zeros();
-        Self {
-            filter,
-            steps: 0,
-            sum_sq_err: 0.0,
-            max_abs_err: 0.0,
-            sum_abs_err: 0.0,
-            total_variation: 0.0,
-            saturated_steps: 0,
-            energy_j: 0.0,
-            sum_tau: z,
-            sum_sq_tau: z,
-            sum_sq_high: 0.0,
-            x1: z,
-            x2: z,
-            y1: z,
-            y2: z,
-            failed: false,
-        }
+    /// An empty accumulator.
+    pub fn new() -> Self {
+        Self::default()
     }
 
     /// Clears the accumulator for a new episode.
     pub fn reset(&mut self) {
-        *self = Self::with_filter(self.filter);
+        *self = Self::new();
     }
 
     /// Adds one control step: true error `e` (rad), applied torque `tau` (N·m), true rate `qd`
-    /// (rad/s), torque limits `tau_max` (N·m); `config` and `dt_s` (s) those given to
-    /// [`new`](Self::new).
+    /// (rad/s), torque limits `tau_max` (N·m).
     #[inline]
-    pub fn push(
-        &mut self,
-        e: &Vec3,
-        tau: &Vec3,
-        qd: &Vec3,
-        tau_max: &[f64; 3],
-        config: &MetricsConfig,
-        dt_s: f64,
-    ) {
+    pub fn push(&mut self, c: &MetricsConstants, e: &Vec3, tau: &Vec3, qd: &Vec3, tau_max: &[f64; 3]) {
+        let dt_s = c.dt_s;
         if self.steps == 0 {
             self.x1 = *tau;
             self.x2 = *tau;
         }
-        let copper_loss = config.copper_loss_w_per_nm2;
+        let copper_loss = c.copper_loss_w_per_nm2;
         let mut saturated = false;
         for i in 0..3 {
             let err = e[i].abs();
@@ -220,7 +210,7 @@ impl MetricsAccumulator {
             self.energy_j += (copper_loss * tau[i] * tau[i] + (tau[i] * qd[i]).max(0.0)) * dt_s;
             self.sum_tau[i] += tau[i];
             self.sum_sq_tau[i] += tau[i] * tau[i];
-            let f = &self.filter;
+            let f = &c.filter;
             let y = f.b0 * (tau[i] - 2.0 * self.x1[i] + self.x2[i]) - f.a1 * self.y1[i] - f.a2 * self.y2[i];
             self.sum_sq_high += y * y;
             self.x2[i] = self.x1[i];
@@ -230,6 +220,18 @@ impl MetricsAccumulator {
         }
         self.saturated_steps += u32::from(saturated);
         self.steps += 1;
+    }
+
+    /// Records `tau` (N·m) as the last applied torque without counting a step: the step that ends
+    /// an episode with a non-finite state (no later step of the episode reads the filter memory
+    /// it overwrites).
+    pub fn hold_torque(&mut self, tau: &Vec3) {
+        self.x1 = *tau;
+    }
+
+    /// The torque of the last step pushed or held, N·m; zero before the first.
+    pub fn last_torque(&self) -> Vec3 {
+        self.x1
     }
 
     /// Marks the episode as failed (terminated early).
@@ -242,9 +244,9 @@ impl MetricsAccumulator {
         self.steps
     }
 
-    /// The metrics of the steps pushed so far, for the control period `dt_s` (s) given to
-    /// [`new`](Self::new).
-    pub fn finish(&self, dt_s: f64) -> EpisodeMetrics {
+    /// The metrics of the steps pushed so far with the constants `c`.
+    pub fn finish(&self, c: &MetricsConstants) -> EpisodeMetrics {
+        let dt_s = c.dt_s;
         let k = f64::from(self.steps.max(1));
         let variance: f64 = (0..3).map(|i| self.sum_sq_tau[i] - self.sum_tau[i] * self.sum_tau[i] / k).sum();
         let deg = 180.0 / std::f64::consts::PI;
@@ -268,20 +270,13 @@ mod tests {
 
     fn run(signal: impl Fn(f64) -> f64, n: usize) -> EpisodeMetrics {
         let dt = 1e-3;
-        let config = MetricsConfig::default();
-        let mut acc = MetricsAccumulator::new(&config, dt);
+        let c = MetricsConstants::new(&MetricsConfig::default(), dt);
+        let mut acc = MetricsAccumulator::new();
         for k in 0..n {
             let t = k as f64 * dt;
-            acc.push(
-                &Vec3::new(0.01, -0.01, 0.0),
-                &Vec3::repeat(signal(t)),
-                &Vec3::zeros(),
-                &[1.5; 3],
-                &config,
-                dt,
-            );
+            acc.push(&c, &Vec3::new(0.01, -0.01, 0.0), &Vec3::repeat(signal(t)), &Vec3::zeros(), &[1.5; 3]);
         }
-        acc.finish(dt)
+        acc.finish(&c)
     }
 
     #[test]

@@ -24,6 +24,8 @@ fn stepping_does_not_allocate() {
         let mut obs = vec![0.0f32; 8 * OBS_DIM];
         let (mut rewards, mut terminated, mut truncated) = (vec![0f32; 8], vec![false; 8], vec![false; 8]);
         let (mut terms, mut codes) = (vec![0f32; 40], vec![0u8; 8]);
+        // The first `step` allocates the batch's outcome column (once, outside the loop).
+        batch.step(&actions, None).unwrap();
         // allocation-counter counts the allocations of this thread only (the harness allocates on
         // its own threads at any time).
         let counted = allocation_counter::measure(|| {

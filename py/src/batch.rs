@@ -1105,7 +1105,7 @@ impl PyBatchEnv {
 
     /// Torques applied in the last step (after saturation), (N, 3) float64, N·m.
     fn applied_torques<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let rows: Vec<_> = (0..self.envs().len()).map(|i| *self.envs().env(i).applied_torque()).collect();
+        let rows: Vec<_> = (0..self.envs().len()).map(|i| self.envs().env(i).applied_torque()).collect();
         vec3_rows(py, &rows)
     }
 
