@@ -132,8 +132,8 @@ impl Shared {
 pub struct Env {
     shared: Arc<Shared>,
     rng: EnvRng,
-    /// The episode's true plant, disturbance and sensors; the disturbance noise and the sensor
-    /// memory (previous angles, delay line) run in place.
+    /// The episode's draws (the true plant's drawn values, the disturbance, the sensors); the
+    /// disturbance noise and the sensors' memory (their latest sample) run in place.
     sampled: ScenarioDraw,
     trajectory: Trajectory,
     state: PlantState,
