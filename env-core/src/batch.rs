@@ -4,8 +4,9 @@
 //! stepping them one by one, for any thread count. Stepping on the calling thread (`threads` = 1,
 //! or a batch of at most one run of 64) allocates nothing after the first step: outcomes are
 //! written into the caller's buffers ([`BatchEnv::step_into`]) or the batch's outcome column
-//! ([`BatchEnv::step`], allocated at the first), which [`BatchEnv::write_step`] gathers. A step on several threads makes one small allocation per helper thread and one for
-//! their shared record ([`crate::share`]), whatever N.
+//! ([`BatchEnv::step`], allocated at the first), which [`BatchEnv::write_step`] gathers. A step
+//! on several threads makes one small allocation per helper thread and one for their shared
+//! record ([`crate::share`]), whatever N.
 
 use std::sync::Arc;
 

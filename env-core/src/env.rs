@@ -344,7 +344,7 @@ impl Env {
     pub fn reference(&self) -> Reference {
         // Every step with a finite state records its error in the metrics, the others end the
         // episode: the recorded steps are the index of the current observation.
-        let steps = if self.ended_metrics_kept { 0 } else { self.metrics.steps() };
+        let steps = self.running_accumulator().map_or(0, MetricsAccumulator::steps);
         let t_s = f64::from(steps) * self.shared.config.dt_s;
         self.shared.config.trajectory.sample(&self.trajectory, t_s)
     }
@@ -353,11 +353,7 @@ impl Env {
     pub fn applied_torque(&self) -> Vec3 {
         // The metrics' filter memory holds it (pushed, or held after a non-finite state), zero
         // before the episode's first step.
-        if self.ended_metrics_kept {
-            Vec3::zeros()
-        } else {
-            self.metrics.last_torque()
-        }
+        self.running_accumulator().map_or(Vec3::zeros(), MetricsAccumulator::last_torque)
     }
 
     /// Control steps taken in this episode.
@@ -377,17 +373,14 @@ impl Env {
 
     /// Metrics of the running episode so far.
     pub fn running_metrics(&self) -> EpisodeMetrics {
-        self.running_accumulator().finish(&self.shared.metrics)
+        let c = &self.shared.metrics;
+        self.running_accumulator().map_or_else(|| MetricsAccumulator::new().finish(c), |m| m.finish(c))
     }
 
-    /// The running episode's accumulator: a cleared one while `metrics` still holds the ended
-    /// episode's totals.
-    fn running_accumulator(&self) -> MetricsAccumulator {
-        let mut metrics = self.metrics;
-        if self.ended_metrics_kept {
-            metrics.reset();
-        }
-        metrics
+    /// The running episode's accumulator; `None` while `metrics` still holds the ended episode's
+    /// totals (the running episode has taken no step yet: an empty accumulator).
+    fn running_accumulator(&self) -> Option<&MetricsAccumulator> {
+        (!self.ended_metrics_kept).then_some(&self.metrics)
     }
 
     /// Metrics of the episode that ended last, from its last step until the first step of the
