@@ -20,7 +20,7 @@ use multiversion::multiversion;
 use crate::env::{Env, EpisodeOver, PlantInput, Shared, StepOutcome, Termination};
 use crate::lanes::{F64x4, F64x8, Real};
 use crate::metrics::EpisodeMetrics;
-use crate::observation::OBS_DIM;
+use crate::observation::{encode_lanes, round_lanes, write_lane, ObservationInputs, OBS_DIM};
 use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes};
 use crate::trajectory::{MultiSineLanes, Reference, ReferenceLanes, Trajectory, TrajectorySpec};
 use crate::Vec3;
@@ -230,26 +230,30 @@ impl Slot {
         self.env.begin_step(action, offset).map(Some)
     }
 
-    /// The second half of a step, after the plant was advanced with `input`; returns its outcome.
-    /// In same-step mode `final_obs` is this slot's row of the batch's final observations (`None`
-    /// in the others).
-    #[inline]
+    /// The second half of a step up to the observation, after the plant was advanced with
+    /// `input`: the step's outcome and what its observation is made of
+    /// ([`Env::finish_step_but_observation`]; the group encodes its observations together).
+    #[inline(always)]
     fn finish(
         &mut self,
         action: &Vec3,
         input: &PlantInput,
         reference: Option<Reference>,
-        final_obs: Option<&mut [f32; OBS_DIM]>,
-    ) -> OutcomeRow {
-        let outcome = self.env.finish_step(action, input, reference);
-        if outcome.terminated || outcome.truncated {
-            self.ended = true;
-            if let Some(row) = final_obs {
-                *row = *self.env.observation();
-                self.env.reset(None);
-            }
+    ) -> (OutcomeRow, Option<ObservationInputs<f64>>) {
+        let (outcome, observed) = self.env.finish_step_but_observation(action, input, reference);
+        self.ended = outcome.terminated || outcome.truncated;
+        (OutcomeRow::of(&outcome), observed)
+    }
+
+    /// After the step's observation was written: in same-step mode (`final_obs`, this slot's row
+    /// of the batch's final observations; `None` in the others) an ended episode's observation is
+    /// kept there and the environment reset.
+    #[inline(always)]
+    fn end_episode(&mut self, final_obs: Option<&mut [f32; OBS_DIM]>) {
+        if let (true, Some(row)) = (self.ended, final_obs) {
+            *row = *self.env.observation();
+            self.env.reset(None);
         }
-        OutcomeRow::of(&outcome)
     }
 
     /// Writes this slot's observation and the step's outcome `o` into row `i` of the buffers.
@@ -294,17 +298,59 @@ fn step_group<const W: usize, L: Real>(
     }
     advance_group::<W, L>(&mut envs, &inputs);
     let references = group_references::<W, L>(&envs, &inputs);
-    let mut final_rows = final_obs.iter_mut();
     let mut outcomes = [NO_OUTCOME; W];
+    let mut observed = [None; W];
     for (j, slot) in group.iter_mut().enumerate() {
-        // One row per slot in same-step mode, none in the others.
-        let final_row = final_rows.next();
         if let Some(input) = inputs[j] {
             let reference = references.as_ref().map(|r| r.lane(j));
-            outcomes[j] = slot.finish(&actions.row(first + j), &input, reference, final_row);
+            (outcomes[j], observed[j]) = slot.finish(&actions.row(first + j), &input, reference);
         }
     }
+    observe_group::<W, L>(group.iter_mut().map(|slot| &mut slot.env), &observed);
+    // One row per slot in same-step mode, none in the others.
+    let mut final_rows = final_obs.iter_mut();
+    for slot in group.iter_mut() {
+        slot.end_episode(final_rows.next());
+    }
     Ok(outcomes)
+}
+
+/// Encodes the new observations of a lane group's environments together ([`encode_lanes`] over
+/// lanes of `L`) and writes `observed[j]`'s into the j-th of `envs`; an environment without one
+/// (`None`: not stepped, or a non-finite state) keeps its observation. Where the environments'
+/// observation scales differ (`step_lanes`' environments need not share a configuration), each is
+/// encoded alone, with the same bits.
+#[inline(always)]
+fn observe_group<'e, const W: usize, L: Real>(
+    envs: impl Iterator<Item = &'e mut Env>,
+    observed: &[Option<ObservationInputs<f64>>; W],
+) {
+    let mut envs: [Option<&mut Env>; W] = {
+        let mut envs = envs;
+        std::array::from_fn(|_| envs.next())
+    };
+    let Some(any) = observed.iter().position(Option::is_some) else { return };
+    let config = envs[any].as_ref().expect("an observed lane has its environment").config();
+    let (config, scales) = (Arc::as_ptr(config), config.observation);
+    let shared = envs.iter().zip(observed).all(|(env, o)| match (env, o) {
+        (Some(env), Some(_)) => Arc::as_ptr(env.config()) == config || env.config().observation == scales,
+        _ => true,
+    });
+    if shared {
+        let rounded = round_lanes::<W, L>(&encode_lanes(&scales, &ObservationInputs::gather(observed)));
+        for (j, env) in envs.iter_mut().enumerate() {
+            if let (Some(env), Some(_)) = (env, observed[j]) {
+                write_lane(env.observation_mut(), &rounded, j);
+            }
+        }
+    } else {
+        for (env, o) in envs.iter_mut().zip(observed) {
+            if let (Some(env), Some(inputs)) = (env, o) {
+                let components = encode_lanes::<f64>(&env.config().observation, inputs);
+                write_lane(env.observation_mut(), &round_lanes::<1, f64>(&components), 0);
+            }
+        }
+    }
 }
 
 /// Whether the calling `multiversion` clone steps lane groups of eight in [`F64x8`] (true) or of
@@ -459,11 +505,19 @@ fn step_lanes_in<const W: usize, L: Real>(
         }
         advance_group::<W, L>(&mut lanes, &inputs);
         let references = group_references::<W, L>(&lanes, &inputs);
+        let mut observed = [None; W];
         for (j, env) in group.iter_mut().enumerate() {
             let reference = references.as_ref().map(|r| r.lane(j));
-            outcomes[first + j] =
-                inputs[j].map(|input| env.finish_step(&actions[first + j], &input, reference));
+            // Not `Option::map` with a closure: LLVM left that closure out of line, outside the
+            // `multiversion` clone's instruction set.
+            outcomes[first + j] = None;
+            if let Some(input) = inputs[j] {
+                let (outcome, observation) =
+                    env.finish_step_but_observation(&actions[first + j], &input, reference);
+                (outcomes[first + j], observed[j]) = (Some(outcome), observation);
+            }
         }
+        observe_group::<W, L>(group.iter_mut(), &observed);
     }
 }
 
@@ -942,6 +996,42 @@ mod tests {
                 }
             }
             assert!(lone.iter().any(Env::is_done) && lone.iter().any(|e| !e.is_done()));
+        }
+    }
+
+    /// `step_lanes`' environments need not share a configuration: a group of environments of
+    /// three configurations (observation scales, trajectory, scenario differ) steps each as alone,
+    /// bit for bit (its references and observations are then made per environment).
+    #[test]
+    fn groups_of_mixed_configurations_step_as_lone_environments() {
+        let mut scaled = EnvConfig::preset("uncertain").unwrap();
+        scaled.observation.angle_rad = 0.5;
+        scaled.observation.rate_rad_s = 3.0;
+        let configs: Vec<Arc<EnvConfig>> =
+            [EnvConfig::preset("uncertain").unwrap(), scaled, EnvConfig::preset("noisy").unwrap()]
+                .into_iter()
+                .map(|mut c| {
+                    c.horizon_steps = 60;
+                    Arc::new(c)
+                })
+                .collect();
+        let n = 11;
+        let envs =
+            || (0..n).map(|i| Env::new(Arc::clone(&configs[i % 3]), 70 + i as u64)).collect::<Vec<_>>();
+        let (mut lone, mut grouped) = (envs(), envs());
+        let mut outcomes = vec![None; n];
+        let offsets = vec![Vec3::zeros(); n];
+        for step in 0..100u32 {
+            let actions: Vec<Vec3> =
+                (0..n).map(|i| Vec3::repeat((f64::from(step) * 0.1 + i as f64).sin() * 0.8)).collect();
+            step_lanes_in::<8, F64x8>(&mut grouped, &actions, &offsets, &mut outcomes);
+            for i in 0..n {
+                let expected = lone[i].step(&actions[i], &offsets[i]).ok();
+                let at = format!("step {step}, environment {i}");
+                assert_eq!(format!("{:?}", outcomes[i]), format!("{expected:?}"), "{at}: outcome");
+                let bits = |o: &[f32; OBS_DIM]| o.map(f32::to_bits);
+                assert_eq!(bits(grouped[i].observation()), bits(lone[i].observation()), "{at}: observation");
+            }
         }
     }
 

@@ -7,7 +7,9 @@ use serde::Serialize;
 
 use crate::config::EnvConfig;
 use crate::metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConstants};
-use crate::observation::{angle_error, encode, OBS_DIM};
+use crate::observation::{
+    angle_error, encode, encode_lanes, round_lanes, write_lane, ObservationInputs, OBS_DIM,
+};
 use crate::params::PlantParams;
 use crate::plant::{advance_substeps, saturate, substeps_for, PlantState};
 use crate::reward::RewardTerms;
@@ -273,6 +275,24 @@ impl Env {
         input: &PlantInput,
         reference: Option<Reference>,
     ) -> StepOutcome {
+        let (outcome, observed) = self.finish_step_but_observation(action, input, reference);
+        if let Some(inputs) = observed {
+            let components = encode_lanes::<f64>(&self.shared.config.observation, &inputs);
+            write_lane(&mut self.obs, &round_lanes::<1, f64>(&components), 0);
+        }
+        outcome
+    }
+
+    /// [`Env::finish_step`] up to the observation: the step's outcome, and what the new observation
+    /// is made of (`None` after a non-finite state, which keeps the last finite observation). The
+    /// caller writes it ([`Env::observation_mut`]); the batch encodes a lane group's at once.
+    #[inline(always)]
+    pub(crate) fn finish_step_but_observation(
+        &mut self,
+        action: &Vec3,
+        input: &PlantInput,
+        reference: Option<Reference>,
+    ) -> (StepOutcome, Option<ObservationInputs<f64>>) {
         let config = &*self.shared.config;
         let tau_limit_nm = &config.scenario.nominal.torque_limit_nm;
         let tau_sat = input.tau_sat;
@@ -283,11 +303,11 @@ impl Env {
         let terminated = termination.is_some();
         let truncated = !terminated && self.step_index >= config.horizon_steps;
 
-        let terms = if termination == Some(Termination::NonFinite) {
+        let (terms, observed) = if termination == Some(Termination::NonFinite) {
             // Keep the last finite observation; the reward is the penalty alone. The step's
             // errors are not counted, its torque is the applied one.
             self.metrics.hold_torque(&tau_sat);
-            RewardTerms { termination: -config.reward.termination_penalty, ..RewardTerms::default() }
+            (RewardTerms { termination: -config.reward.termination_penalty, ..RewardTerms::default() }, None)
         } else {
             let reference = reference.unwrap_or_else(|| {
                 config.trajectory.sample(&self.trajectory, f64::from(self.step_index) * config.dt_s)
@@ -299,15 +319,20 @@ impl Env {
                 self.sampled.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
             let terms =
                 config.reward.terms(&config.observation, &e, &ed, action, &self.prev_action, terminated);
-            encode(&mut self.obs, &config.observation, &qm, &qdm, &reference, action);
-            terms
+            (terms, Some(ObservationInputs::new(&qm, &qdm, &reference, action)))
         };
         self.prev_action = *action;
         if terminated {
             self.metrics.mark_failed();
         }
         self.done = terminated || truncated;
-        StepOutcome { reward: terms.total(), terms, terminated, truncated, termination }
+        (StepOutcome { reward: terms.total(), terms, terminated, truncated, termination }, observed)
+    }
+
+    /// The observation, for the batch to write what [`Env::finish_step_but_observation`] left.
+    #[inline(always)]
+    pub(crate) fn observation_mut(&mut self) -> &mut [f32; OBS_DIM] {
+        &mut self.obs
     }
 
     /// The current observation.

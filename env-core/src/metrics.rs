@@ -189,7 +189,7 @@ impl MetricsAccumulator {
 
     /// Adds one control step: true error `e` (rad), applied torque `tau` (N·m), true rate `qd`
     /// (rad/s), torque limits `tau_max` (N·m).
-    #[inline]
+    #[inline(always)]
     pub fn push(&mut self, c: &MetricsConstants, e: &Vec3, tau: &Vec3, qd: &Vec3, tau_max: &[f64; 3]) {
         let dt_s = c.dt_s;
         if self.steps == 0 {

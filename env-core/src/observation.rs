@@ -20,7 +20,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_range, ConfigError};
-use crate::lanes::math;
+use std::f64::consts::{PI, TAU};
+
+use crate::lanes::{math, Real};
 use crate::trajectory::Reference;
 use crate::Vec3;
 
@@ -129,16 +131,25 @@ pub struct DecodedObservation {
 /// Wraps an angle to (−π, π].
 #[inline]
 pub fn wrap_angle(x: f64) -> f64 {
-    use std::f64::consts::PI;
-    let shifted = x + PI;
+    wrap_angles(x)
+}
+
+/// [`wrap_angle`] in every lane (a lane's result is the `f64` call's, bit for bit: this is the
+/// one implementation).
+#[inline(always)]
+pub fn wrap_angles<L: Real>(x: L) -> L {
+    let shifted = x + L::splat(PI);
     // rem_euclid returns an argument already in [0, 2π) unchanged (fmod is exact): skip the
-    // software fmod in that, the common, case (bit-identical).
-    let y = if (0.0..2.0 * PI).contains(&shifted) { shifted } else { shifted.rem_euclid(2.0 * PI) } - PI;
-    if y == -PI {
-        PI
+    // software fmod in that, the common, case (bit-identical), unless some lane needs it.
+    let in_range = L::and(shifted.ge(L::splat(0.0)), shifted.lt(L::splat(TAU)));
+    let reduced = if L::all(in_range) {
+        shifted
     } else {
-        y
-    }
+        // Per lane, the lanes in range keep their value (the fmod of the others only).
+        shifted.map(|s| if (0.0..TAU).contains(&s) { s } else { s.rem_euclid(TAU) })
+    };
+    let y = reduced - L::splat(PI);
+    L::select(y.ne(L::splat(-PI)), y, L::splat(PI))
 }
 
 /// Angular difference a − b wrapped per axis to (−π, π].
@@ -147,7 +158,116 @@ pub fn angle_error(a: &Vec3, b: &Vec3) -> Vec3 {
     Vec3::from_fn(|i, _| wrap_angle(a[i] - b[i]))
 }
 
+/// What an observation is made of, per lane: measured angles and rates, the reference and the
+/// previous action (the action just applied), each per axis.
+#[derive(Clone, Copy, Debug)]
+pub struct ObservationInputs<L> {
+    /// Measured angles q_m, rad.
+    pub q_meas: [L; 3],
+    /// Measured rates q̇_m, rad/s.
+    pub qd_meas: [L; 3],
+    /// Reference angles q_d, rad.
+    pub q_ref: [L; 3],
+    /// Reference rates q̇_d, rad/s.
+    pub qd_ref: [L; 3],
+    /// Reference accelerations q̈_d, rad/s².
+    pub qdd_ref: [L; 3],
+    /// Previous normalized action.
+    pub prev_action: [L; 3],
+}
+
+/// The observation's components in f64 before their rounding to f32, in every lane (the layout
+/// of the module's table). [`encode`] is this with one lane; the batch encodes a lane group at
+/// once, and a lane's components are the `f64` call's, bit for bit.
+#[inline(always)]
+pub fn encode_lanes<L: Real>(scales: &ObservationScales, x: &ObservationInputs<L>) -> [L; OBS_DIM] {
+    let mut out = [L::splat(0.0); OBS_DIM];
+    let mut put = |at: usize, v: [L; 3], scale: f64| {
+        for i in 0..3 {
+            out[at + i] = v[i] / L::splat(scale);
+        }
+    };
+    let e = crate::each_axis!(|i| wrap_angles(x.q_meas[i] - x.q_ref[i]));
+    put(0, e, scales.angle_error_rad);
+    put(3, crate::each_axis!(|i| x.qd_meas[i] - x.qd_ref[i]), scales.rate_error_rad_s);
+    put(10, x.qd_meas, scales.rate_rad_s);
+    put(17, x.qd_ref, scales.rate_rad_s);
+    put(20, x.qdd_ref, scales.accel_rad_s2);
+    out[23..26].copy_from_slice(&x.prev_action);
+    let angle = L::splat(scales.angle_rad);
+    out[6] = wrap_angles(x.q_meas[0]) / angle;
+    out[7] = x.q_meas[1] / angle;
+    (out[8], out[9]) = math::sin_cos(x.q_meas[2]);
+    out[13] = wrap_angles(x.q_ref[0]) / angle;
+    out[14] = x.q_ref[1] / angle;
+    (out[15], out[16]) = math::sin_cos(x.q_ref[2]);
+    out
+}
+
+impl ObservationInputs<f64> {
+    /// The inputs of one observation.
+    #[inline(always)]
+    pub fn new(q_meas: &Vec3, qd_meas: &Vec3, reference: &Reference, prev_action: &Vec3) -> Self {
+        let axes = |v: &Vec3| [v.x, v.y, v.z];
+        Self {
+            q_meas: axes(q_meas),
+            qd_meas: axes(qd_meas),
+            q_ref: axes(&reference.q),
+            qd_ref: axes(&reference.qd),
+            qdd_ref: axes(&reference.qdd),
+            prev_action: axes(prev_action),
+        }
+    }
+}
+
+impl<L: Real> ObservationInputs<L> {
+    /// Lane j holds `rows[j]` (at most [`Real::LANES`] rows); lanes without a row hold zeros.
+    #[inline(always)]
+    pub fn gather(rows: &[Option<ObservationInputs<f64>>]) -> Self {
+        debug_assert!(rows.len() <= L::LANES);
+        macro_rules! lanes {
+            ($field:ident) => {
+                crate::each_axis!(|i| L::from_fn(|j| match rows.get(j) {
+                    Some(Some(r)) => r.$field[i],
+                    _ => 0.0,
+                }))
+            };
+        }
+        Self {
+            q_meas: lanes!(q_meas),
+            qd_meas: lanes!(qd_meas),
+            q_ref: lanes!(q_ref),
+            qd_ref: lanes!(qd_ref),
+            qdd_ref: lanes!(qdd_ref),
+            prev_action: lanes!(prev_action),
+        }
+    }
+}
+
+/// [`encode_lanes`]' `components` rounded to f32, lane j of component k at `[k][j]` (`W` is
+/// [`Real::LANES`]): the batch rounds a group's observations together, then copies each row.
+#[inline(always)]
+pub fn round_lanes<const W: usize, L: Real>(components: &[L; OBS_DIM]) -> [[f32; W]; OBS_DIM] {
+    const { assert!(W == L::LANES, "one column per lane") };
+    let mut rounded = [[0.0; W]; OBS_DIM];
+    for (r, c) in rounded.iter_mut().zip(components) {
+        for (j, v) in r.iter_mut().enumerate() {
+            *v = c.lane(j) as f32;
+        }
+    }
+    rounded
+}
+
+/// Writes lane `j` of [`round_lanes`]' result into `out`.
+#[inline(always)]
+pub fn write_lane<const W: usize>(out: &mut [f32; OBS_DIM], rounded: &[[f32; W]; OBS_DIM], j: usize) {
+    for (o, r) in out.iter_mut().zip(rounded) {
+        *o = r[j];
+    }
+}
+
 /// Writes the observation of measured (q_m, q̇_m), the reference and the previous action.
+#[inline(always)]
 pub fn encode(
     out: &mut [f32; OBS_DIM],
     scales: &ObservationScales,
@@ -156,29 +276,8 @@ pub fn encode(
     reference: &Reference,
     prev_action: &Vec3,
 ) {
-    let e = angle_error(q_meas, &reference.q);
-    let ed = qd_meas - reference.qd;
-    let put = |out: &mut [f32; OBS_DIM], at: usize, v: &Vec3, scale: f64| {
-        for i in 0..3 {
-            out[at + i] = (v[i] / scale) as f32;
-        }
-    };
-    put(out, 0, &e, scales.angle_error_rad);
-    put(out, 3, &ed, scales.rate_error_rad_s);
-    out[6] = (wrap_angle(q_meas.x) / scales.angle_rad) as f32;
-    out[7] = (q_meas.y / scales.angle_rad) as f32;
-    let (s, c) = math::sin_cos(q_meas.z);
-    out[8] = s as f32;
-    out[9] = c as f32;
-    put(out, 10, qd_meas, scales.rate_rad_s);
-    out[13] = (wrap_angle(reference.q.x) / scales.angle_rad) as f32;
-    out[14] = (reference.q.y / scales.angle_rad) as f32;
-    let (s, c) = math::sin_cos(reference.q.z);
-    out[15] = s as f32;
-    out[16] = c as f32;
-    put(out, 17, &reference.qd, scales.rate_rad_s);
-    put(out, 20, &reference.qdd, scales.accel_rad_s2);
-    put(out, 23, prev_action, 1.0);
+    let inputs = ObservationInputs::new(q_meas, qd_meas, reference, prev_action);
+    write_lane(out, &round_lanes::<1, f64>(&encode_lanes(scales, &inputs)), 0);
 }
 
 /// Recovers the physical quantities from an observation: the documented de-scaling. Reads the
@@ -290,6 +389,72 @@ mod tests {
             assert_eq!(wrap_angle(v).to_bits(), plain(v).to_bits(), "{v}");
         }
         assert!(wrap_angle(f64::NAN).is_nan());
+    }
+
+    /// Every lane of a group's encoding (groups of four and of eight) is the lone encoding's,
+    /// bit for bit: lanes needing the wrap's fmod or sin/cos's libm fallback mixed with lanes that
+    /// do not, NaN and infinities, and lanes without a row (zeros).
+    #[test]
+    fn lanes_encode_as_lone_observations() {
+        use crate::fingerprint::XorShift;
+        use crate::lanes::{F64x4, F64x8};
+        use std::f64::consts::PI;
+
+        fn check<const W: usize, L: Real>(
+            rows: &[Option<ObservationInputs<f64>>],
+            scales: &ObservationScales,
+        ) {
+            let rounded = round_lanes::<W, L>(&encode_lanes(scales, &ObservationInputs::<L>::gather(rows)));
+            for j in 0..W {
+                let lone = rows.get(j).copied().flatten().unwrap_or(ObservationInputs {
+                    q_meas: [0.0; 3],
+                    qd_meas: [0.0; 3],
+                    q_ref: [0.0; 3],
+                    qd_ref: [0.0; 3],
+                    qdd_ref: [0.0; 3],
+                    prev_action: [0.0; 3],
+                });
+                let mut want = [0.0; OBS_DIM];
+                write_lane(&mut want, &round_lanes::<1, f64>(&encode_lanes(scales, &lone)), 0);
+                let mut got = [0.0; OBS_DIM];
+                write_lane(&mut got, &rounded, j);
+                assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "lane {j} of {W}: {lone:?}");
+            }
+        }
+        let mut rng = XorShift(0x5eed_0b5e_57a7_e000);
+        let specials =
+            [f64::NAN, f64::INFINITY, -f64::INFINITY, 3.0 * PI + 0.1, -7.0 * PI, 2e6, -0.0, PI, -PI];
+        let scales = [
+            ObservationScales::default(),
+            ObservationScales { angle_rad: 0.7, accel_rad_s2: 3.0, ..Default::default() },
+        ];
+        for k in 0..3000usize {
+            let mut value = |i: usize| {
+                let x = 4.0 * rng.next_f64() - 2.0;
+                if k.is_multiple_of(3) && (k + i).is_multiple_of(7) {
+                    specials[(k / 3 + i) % specials.len()]
+                } else {
+                    x
+                }
+            };
+            let mut v3 = |at: usize| [value(at), value(at + 1), value(at + 2)];
+            let rows: Vec<Option<ObservationInputs<f64>>> = (0..8)
+                .map(|j| {
+                    (j != k % 9).then(|| ObservationInputs {
+                        q_meas: v3(j),
+                        qd_meas: v3(j + 3),
+                        q_ref: v3(j + 6),
+                        qd_ref: v3(j + 9),
+                        qdd_ref: v3(j + 12),
+                        prev_action: v3(j + 15),
+                    })
+                })
+                .collect();
+            let scales = &scales[k % 2];
+            check::<4, F64x4>(&rows[..4], scales);
+            check::<8, F64x8>(&rows, scales);
+            check::<8, F64x8>(&rows[..5], scales);
+        }
     }
 
     #[test]

@@ -82,6 +82,8 @@ pub trait Real:
     fn copysign(self, sign: Self) -> Self;
     /// `self < other` per lane (false for NaN).
     fn lt(self, other: Self) -> Self::Mask;
+    /// `self >= other` per lane (false for NaN).
+    fn ge(self, other: Self) -> Self::Mask;
     /// `self > other` per lane (false for NaN).
     fn gt(self, other: Self) -> Self::Mask;
     /// `self != other` per lane (true for NaN).
@@ -158,6 +160,10 @@ impl Real for f64 {
     #[inline(always)]
     fn lt(self, other: Self) -> bool {
         self < other
+    }
+    #[inline(always)]
+    fn ge(self, other: Self) -> bool {
+        self >= other
     }
     #[inline(always)]
     fn gt(self, other: Self) -> bool {
@@ -420,6 +426,10 @@ impl Real for $f {
     #[inline(always)]
     fn lt(self, other: Self) -> $m {
         $m::from_bools(|i| self.0[i] < other.0[i])
+    }
+    #[inline(always)]
+    fn ge(self, other: Self) -> $m {
+        $m::from_bools(|i| self.0[i] >= other.0[i])
     }
     #[inline(always)]
     fn gt(self, other: Self) -> $m {
