@@ -126,7 +126,7 @@ pub struct Disturbance {
 
 impl Disturbance {
     /// τ_d at time `t_s`, N·m (the noise at its current value).
-    #[inline]
+    #[inline(always)]
     pub fn torque(&self, t_s: f64) -> Vec3 {
         let mut tau = self.noise;
         if self.sine_amplitude != Vec3::zeros() {

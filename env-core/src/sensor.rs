@@ -133,6 +133,7 @@ impl Sensor {
 
     /// Measures the true state (q, q̇) at the end of a control period; returns the (possibly
     /// delayed) measured angles and rates.
+    #[inline(always)]
     pub fn measure<R: Rng + ?Sized>(&mut self, q: &Vec3, qd: &Vec3, dt_s: f64, rng: &mut R) -> (Vec3, Vec3) {
         let angles = self.measure_angles(q, rng);
         let rates = self.measure_rates(&angles, &self.latest.0, qd, dt_s, rng);
