@@ -17,11 +17,11 @@
 //! nothing limits α (only β has a workspace limit), and γ may spin without bound. Every component
 //! therefore stays inside [`bounds`].
 
+use std::f64::consts::{PI, TAU};
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_range, ConfigError};
-use std::f64::consts::{PI, TAU};
-
 use crate::lanes::{math, Real};
 use crate::trajectory::Reference;
 use crate::Vec3;
