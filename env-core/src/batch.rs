@@ -20,7 +20,7 @@ use multiversion::multiversion;
 use crate::env::{Env, EpisodeOver, PlantInput, Shared, StepOutcome, Termination};
 use crate::lanes::{F64x4, F64x8, Real};
 use crate::metrics::EpisodeMetrics;
-use crate::observation::{encode_lanes, round_lanes, write_lane, ObservationInputs, OBS_DIM};
+use crate::observation::{encode_inputs, encode_lanes, round_lanes, write_lane, ObservationInputs, OBS_DIM};
 use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes};
 use crate::trajectory::{MultiSineLanes, Reference, ReferenceLanes, Trajectory, TrajectorySpec};
 use crate::Vec3;
@@ -332,6 +332,8 @@ fn observe_group<'e, const W: usize, L: Real>(
     let Some(any) = observed.iter().position(Option::is_some) else { return };
     let config = envs[any].as_ref().expect("an observed lane has its environment").config();
     let (config, scales) = (Arc::as_ptr(config), config.observation);
+    // The pointer first: the batch's environments share one configuration, and comparing the
+    // scales of every lane costs 0.7 % of the kernel's instructions.
     let shared = envs.iter().zip(observed).all(|(env, o)| match (env, o) {
         (Some(env), Some(_)) => Arc::as_ptr(env.config()) == config || env.config().observation == scales,
         _ => true,
@@ -346,8 +348,8 @@ fn observe_group<'e, const W: usize, L: Real>(
     } else {
         for (env, o) in envs.iter_mut().zip(observed) {
             if let (Some(env), Some(inputs)) = (env, o) {
-                let components = encode_lanes::<f64>(&env.config().observation, inputs);
-                write_lane(env.observation_mut(), &round_lanes::<1, f64>(&components), 0);
+                let scales = env.config().observation;
+                encode_inputs(env.observation_mut(), &scales, inputs);
             }
         }
     }

@@ -7,9 +7,7 @@ use serde::Serialize;
 
 use crate::config::EnvConfig;
 use crate::metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConstants};
-use crate::observation::{
-    angle_error, encode, encode_lanes, round_lanes, write_lane, ObservationInputs, OBS_DIM,
-};
+use crate::observation::{angle_error, encode, encode_inputs, ObservationInputs, OBS_DIM};
 use crate::params::PlantParams;
 use crate::plant::{advance_substeps, saturate, substeps_for, PlantState};
 use crate::reward::RewardTerms;
@@ -277,8 +275,7 @@ impl Env {
     ) -> StepOutcome {
         let (outcome, observed) = self.finish_step_but_observation(action, input, reference);
         if let Some(inputs) = observed {
-            let components = encode_lanes::<f64>(&self.shared.config.observation, &inputs);
-            write_lane(&mut self.obs, &round_lanes::<1, f64>(&components), 0);
+            encode_inputs(&mut self.obs, &self.shared.config.observation, &inputs);
         }
         outcome
     }

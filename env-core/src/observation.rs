@@ -276,8 +276,13 @@ pub fn encode(
     reference: &Reference,
     prev_action: &Vec3,
 ) {
-    let inputs = ObservationInputs::new(q_meas, qd_meas, reference, prev_action);
-    write_lane(out, &round_lanes::<1, f64>(&encode_lanes(scales, &inputs)), 0);
+    encode_inputs(out, scales, &ObservationInputs::new(q_meas, qd_meas, reference, prev_action));
+}
+
+/// [`encode`] of one observation's gathered inputs.
+#[inline(always)]
+pub fn encode_inputs(out: &mut [f32; OBS_DIM], scales: &ObservationScales, inputs: &ObservationInputs<f64>) {
+    write_lane(out, &round_lanes::<1, f64>(&encode_lanes(scales, inputs)), 0);
 }
 
 /// Recovers the physical quantities from an observation: the documented de-scaling. Reads the
