@@ -18,11 +18,12 @@ use crate::share::share_runs;
 use multiversion::multiversion;
 
 use crate::env::{Env, EpisodeOver, PlantInput, Shared, StepOutcome, Termination};
-use crate::lanes::{F64x4, F64x8, Real};
+use crate::lanes::{F64x4, F64x8, Real, V3};
 use crate::metrics::EpisodeMetrics;
 use crate::observation::{encode_inputs, encode_lanes, round_lanes, write_lane, ObservationInputs, OBS_DIM};
 use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes};
-use crate::trajectory::{MultiSineLanes, Reference, ReferenceLanes, Trajectory, TrajectorySpec};
+use crate::trajectory::{MultiSineLanes, ReferenceLanes, Trajectory, TrajectorySpec};
+use crate::verdict::{verdict_lanes, Verdict, VerdictInputs, VerdictLanes};
 use crate::Vec3;
 
 /// Environments one parallel task steps (whole lane groups; a batch of at most this many is
@@ -231,18 +232,19 @@ impl Slot {
     }
 
     /// The second half of a step up to the observation, after the plant was advanced with
-    /// `input`: the step's outcome and what its observation is made of
-    /// ([`Env::finish_step_but_observation`]; the group encodes its observations together).
+    /// `input` and the step judged (`verdict`, the group's lane of this environment): the step's
+    /// outcome and the measured angles and rates its observation is made of
+    /// ([`Env::finish_judged_step`]; the group encodes its observations together).
     #[inline(always)]
     fn finish(
         &mut self,
         action: &Vec3,
         input: &PlantInput,
-        reference: Option<Reference>,
-    ) -> (OutcomeRow, Option<ObservationInputs<f64>>) {
-        let (outcome, observed) = self.env.finish_step_but_observation(action, input, reference);
+        verdict: &Verdict,
+    ) -> (OutcomeRow, Option<(Vec3, Vec3)>) {
+        let (outcome, measured) = self.env.finish_judged_step(action, input, verdict);
         self.ended = outcome.terminated || outcome.truncated;
-        (OutcomeRow::of(&outcome), observed)
+        (OutcomeRow::of(&outcome), measured)
     }
 
     /// After the step's observation was written: in same-step mode (`final_obs`, this slot's row
@@ -287,26 +289,28 @@ fn step_group<const W: usize, L: Real>(
 ) -> Result<[OutcomeRow; W], usize> {
     let row = |v: &[f64], i: usize| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
     let mut inputs: [Option<PlantInput>; W] = [None; W];
+    let mut group_actions = [Vec3::zeros(); W];
     for (j, slot) in group.iter_mut().enumerate() {
         let i = first + j;
         let offset = offsets.map_or(Vec3::zeros(), |o| row(o, i));
-        inputs[j] = slot.begin(&actions.row(i), &offset, mode).map_err(|EpisodeOver| i)?;
+        group_actions[j] = actions.row(i);
+        inputs[j] = slot.begin(&group_actions[j], &offset, mode).map_err(|EpisodeOver| i)?;
     }
     let mut envs: [Option<&mut Env>; W] = [const { None }; W];
     for (j, slot) in group.iter_mut().enumerate() {
         envs[j] = Some(&mut slot.env);
     }
-    advance_group::<W, L>(&mut envs, &inputs);
-    let references = group_references::<W, L>(&envs, &inputs);
     let mut outcomes = [NO_OUTCOME; W];
-    let mut observed = [None; W];
+    let Some(judged) = advance_and_judge::<W, L>(&mut envs, &inputs, &group_actions) else {
+        return Ok(outcomes);
+    };
+    let mut measured = [None; W];
     for (j, slot) in group.iter_mut().enumerate() {
         if let Some(input) = inputs[j] {
-            let reference = references.as_ref().map(|r| r.lane(j));
-            (outcomes[j], observed[j]) = slot.finish(&actions.row(first + j), &input, reference);
+            (outcomes[j], measured[j]) = slot.finish(&group_actions[j], &input, &judged.verdicts.lane(j));
         }
     }
-    observe_group::<W, L>(group.iter_mut().map(|slot| &mut slot.env), &observed);
+    observe_group::<W, L>(group.iter_mut().map(|slot| &mut slot.env), &measured, &judged);
     // One row per slot in same-step mode, none in the others.
     let mut final_rows = final_obs.iter_mut();
     for slot in group.iter_mut() {
@@ -315,41 +319,124 @@ fn step_group<const W: usize, L: Real>(
     Ok(outcomes)
 }
 
+/// A lane group's step after its plants were integrated: the references after the step, the
+/// actions applied, and the steps' verdicts ([`crate::verdict`]).
+struct JudgedGroup<L: Real> {
+    references: ReferenceLanes<L>,
+    actions: V3<L>,
+    verdicts: VerdictLanes<L>,
+}
+
+/// Integrates the plants of a lane group together ([`advance_group`]) and judges the steps: the
+/// group's references after the step (sampled together for multi-sines, else each
+/// environment's), and the verdicts of the group's steps computed together where the stepped
+/// environments share a configuration, one by one otherwise (the same bits). `None` where no
+/// environment of the group was stepped. Lanes without a stepped environment repeat a stepped one.
+///
+/// Plain loops over the lanes, not closures: LLVM left such closures out of line, outside the
+/// `multiversion` clone's instruction set.
+#[inline(always)]
+fn advance_and_judge<const W: usize, L: Real>(
+    envs: &mut [Option<&mut Env>; W],
+    inputs: &[Option<PlantInput>; W],
+    actions: &[Vec3; W],
+) -> Option<JudgedGroup<L>> {
+    let state = advance_group::<W, L>(envs, inputs)?;
+    let any = inputs.iter().position(Option::is_some)?;
+    let config = envs[any].as_deref()?.config();
+    let references = group_references::<W, L>(envs, inputs);
+    let zeros = [L::splat(0.0); 3];
+    let mut each = ReferenceLanes { q: zeros, qd: zeros, qdd: zeros };
+    let (mut action, mut prev_action) = (zeros, zeros);
+    let mut shared = true;
+    for (j, input) in inputs.iter().enumerate() {
+        let k = if input.is_some() { j } else { any };
+        let env = envs[k].as_deref()?;
+        shared &= Arc::ptr_eq(env.config(), config);
+        let prev = env.prev_action();
+        for i in 0..3 {
+            action[i].set_lane(j, actions[k][i]);
+            prev_action[i].set_lane(j, prev[i]);
+        }
+        if references.is_none() {
+            let r = env.next_reference();
+            for i in 0..3 {
+                each.q[i].set_lane(j, r.q[i]);
+                each.qd[i].set_lane(j, r.qd[i]);
+                each.qdd[i].set_lane(j, r.qdd[i]);
+            }
+        }
+    }
+    let references = references.unwrap_or(each);
+    let judged = VerdictInputs {
+        q: state.q,
+        qd: state.qd,
+        q_ref: references.q,
+        qd_ref: references.qd,
+        action,
+        prev_action,
+    };
+    let verdicts = if shared {
+        verdict_lanes(config, &judged)
+    } else {
+        let mut verdicts = verdict_lanes(config, &judged);
+        for (j, input) in inputs.iter().enumerate() {
+            let env = envs[if input.is_some() { j } else { any }].as_deref()?;
+            verdicts.set_lane(j, &verdict_lanes::<f64>(env.config(), &judged.lane(j)));
+        }
+        verdicts
+    };
+    Some(JudgedGroup { references, actions: action, verdicts })
+}
+
 /// Encodes the new observations of a lane group's environments together ([`encode_lanes`] over
-/// lanes of `L`) and writes `observed[j]`'s into the j-th of `envs`; an environment without one
-/// (`None`: not stepped, or a non-finite state) keeps its observation. Where the environments'
-/// observation scales differ (`step_lanes`' environments need not share a configuration), each is
-/// encoded alone, with the same bits.
+/// lanes of `L`) and writes them into `envs`: the j-th's from `measured[j]`, its measured angles
+/// and rates, and the group's references and actions (`judged`); an environment without
+/// measurements (`None`: not stepped, or a non-finite state) keeps its observation. Where the
+/// environments' observation scales differ (`step_lanes`' environments need not share a
+/// configuration), each is encoded alone, with the same bits.
 #[inline(always)]
 fn observe_group<'e, const W: usize, L: Real>(
     envs: impl Iterator<Item = &'e mut Env>,
-    observed: &[Option<ObservationInputs<f64>>; W],
+    measured: &[Option<(Vec3, Vec3)>; W],
+    judged: &JudgedGroup<L>,
 ) {
     let mut envs: [Option<&mut Env>; W] = {
         let mut envs = envs;
         std::array::from_fn(|_| envs.next())
     };
-    let Some(any) = observed.iter().position(Option::is_some) else { return };
-    let config = envs[any].as_ref().expect("an observed lane has its environment").config();
+    let Some(any) = measured.iter().position(Option::is_some) else { return };
+    let measured_lanes = |part: fn(&(Vec3, Vec3)) -> &Vec3| {
+        crate::each_axis!(|i| L::from_fn(|j| measured[j].as_ref().map_or(0.0, |m| part(m)[i])))
+    };
+    let inputs = ObservationInputs {
+        q_meas: measured_lanes(|m| &m.0),
+        qd_meas: measured_lanes(|m| &m.1),
+        q_ref: judged.references.q,
+        qd_ref: judged.references.qd,
+        qdd_ref: judged.references.qdd,
+        prev_action: judged.actions,
+    };
+    let config = envs[any].as_ref().expect("a measured lane has its environment").config();
     let (config, scales) = (Arc::as_ptr(config), config.observation);
     // The pointer first: the batch's environments share one configuration, and comparing the
     // scales of every lane costs 0.7 % of the kernel's instructions.
-    let shared = envs.iter().zip(observed).all(|(env, o)| match (env, o) {
+    let shared = envs.iter().zip(measured).all(|(env, m)| match (env, m) {
         (Some(env), Some(_)) => Arc::as_ptr(env.config()) == config || env.config().observation == scales,
         _ => true,
     });
     if shared {
-        let rounded = round_lanes::<W, L>(&encode_lanes(&scales, &ObservationInputs::gather(observed)));
+        let rounded = round_lanes::<W, L>(&encode_lanes(&scales, &inputs));
         for (j, env) in envs.iter_mut().enumerate() {
-            if let (Some(env), Some(_)) = (env, observed[j]) {
+            if let (Some(env), Some(_)) = (env, measured[j]) {
                 write_lane(env.observation_mut(), &rounded, j);
             }
         }
     } else {
-        for (env, o) in envs.iter_mut().zip(observed) {
-            if let (Some(env), Some(inputs)) = (env, o) {
+        for (j, env) in envs.iter_mut().enumerate() {
+            if let (Some(env), Some(_)) = (env, measured[j]) {
                 let scales = env.config().observation;
-                encode_inputs(env.observation_mut(), &scales, inputs);
+                encode_inputs(env.observation_mut(), &scales, &inputs.lane(j));
             }
         }
     }
@@ -371,16 +458,15 @@ macro_rules! wide_groups {
 
 /// Integrates the plants of a lane group together: lane j takes `envs[j]` where `inputs[j]` is
 /// set ([`Env::begin_step`] returned it), else a copy of a stepped lane with zero substeps (left
-/// unchanged, discarded); then the stepped environments get their new plant states back.
+/// unchanged, discarded); then the stepped environments get their new plant states back. Returns
+/// the lanes' new states (`None` where no lane was stepped).
 #[inline(always)]
 fn advance_group<const W: usize, L: Real>(
     envs: &mut [Option<&mut Env>; W],
     inputs: &[Option<PlantInput>; W],
-) {
+) -> Option<PlantLanes<L>> {
     const { assert!(W == L::LANES, "one environment per lane") };
-    let Some(any) = inputs.iter().position(Option::is_some) else {
-        return;
-    };
+    let any = inputs.iter().position(Option::is_some)?;
     let source = |j: usize| if inputs[j].is_some() { j } else { any };
     let zeros = [L::splat(0.0); 3];
     let mut state = PlantLanes::<L> { q: zeros, qd: zeros, actuator_torque: zeros };
@@ -432,6 +518,7 @@ fn advance_group<const W: usize, L: Real>(
             plant.actuator_torque[i] = state.actuator_torque[i].lane(j);
         }
     }
+    Some(state)
 }
 
 /// The references after this step of a lane group's stepped environments, sampled together
@@ -498,28 +585,28 @@ fn step_lanes_in<const W: usize, L: Real>(
     for (g, group) in envs.chunks_mut(W).enumerate() {
         let first = g * W;
         let mut inputs: [Option<PlantInput>; W] = [None; W];
+        let mut group_actions = [Vec3::zeros(); W];
         for (j, env) in group.iter_mut().enumerate() {
+            group_actions[j] = actions[first + j];
             inputs[j] = env.begin_step(&actions[first + j], &offsets_nm[first + j]).ok();
+            outcomes[first + j] = None;
         }
         let mut lanes: [Option<&mut Env>; W] = [const { None }; W];
         for (j, env) in group.iter_mut().enumerate() {
             lanes[j] = Some(env);
         }
-        advance_group::<W, L>(&mut lanes, &inputs);
-        let references = group_references::<W, L>(&lanes, &inputs);
-        let mut observed = [None; W];
+        let Some(judged) = advance_and_judge::<W, L>(&mut lanes, &inputs, &group_actions) else { continue };
+        let mut measured = [None; W];
         for (j, env) in group.iter_mut().enumerate() {
-            let reference = references.as_ref().map(|r| r.lane(j));
             // Not `Option::map` with a closure: LLVM left that closure out of line, outside the
             // `multiversion` clone's instruction set.
-            outcomes[first + j] = None;
             if let Some(input) = inputs[j] {
-                let (outcome, observation) =
-                    env.finish_step_but_observation(&actions[first + j], &input, reference);
-                (outcomes[first + j], observed[j]) = (Some(outcome), observation);
+                let (outcome, measurement) =
+                    env.finish_judged_step(&group_actions[j], &input, &judged.verdicts.lane(j));
+                (outcomes[first + j], measured[j]) = (Some(outcome), measurement);
             }
         }
-        observe_group::<W, L>(group.iter_mut(), &observed);
+        observe_group::<W, L>(group.iter_mut(), &measured, &judged);
     }
 }
 
@@ -957,8 +1044,15 @@ mod tests {
     /// lanes that ride along (and the last group of 21 environments is short for both widths).
     #[test]
     fn groups_of_four_and_of_eight_give_each_environment_its_lone_bits() {
-        for preset in ["uncertain", "stress", "noisy"] {
-            let mut config = EnvConfig::preset(preset).unwrap();
+        // A Lissajous reference as well: its references are sampled per environment and
+        // gathered into the group's lanes (the presets' multi-sines are sampled in lanes).
+        let lissajous = r#"{"kind": "lissajous", "amplitude_rad": [0.5, 0.5, 0.5], "base_frequency_hz": 0.1,
+            "frequency_ratio": [1, 1, 30]}"#;
+        for preset in ["uncertain", "stress", "noisy", "uncertain+lissajous"] {
+            let mut config = EnvConfig::preset(preset.trim_end_matches("+lissajous")).unwrap();
+            if preset.ends_with("+lissajous") {
+                config.trajectory = serde_json::from_str(lissajous).unwrap();
+            }
             config.horizon_steps = 40;
             let config = Arc::new(config);
             let n = 21;

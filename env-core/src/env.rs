@@ -7,13 +7,14 @@ use serde::Serialize;
 
 use crate::config::EnvConfig;
 use crate::metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConstants};
-use crate::observation::{angle_error, encode, encode_inputs, ObservationInputs, OBS_DIM};
+use crate::observation::{encode, encode_inputs, ObservationInputs, OBS_DIM};
 use crate::params::PlantParams;
 use crate::plant::{advance_substeps, saturate, substeps_for, PlantState};
 use crate::reward::RewardTerms;
 use crate::rng::EnvRng;
 use crate::scenario::{SampledScenario, ScenarioDraw};
 use crate::trajectory::{Reference, Trajectory};
+use crate::verdict::{verdict_lanes, Verdict, VerdictInputs};
 use crate::Vec3;
 
 /// A rate beyond any physical meaning, rad/s: 10⁴ × the largest rate guard
@@ -45,20 +46,6 @@ impl Termination {
         }
     }
 
-    /// Why the episode ends at `state`, if it does: non-finite or diverged first (a NaN compares
-    /// false with every limit), then the workspace on |β|, then the rate guard on every |q̇ᵢ|.
-    fn of(state: &PlantState, config: &EnvConfig) -> Option<Termination> {
-        if !state.is_finite() || state.qd.amax() > DIVERGED_RATE_RAD_S {
-            Some(Termination::NonFinite)
-        } else if state.q.y.abs() > config.workspace_beta_rad {
-            Some(Termination::Workspace)
-        } else if state.qd.amax() > config.max_rate_rad_s {
-            Some(Termination::RateLimit)
-        } else {
-            None
-        }
-    }
-
     /// Small integer code (0 = none) for batched outputs.
     pub fn code(termination: Option<Termination>) -> u8 {
         match termination {
@@ -66,6 +53,16 @@ impl Termination {
             Some(Termination::Workspace) => 1,
             Some(Termination::RateLimit) => 2,
             Some(Termination::NonFinite) => 3,
+        }
+    }
+
+    /// The termination of code `code` ([`Termination::code`]; `None` for 0 and unknown codes).
+    pub fn from_code(code: u8) -> Option<Termination> {
+        match code {
+            1 => Some(Termination::Workspace),
+            2 => Some(Termination::RateLimit),
+            3 => Some(Termination::NonFinite),
+            _ => None,
         }
     }
 }
@@ -291,39 +288,64 @@ impl Env {
         reference: Option<Reference>,
     ) -> (StepOutcome, Option<ObservationInputs<f64>>) {
         let config = &*self.shared.config;
-        let tau_limit_nm = &config.scenario.nominal.torque_limit_nm;
+        let reference = reference.unwrap_or_else(|| self.next_reference());
+        let (q, qd) = (&self.state.q, &self.state.qd);
+        let judged = VerdictInputs::one(q, qd, &reference.q, &reference.qd, action, &self.prev_action);
+        let verdict = verdict_lanes::<f64>(config, &judged).lane(0);
+        let (outcome, measured) = self.finish_judged_step(action, input, &verdict);
+        (outcome, measured.map(|(qm, qdm)| ObservationInputs::new(&qm, &qdm, &reference, action)))
+    }
+
+    /// The reference after this step (the time the step's verdict is judged at): the trajectory's
+    /// sample at (step index + 1)·dt.
+    #[inline(always)]
+    pub(crate) fn next_reference(&self) -> Reference {
+        let config = &*self.shared.config;
+        config.trajectory.sample(&self.trajectory, f64::from(self.step_index + 1) * config.dt_s)
+    }
+
+    /// The action of the last step (zero before an episode's first).
+    #[inline(always)]
+    pub(crate) fn prev_action(&self) -> &Vec3 {
+        &self.prev_action
+    }
+
+    /// The rest of a step after its verdict ([`crate::verdict`], judged on this environment's
+    /// state after the plant and the reference after the step): the disturbance's state, the
+    /// step count, the metrics and the sensors. Returns the step's outcome and the measured
+    /// angles and rates (rad, rad/s) the observation is made of (`None` after a non-finite
+    /// state: the step's errors are not counted, its torque is the applied one).
+    #[inline(always)]
+    pub(crate) fn finish_judged_step(
+        &mut self,
+        action: &Vec3,
+        input: &PlantInput,
+        verdict: &Verdict,
+    ) -> (StepOutcome, Option<(Vec3, Vec3)>) {
+        let config = &*self.shared.config;
         let tau_sat = input.tau_sat;
         self.sampled.disturbance.advance(config.dt_s, &mut self.rng);
         self.step_index += 1;
-
-        let termination = Termination::of(&self.state, config);
+        let termination = verdict.termination;
         let terminated = termination.is_some();
         let truncated = !terminated && self.step_index >= config.horizon_steps;
-
-        let (terms, observed) = if termination == Some(Termination::NonFinite) {
-            // Keep the last finite observation; the reward is the penalty alone. The step's
-            // errors are not counted, its torque is the applied one.
+        let measured = if termination == Some(Termination::NonFinite) {
             self.metrics.hold_torque(&tau_sat);
-            (RewardTerms { termination: -config.reward.termination_penalty, ..RewardTerms::default() }, None)
+            None
         } else {
-            let reference = reference.unwrap_or_else(|| {
-                config.trajectory.sample(&self.trajectory, f64::from(self.step_index) * config.dt_s)
-            });
-            let e = angle_error(&self.state.q, &reference.q);
-            let ed = self.state.qd - reference.qd;
-            self.metrics.push(&self.shared.metrics, &e, &tau_sat, &self.state.qd, tau_limit_nm);
-            let (qm, qdm) =
-                self.sampled.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng);
-            let terms =
-                config.reward.terms(&config.observation, &e, &ed, action, &self.prev_action, terminated);
-            (terms, Some(ObservationInputs::new(&qm, &qdm, &reference, action)))
+            let tau_limit_nm = &config.scenario.nominal.torque_limit_nm;
+            self.metrics.push(&self.shared.metrics, &verdict.e, &tau_sat, &self.state.qd, tau_limit_nm);
+            Some(self.sampled.sensor.measure(&self.state.q, &self.state.qd, config.dt_s, &mut self.rng))
         };
         self.prev_action = *action;
         if terminated {
             self.metrics.mark_failed();
         }
         self.done = terminated || truncated;
-        (StepOutcome { reward: terms.total(), terms, terminated, truncated, termination }, observed)
+        (
+            StepOutcome { reward: verdict.reward, terms: verdict.terms, terminated, truncated, termination },
+            measured,
+        )
     }
 
     /// The observation, for the batch to write what [`Env::finish_step_but_observation`] left.

@@ -35,6 +35,7 @@ pub mod sensor;
 mod share;
 pub mod simulate;
 pub mod trajectory;
+mod verdict;
 
 /// Version of the simulation's results: bumped by every change that moves the observations,
 /// rewards or metrics of a fixed configuration and seed (integration scheme, random streams, math

@@ -221,6 +221,20 @@ impl ObservationInputs<f64> {
 }
 
 impl<L: Real> ObservationInputs<L> {
+    /// Lane `j`'s inputs.
+    #[inline(always)]
+    pub fn lane(&self, j: usize) -> ObservationInputs<f64> {
+        let lane = |v: &[L; 3]| v.map(|x| x.lane(j));
+        ObservationInputs {
+            q_meas: lane(&self.q_meas),
+            qd_meas: lane(&self.qd_meas),
+            q_ref: lane(&self.q_ref),
+            qd_ref: lane(&self.qd_ref),
+            qdd_ref: lane(&self.qdd_ref),
+            prev_action: lane(&self.prev_action),
+        }
+    }
+
     /// Lane j holds `rows[j]` (at most [`Real::LANES`] rows); lanes without a row hold zeros.
     #[inline(always)]
     pub fn gather(rows: &[Option<ObservationInputs<f64>>]) -> Self {

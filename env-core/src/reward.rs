@@ -7,6 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_range, ConfigError};
+use crate::lanes::Real;
 use crate::observation::ObservationScales;
 use crate::Vec3;
 
@@ -42,7 +43,8 @@ impl RewardWeights {
         check_range("termination_penalty", self.termination_penalty, 0.0, 1e9, "")
     }
 
-    /// The signed reward terms of one step (each ≤ 0).
+    /// The signed reward terms of one step (each ≤ 0): [`RewardWeights::terms_lanes`] with one
+    /// lane.
     pub fn terms(
         &self,
         scales: &ObservationScales,
@@ -52,13 +54,40 @@ impl RewardWeights {
         prev_action: &Vec3,
         terminated: bool,
     ) -> RewardTerms {
-        RewardTerms {
-            tracking: -self.tracking * (e / scales.angle_error_rad).norm_squared(),
-            rate: -self.rate * (ed / scales.rate_error_rad_s).norm_squared(),
-            effort: -self.effort * action.norm_squared(),
-            smoothness: -self.smoothness * (action - prev_action).norm_squared(),
-            termination: if terminated { -self.termination_penalty } else { 0.0 },
-        }
+        let axes = |v: &Vec3| [v.x, v.y, v.z];
+        let [tracking, rate, effort, smoothness, termination] = self.terms_lanes::<f64>(
+            scales,
+            &axes(e),
+            &axes(ed),
+            &axes(action),
+            &axes(prev_action),
+            terminated,
+        );
+        RewardTerms { tracking, rate, effort, smoothness, termination }
+    }
+
+    /// The reward terms of every lane's step, in the order of [`RewardTerms::NAMES`]: the module's
+    /// formula, each squared norm summed over the axes in order (α, β, γ). The batch computes a
+    /// lane group's at once; a lane's terms are the one-lane call's, bit for bit.
+    #[inline(always)]
+    pub fn terms_lanes<L: Real>(
+        &self,
+        scales: &ObservationScales,
+        e: &[L; 3],
+        ed: &[L; 3],
+        action: &[L; 3],
+        prev_action: &[L; 3],
+        terminated: L::Mask,
+    ) -> [L; 5] {
+        let squared_norm = |v: [L; 3]| v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        let scaled = |v: &[L; 3], scale: f64| v.map(|x| x / L::splat(scale));
+        [
+            L::splat(-self.tracking) * squared_norm(scaled(e, scales.angle_error_rad)),
+            L::splat(-self.rate) * squared_norm(scaled(ed, scales.rate_error_rad_s)),
+            L::splat(-self.effort) * squared_norm(*action),
+            L::splat(-self.smoothness) * squared_norm(crate::each_axis!(|i| action[i] - prev_action[i])),
+            L::select(terminated, L::splat(-self.termination_penalty), L::splat(0.0)),
+        ]
     }
 }
 
