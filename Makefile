@@ -45,13 +45,15 @@ run: build
 
 test: test-rust test-python test-gym12
 
-# The unit, integration and doc tests. The examples (benchmarks and fingerprints, documented
-# commands) are not linked here, which saves about a minute of a fresh machine's build: `make lint`
-# type-checks them (clippy --all-targets), and the fingerprint examples run inside the
-# results_pinned tests.
+# The unit, integration and doc tests, in the `release-test` profile (Cargo.toml): release code
+# generation without link-time optimization, so that the 16 test binaries build in parallel codegen
+# units (a fresh machine's test build about 400 s -> 220 s on 2 cores; the results are the same bits,
+# which the results_pinned tests check). The examples (benchmarks and fingerprints, documented
+# commands) are not linked here, which saves about a minute more: `make lint` type-checks them
+# (clippy --all-targets), and the fingerprint examples run inside the results_pinned tests.
 test-rust:
-	cargo test --workspace --release --tests
-	cargo test --workspace --release --doc
+	cargo test --workspace --profile release-test --tests
+	cargo test --workspace --profile release-test --doc
 
 test-python: build
 	$(VENV)/bin/pytest -q tests
