@@ -214,7 +214,7 @@ impl Slot {
     /// mode (`None`: nothing to integrate, the step's outcome is [`NO_OUTCOME`]), else the plant's
     /// inputs ([`Env::begin_step`]). (In same-step mode an episode never stays over, so only a
     /// disabled autoreset reports [`EpisodeOver`].)
-    #[inline]
+    #[inline(always)]
     fn begin(
         &mut self,
         action: &Vec3,

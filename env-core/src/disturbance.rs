@@ -145,7 +145,7 @@ impl Disturbance {
 
     /// Advances the noise by `dt_s` with the exact Ornstein–Uhlenbeck update
     /// n ← a·n + σ·√(1 − a²)·ξ, a = exp(−dt/τ_n), ξ ~ N(0, 1).
-    #[inline]
+    #[inline(always)]
     pub fn advance<R: Rng + ?Sized>(&mut self, dt_s: f64, rng: &mut R) {
         if self.noise_std == 0.0 {
             return;

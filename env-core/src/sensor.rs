@@ -89,22 +89,24 @@ pub struct Sensor {
 }
 
 impl Sensor {
+    /// A plain loop over the axes (α, β, γ: the order of the draws), not `Vec3::from_fn`, whose
+    /// closure LLVM left out of line, outside the batch's `multiversion` clone.
+    #[inline(always)]
     fn measure_angles<R: Rng + ?Sized>(&self, q: &Vec3, rng: &mut R) -> Vec3 {
-        Vec3::from_fn(|i, _| {
-            let noisy = if self.angle_noise_rad > 0.0 {
-                q[i] + self.angle_noise_rad * rng.sample::<f64, _>(StandardNormal)
-            } else {
-                q[i]
-            };
-            if self.encoder_resolution_rad > 0.0 {
-                (noisy / self.encoder_resolution_rad).round() * self.encoder_resolution_rad
-            } else {
-                noisy
+        let mut angles = *q;
+        for angle in angles.iter_mut() {
+            if self.angle_noise_rad > 0.0 {
+                *angle += self.angle_noise_rad * rng.sample::<f64, _>(StandardNormal);
             }
-        })
+            if self.encoder_resolution_rad > 0.0 {
+                *angle = (*angle / self.encoder_resolution_rad).round() * self.encoder_resolution_rad;
+            }
+        }
+        angles
     }
 
     /// The rates at the measured `angles`; `previous` are the angles measured one period before.
+    #[inline(always)]
     fn measure_rates<R: Rng + ?Sized>(
         &self,
         angles: &Vec3,
@@ -115,7 +117,11 @@ impl Sensor {
     ) -> Vec3 {
         match self.velocity {
             VelocitySource::Noisy if self.rate_noise_rad_s > 0.0 => {
-                Vec3::from_fn(|i, _| qd[i] + self.rate_noise_rad_s * rng.sample::<f64, _>(StandardNormal))
+                let mut rates = *qd;
+                for rate in rates.iter_mut() {
+                    *rate += self.rate_noise_rad_s * rng.sample::<f64, _>(StandardNormal);
+                }
+                rates
             }
             VelocitySource::Noisy => *qd,
             VelocitySource::FiniteDifference => (angles - previous) / dt_s,
