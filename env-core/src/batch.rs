@@ -301,9 +301,8 @@ fn step_group<const W: usize, L: Real>(
         envs[j] = Some(&mut slot.env);
     }
     let mut outcomes = [NO_OUTCOME; W];
-    let Some(judged) = advance_and_judge::<W, L>(&mut envs, &inputs, &group_actions) else {
-        return Ok(outcomes);
-    };
+    let Some(any) = inputs.iter().position(Option::is_some) else { return Ok(outcomes) };
+    let judged = advance_and_judge::<W, L>(&mut envs, &inputs, &group_actions, any);
     let mut measured = [None; W];
     for (j, slot) in group.iter_mut().enumerate() {
         if let Some(input) = inputs[j] {
@@ -330,8 +329,8 @@ struct JudgedGroup<L: Real> {
 /// Integrates the plants of a lane group together ([`advance_group`]) and judges the steps: the
 /// group's references after the step (sampled together for multi-sines, else each
 /// environment's), and the verdicts of the group's steps computed together where the stepped
-/// environments share a configuration, one by one otherwise (the same bits). `None` where no
-/// environment of the group was stepped. Lanes without a stepped environment repeat a stepped one.
+/// environments share a configuration, one by one otherwise (the same bits). `any` is a stepped
+/// lane; lanes without a stepped environment repeat a stepped one.
 ///
 /// Plain loops over the lanes, not closures: LLVM left such closures out of line, outside the
 /// `multiversion` clone's instruction set.
@@ -340,10 +339,10 @@ fn advance_and_judge<const W: usize, L: Real>(
     envs: &mut [Option<&mut Env>; W],
     inputs: &[Option<PlantInput>; W],
     actions: &[Vec3; W],
-) -> Option<JudgedGroup<L>> {
-    let state = advance_group::<W, L>(envs, inputs)?;
-    let any = inputs.iter().position(Option::is_some)?;
-    let config = envs[any].as_deref()?.config();
+    any: usize,
+) -> JudgedGroup<L> {
+    let state = advance_group::<W, L>(envs, inputs, any);
+    let config = envs[any].as_deref().expect("a stepped lane has its environment").config();
     let references = group_references::<W, L>(envs, inputs);
     let zeros = [L::splat(0.0); 3];
     let mut each = ReferenceLanes { q: zeros, qd: zeros, qdd: zeros };
@@ -351,7 +350,7 @@ fn advance_and_judge<const W: usize, L: Real>(
     let mut shared = true;
     for (j, input) in inputs.iter().enumerate() {
         let k = if input.is_some() { j } else { any };
-        let env = envs[k].as_deref()?;
+        let env = envs[k].as_deref().expect("a stepped lane has its environment");
         shared &= Arc::ptr_eq(env.config(), config);
         let prev = env.prev_action();
         for i in 0..3 {
@@ -381,12 +380,14 @@ fn advance_and_judge<const W: usize, L: Real>(
     } else {
         let mut verdicts = verdict_lanes(config, &judged);
         for (j, input) in inputs.iter().enumerate() {
-            let env = envs[if input.is_some() { j } else { any }].as_deref()?;
+            let env = envs[if input.is_some() { j } else { any }]
+                .as_deref()
+                .expect("a stepped lane has its environment");
             verdicts.set_lane(j, &verdict_lanes::<f64>(env.config(), &judged.lane(j)));
         }
         verdicts
     };
-    Some(JudgedGroup { references, actions: action, verdicts })
+    JudgedGroup { references, actions: action, verdicts }
 }
 
 /// Encodes the new observations of a lane group's environments together ([`encode_lanes`] over
@@ -459,14 +460,14 @@ macro_rules! wide_groups {
 /// Integrates the plants of a lane group together: lane j takes `envs[j]` where `inputs[j]` is
 /// set ([`Env::begin_step`] returned it), else a copy of a stepped lane with zero substeps (left
 /// unchanged, discarded); then the stepped environments get their new plant states back. Returns
-/// the lanes' new states (`None` where no lane was stepped).
+/// the lanes' new states. `any` is a stepped lane (the caller skips groups without one).
 #[inline(always)]
 fn advance_group<const W: usize, L: Real>(
     envs: &mut [Option<&mut Env>; W],
     inputs: &[Option<PlantInput>; W],
-) -> Option<PlantLanes<L>> {
+    any: usize,
+) -> PlantLanes<L> {
     const { assert!(W == L::LANES, "one environment per lane") };
-    let any = inputs.iter().position(Option::is_some)?;
     let source = |j: usize| if inputs[j].is_some() { j } else { any };
     let zeros = [L::splat(0.0); 3];
     let mut state = PlantLanes::<L> { q: zeros, qd: zeros, actuator_torque: zeros };
@@ -518,7 +519,7 @@ fn advance_group<const W: usize, L: Real>(
             plant.actuator_torque[i] = state.actuator_torque[i].lane(j);
         }
     }
-    Some(state)
+    state
 }
 
 /// The references after this step of a lane group's stepped environments, sampled together
@@ -595,7 +596,8 @@ fn step_lanes_in<const W: usize, L: Real>(
         for (j, env) in group.iter_mut().enumerate() {
             lanes[j] = Some(env);
         }
-        let Some(judged) = advance_and_judge::<W, L>(&mut lanes, &inputs, &group_actions) else { continue };
+        let Some(any) = inputs.iter().position(Option::is_some) else { continue };
+        let judged = advance_and_judge::<W, L>(&mut lanes, &inputs, &group_actions, any);
         let mut measured = [None; W];
         for (j, env) in group.iter_mut().enumerate() {
             // Not `Option::map` with a closure: LLVM left that closure out of line, outside the
