@@ -139,17 +139,43 @@ pub fn wrap_angle(x: f64) -> f64 {
 #[inline(always)]
 pub fn wrap_angles<L: Real>(x: L) -> L {
     let shifted = x + L::splat(PI);
-    // rem_euclid returns an argument already in [0, 2π) unchanged (fmod is exact): skip the
-    // software fmod in that, the common, case (bit-identical), unless some lane needs it.
-    let in_range = L::and(shifted.ge(L::splat(0.0)), shifted.lt(L::splat(TAU)));
+    // s.rem_euclid(2π) is r = fmod(s, 2π) (exact), then r + 2π where r < 0. Without the software
+    // fmod, and with its bits:
+    // - s in [0, 2π): fmod returns s unchanged (the common case);
+    // - s in [2π, 4π): fmod returns s − 2π, which the subtraction gives exactly (Sterbenz: 2π/2 ≤
+    //   s ≤ 2·2π), the case of an angle past π by less than a turn;
+    // - s in [−2π, 0): fmod returns s, and rem_euclid s + 2π, the same addition;
+    // - otherwise (further turns, infinities, NaN) the library's rem_euclid, in those lanes only.
+    let (zero, tau) = (L::splat(0.0), L::splat(TAU));
+    let in_range = L::and(shifted.ge(zero), shifted.lt(tau));
     let reduced = if L::all(in_range) {
         shifted
     } else {
-        // Per lane, the lanes in range keep their value (the fmod of the others only).
-        shifted.map(|s| if (0.0..TAU).contains(&s) { s } else { s.rem_euclid(TAU) })
+        let above = L::and(shifted.ge(tau), shifted.lt(L::splat(2.0 * TAU)));
+        let below = L::and(shifted.ge(-tau), shifted.lt(zero));
+        let near = L::select(above, shifted - tau, L::select(below, shifted + tau, shifted));
+        if L::all(L::or(in_range, L::or(above, below))) {
+            near
+        } else {
+            shifted
+                .map(|s| if (-TAU..2.0 * TAU).contains(&s) { wrap_near_turn(s) } else { s.rem_euclid(TAU) })
+        }
     };
     let y = reduced - L::splat(PI);
     L::select(y.ne(L::splat(-PI)), y, L::splat(PI))
+}
+
+/// `s.rem_euclid(2π)` for s in [−2π, 4π), without the software fmod (the cases of
+/// [`wrap_angles`]).
+#[inline(always)]
+fn wrap_near_turn(s: f64) -> f64 {
+    if s >= TAU {
+        s - TAU
+    } else if s < 0.0 {
+        s + TAU
+    } else {
+        s
+    }
 }
 
 /// Angular difference a − b wrapped per axis to (−π, π].
@@ -407,7 +433,41 @@ mod tests {
         for v in [0.0, -0.0, PI, -PI, 2.0 * PI, -2.0 * PI, f64::MAX, f64::MIN, 1e-320, -1e-320] {
             assert_eq!(wrap_angle(v).to_bits(), plain(v).to_bits(), "{v}");
         }
+        // Around the edges of the fast cases: x + π at −2π, 0, 2π and 4π, a hundred doubles either
+        // side, and the angles whose sum with π lands on an edge.
+        let step = |v: f64, k: i64| f64::from_bits((v.to_bits() as i64 + k) as u64);
+        for edge in [-2.0 * TAU, -TAU, 0.0, TAU, 2.0 * TAU, 3.0 * TAU] {
+            for k in -100..=100 {
+                let v = step(edge - PI, k);
+                assert_eq!(wrap_angle(v).to_bits(), plain(v).to_bits(), "{v}");
+            }
+        }
         assert!(wrap_angle(f64::NAN).is_nan());
+        assert!(wrap_angle(f64::INFINITY).is_nan());
+    }
+
+    /// A lane group's wrap is each lane's, bit for bit, whichever case each lane takes: in
+    /// [−π, π), within a turn above or below, further, infinite or NaN.
+    #[test]
+    fn lanes_wrap_as_lone_angles() {
+        use crate::fingerprint::XorShift;
+        use crate::lanes::F64x8;
+        let mut rng = XorShift(0x3a9_0001);
+        let cases = [0.5, 1.5, 2.5, 40.0];
+        for k in 0..20_000usize {
+            let x = F64x8::from_fn(|j| match (k + 3 * j) % 23 {
+                0 => f64::NAN,
+                1 => f64::INFINITY,
+                2 => -3.0 * PI,
+                3 => 3.0 * PI,
+                m => cases[m % 4] * TAU * (2.0 * rng.next_f64() - 1.0),
+            });
+            let wrapped = wrap_angles(x);
+            for j in 0..8 {
+                let (got, want) = (wrapped.lane(j), wrap_angle(x.lane(j)));
+                assert!(got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()), "{}", x.lane(j));
+            }
+        }
     }
 
     /// Every lane of a group's encoding (groups of four and of eight) is the lone encoding's,
