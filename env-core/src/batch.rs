@@ -375,6 +375,8 @@ fn advance_and_judge<const W: usize, L: Real>(
         action,
         prev_action,
     };
+    // Two arms, not one `let mut` patched per lane: with the mutable binding LLVM copied the
+    // verdicts in the common, shared case (+0.4 % of the kernel's instructions).
     let verdicts = if shared {
         verdict_lanes(config, &judged)
     } else {
@@ -544,8 +546,7 @@ fn group_references<const W: usize, L: Real>(
         }
         let Trajectory::MultiSine(m) = env.trajectory() else { return None };
         episodes[j] = Some(m);
-        // The time after this step, as `Env::finish_step` forms it.
-        t_s.set_lane(j, f64::from(env.step_index() + 1) * config.dt_s);
+        t_s.set_lane(j, env.next_time_s());
     }
     let episodes = episodes.map(|m| m.expect("every lane was set"));
     Some(MultiSineLanes::<L>::gather(spec, &episodes).sample(t_s))

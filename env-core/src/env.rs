@@ -227,12 +227,13 @@ impl Env {
         let plant = self.sampled.plant.params(&config.scenario.nominal);
         let substeps = substeps_for(&self.state.q, &plant, config.dt_s, config.substeps);
         advance_substeps(&mut self.state, &input.tau_sat, &input.disturbance, &plant, config.dt_s, substeps);
-        Ok(self.finish_step(action, &input, None))
+        Ok(self.finish_step(action, &input))
     }
 
     /// The first half of [`Env::step`]: the plant's inputs over the period (saturated command,
-    /// disturbance; the substep count follows from the state, [`substeps_for`]). The batch integrates the plants of several environments at
-    /// once between [`Env::begin_step`] and [`Env::finish_step`].
+    /// disturbance; the substep count follows from the state, [`substeps_for`]). The batch
+    /// integrates the plants of several environments at once between [`Env::begin_step`] and
+    /// [`Env::finish_judged_step`].
     #[inline(always)]
     pub(crate) fn begin_step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<PlantInput, EpisodeOver> {
         if self.done {
@@ -253,55 +254,41 @@ impl Env {
     }
 
     /// The plant state and parameters the batch integrates (between `begin_step` and
-    /// `finish_step`).
+    /// `finish_judged_step`).
     #[inline]
     pub(crate) fn plant_mut(&mut self) -> (&mut PlantState, PlantParams) {
         (&mut self.state, self.sampled.plant.params(&self.shared.config.scenario.nominal))
     }
 
-    /// The second half of [`Env::step`], after the plant has been advanced with `input`:
-    /// disturbance state, termination, reference, metrics, sensors, reward and observation.
-    /// `reference` is the trajectory's sample at the time after this step when the caller has it
-    /// (the batch samples a lane group's multi-sines together), else `None`.
+    /// The second half of [`Env::step`], after the plant has been advanced with `input`: the
+    /// step's verdict ([`crate::verdict`], with one lane) at the reference after the step, the rest
+    /// of the step ([`Env::finish_judged_step`]) and the new observation (the last finite one is
+    /// kept after a non-finite state). The batch judges and encodes a lane group's steps together.
     #[inline(always)]
-    pub(crate) fn finish_step(
-        &mut self,
-        action: &Vec3,
-        input: &PlantInput,
-        reference: Option<Reference>,
-    ) -> StepOutcome {
-        let (outcome, observed) = self.finish_step_but_observation(action, input, reference);
-        if let Some(inputs) = observed {
+    fn finish_step(&mut self, action: &Vec3, input: &PlantInput) -> StepOutcome {
+        let reference = self.next_reference();
+        let (q, qd) = (&self.state.q, &self.state.qd);
+        let judged = VerdictInputs::one(q, qd, &reference.q, &reference.qd, action, &self.prev_action);
+        let verdict = verdict_lanes::<f64>(&self.shared.config, &judged).lane(0);
+        let (outcome, measured) = self.finish_judged_step(action, input, &verdict);
+        if let Some((qm, qdm)) = measured {
+            let inputs = ObservationInputs::new(&qm, &qdm, &reference, action);
             encode_inputs(&mut self.obs, &self.shared.config.observation, &inputs);
         }
         outcome
     }
 
-    /// [`Env::finish_step`] up to the observation: the step's outcome, and what the new observation
-    /// is made of (`None` after a non-finite state, which keeps the last finite observation). The
-    /// caller writes it ([`Env::observation_mut`]); the batch encodes a lane group's at once.
+    /// The time after this step, s: (step index + 1)·dt, the time of the step's reference and
+    /// verdict.
     #[inline(always)]
-    pub(crate) fn finish_step_but_observation(
-        &mut self,
-        action: &Vec3,
-        input: &PlantInput,
-        reference: Option<Reference>,
-    ) -> (StepOutcome, Option<ObservationInputs<f64>>) {
-        let config = &*self.shared.config;
-        let reference = reference.unwrap_or_else(|| self.next_reference());
-        let (q, qd) = (&self.state.q, &self.state.qd);
-        let judged = VerdictInputs::one(q, qd, &reference.q, &reference.qd, action, &self.prev_action);
-        let verdict = verdict_lanes::<f64>(config, &judged).lane(0);
-        let (outcome, measured) = self.finish_judged_step(action, input, &verdict);
-        (outcome, measured.map(|(qm, qdm)| ObservationInputs::new(&qm, &qdm, &reference, action)))
+    pub(crate) fn next_time_s(&self) -> f64 {
+        f64::from(self.step_index + 1) * self.shared.config.dt_s
     }
 
-    /// The reference after this step (the time the step's verdict is judged at): the trajectory's
-    /// sample at (step index + 1)·dt.
+    /// The reference after this step: the trajectory's sample at [`Env::next_time_s`].
     #[inline(always)]
     pub(crate) fn next_reference(&self) -> Reference {
-        let config = &*self.shared.config;
-        config.trajectory.sample(&self.trajectory, f64::from(self.step_index + 1) * config.dt_s)
+        self.shared.config.trajectory.sample(&self.trajectory, self.next_time_s())
     }
 
     /// The action of the last step (zero before an episode's first).
@@ -348,7 +335,7 @@ impl Env {
         )
     }
 
-    /// The observation, for the batch to write what [`Env::finish_step_but_observation`] left.
+    /// The observation, for the batch to write what [`Env::finish_judged_step`] measured.
     #[inline(always)]
     pub(crate) fn observation_mut(&mut self) -> &mut [f32; OBS_DIM] {
         &mut self.obs

@@ -260,28 +260,6 @@ impl<L: Real> ObservationInputs<L> {
             prev_action: lane(&self.prev_action),
         }
     }
-
-    /// Lane j holds `rows[j]` (at most [`Real::LANES`] rows); lanes without a row hold zeros.
-    #[inline(always)]
-    pub fn gather(rows: &[Option<ObservationInputs<f64>>]) -> Self {
-        debug_assert!(rows.len() <= L::LANES);
-        macro_rules! lanes {
-            ($field:ident) => {
-                crate::each_axis!(|i| L::from_fn(|j| match rows.get(j) {
-                    Some(Some(r)) => r.$field[i],
-                    _ => 0.0,
-                }))
-            };
-        }
-        Self {
-            q_meas: lanes!(q_meas),
-            qd_meas: lanes!(qd_meas),
-            q_ref: lanes!(q_ref),
-            qd_ref: lanes!(qd_ref),
-            qdd_ref: lanes!(qdd_ref),
-            prev_action: lanes!(prev_action),
-        }
-    }
 }
 
 /// [`encode_lanes`]' `components` rounded to f32, lane j of component k at `[k][j]` (`W` is
@@ -470,6 +448,27 @@ mod tests {
         }
     }
 
+    /// Lane j holds `rows[j]` (at most [`Real::LANES`] rows); lanes without a row hold zeros.
+    fn gather<L: Real>(rows: &[Option<ObservationInputs<f64>>]) -> ObservationInputs<L> {
+        debug_assert!(rows.len() <= L::LANES);
+        macro_rules! lanes {
+            ($field:ident) => {
+                crate::each_axis!(|i| L::from_fn(|j| match rows.get(j) {
+                    Some(Some(r)) => r.$field[i],
+                    _ => 0.0,
+                }))
+            };
+        }
+        ObservationInputs {
+            q_meas: lanes!(q_meas),
+            qd_meas: lanes!(qd_meas),
+            q_ref: lanes!(q_ref),
+            qd_ref: lanes!(qd_ref),
+            qdd_ref: lanes!(qdd_ref),
+            prev_action: lanes!(prev_action),
+        }
+    }
+
     /// Every lane of a group's encoding (groups of four and of eight) is the lone encoding's,
     /// bit for bit: lanes needing the wrap's fmod or sin/cos's libm fallback mixed with lanes that
     /// do not, NaN and infinities, and lanes without a row (zeros).
@@ -483,7 +482,7 @@ mod tests {
             rows: &[Option<ObservationInputs<f64>>],
             scales: &ObservationScales,
         ) {
-            let rounded = round_lanes::<W, L>(&encode_lanes(scales, &ObservationInputs::<L>::gather(rows)));
+            let rounded = round_lanes::<W, L>(&encode_lanes(scales, &gather::<L>(rows)));
             for j in 0..W {
                 let lone = rows.get(j).copied().flatten().unwrap_or(ObservationInputs {
                     q_meas: [0.0; 3],
