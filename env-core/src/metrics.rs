@@ -23,6 +23,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_positive, check_range, ConfigError};
+use crate::lanes::{Real, V3};
 use crate::Vec3;
 
 /// Constants of the metrics.
@@ -152,28 +153,166 @@ impl MetricsConstants {
     }
 }
 
-/// Streaming accumulator of [`EpisodeMetrics`]: sums and filter memory only, the constants are
-/// the caller's ([`MetricsConstants`], the same for every [`push`](Self::push) and
-/// [`finish`](Self::finish) of an episode).
+/// The running sums and filter memory of [`MetricsAccumulator`] in every lane of a group: lane j
+/// is the accumulator of the group's j-th environment. [`MetricsAccumulator`] is this with one
+/// lane (`f64`), so a lane group's metrics are its environments' own, bit for bit.
+///
+/// The step counts are lanes too (whole numbers, exact in a double far beyond any horizon), so a
+/// group's push is branch-free: lanes at their episode's first step are selected by a mask.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MetricsLanes<L: Real> {
+    sum_sq_err: L,
+    max_abs_err: L,
+    sum_abs_err: L,
+    total_variation: L,
+    saturated_steps: L,
+    energy_j: L,
+    sum_tau: V3<L>,
+    sum_sq_tau: V3<L>,
+    sum_sq_high: L,
+    // Filter memory per axis: x[k−1], x[k−2], y[k−1], y[k−2]; x[k−1] is also the previous
+    // torque of the total variation and the environment's applied torque (`last_torque`).
+    x1: V3<L>,
+    x2: V3<L>,
+    y1: V3<L>,
+    y2: V3<L>,
+}
+
+impl<L: Real> MetricsLanes<L> {
+    /// Empty sums in every lane.
+    pub fn new() -> Self {
+        let zero = L::splat(0.0);
+        let axes = [zero; 3];
+        MetricsLanes {
+            sum_sq_err: zero,
+            max_abs_err: zero,
+            sum_abs_err: zero,
+            total_variation: zero,
+            saturated_steps: zero,
+            energy_j: zero,
+            sum_tau: axes,
+            sum_sq_tau: axes,
+            sum_sq_high: zero,
+            x1: axes,
+            x2: axes,
+            y1: axes,
+            y2: axes,
+        }
+    }
+
+    /// Adds one control step in every lane: true error `e` (rad), applied torque `tau` (N·m),
+    /// true rate `qd` (rad/s), torque limits `tau_max` (N·m, shared by the lanes); `first` marks
+    /// the lanes at their episode's first step (their filter starts in steady state at `tau`, and
+    /// the total variation has no previous torque to compare with).
+    ///
+    /// Per lane and axis i, in this order (the sums over axes run x, y, z):
+    ///
+    /// ```text
+    /// Σe² += eᵢ²,  Σ|e| += |eᵢ|,  max|e| = max(max|e|, |eᵢ|),  TV += |τᵢ − τ₋₁ᵢ|/τ_maxᵢ (not first)
+    /// saturated |= |τᵢ| ≥ τ_maxᵢ·(1 − 10⁻⁹),  E += (R_m·τᵢ² + max(0, τᵢ·q̇ᵢ))·dt
+    /// Στ += τᵢ,  Στ² += τᵢ²,  yᵢ = b₀·(τᵢ − 2x₁ + x₂) − a₁·y₁ − a₂·y₂,  Σy² += yᵢ²
+    /// ```
+    #[inline(always)]
+    pub fn push(
+        &mut self,
+        c: &MetricsConstants,
+        first: L::Mask,
+        e: &V3<L>,
+        tau: &V3<L>,
+        qd: &V3<L>,
+        tau_max: &[f64; 3],
+    ) {
+        let splat = L::splat;
+        let (dt_s, copper_loss, f) = (splat(c.dt_s), splat(c.copper_loss_w_per_nm2), &c.filter);
+        let mut saturated = splat(0.0).gt(splat(0.0));
+        for i in 0..3 {
+            self.x1[i] = L::select(first, tau[i], self.x1[i]);
+            self.x2[i] = L::select(first, tau[i], self.x2[i]);
+        }
+        for i in 0..3 {
+            let err = e[i].abs();
+            self.sum_sq_err = self.sum_sq_err + err * err;
+            self.sum_abs_err = self.sum_abs_err + err;
+            self.max_abs_err = self.max_abs_err.max(err);
+            let variation = self.total_variation + (tau[i] - self.x1[i]).abs() / splat(tau_max[i]);
+            self.total_variation = L::select(first, self.total_variation, variation);
+            saturated = L::or(saturated, tau[i].abs().ge(splat(tau_max[i] * (1.0 - 1e-9))));
+            let power = copper_loss * tau[i] * tau[i] + (tau[i] * qd[i]).max(splat(0.0));
+            self.energy_j = self.energy_j + power * dt_s;
+            self.sum_tau[i] = self.sum_tau[i] + tau[i];
+            self.sum_sq_tau[i] = self.sum_sq_tau[i] + tau[i] * tau[i];
+            let y = splat(f.b0) * (tau[i] - splat(2.0) * self.x1[i] + self.x2[i])
+                - splat(f.a1) * self.y1[i]
+                - splat(f.a2) * self.y2[i];
+            self.sum_sq_high = self.sum_sq_high + y * y;
+            self.x2[i] = self.x1[i];
+            self.x1[i] = tau[i];
+            self.y2[i] = self.y1[i];
+            self.y1[i] = y;
+        }
+        self.saturated_steps = self.saturated_steps + L::select(saturated, splat(1.0), splat(0.0));
+    }
+
+    /// Lane `j`'s sums.
+    #[inline(always)]
+    pub fn lane(&self, j: usize) -> MetricsLanes<f64> {
+        let axes = |v: &V3<L>| [v[0].lane(j), v[1].lane(j), v[2].lane(j)];
+        MetricsLanes {
+            sum_sq_err: self.sum_sq_err.lane(j),
+            max_abs_err: self.max_abs_err.lane(j),
+            sum_abs_err: self.sum_abs_err.lane(j),
+            total_variation: self.total_variation.lane(j),
+            saturated_steps: self.saturated_steps.lane(j),
+            energy_j: self.energy_j.lane(j),
+            sum_tau: axes(&self.sum_tau),
+            sum_sq_tau: axes(&self.sum_sq_tau),
+            sum_sq_high: self.sum_sq_high.lane(j),
+            x1: axes(&self.x1),
+            x2: axes(&self.x2),
+            y1: axes(&self.y1),
+            y2: axes(&self.y2),
+        }
+    }
+
+    /// Sets lane `j` to `one`'s sums.
+    #[inline(always)]
+    pub fn set_lane(&mut self, j: usize, one: &MetricsLanes<f64>) {
+        let axes = |v: &mut V3<L>, w: &[f64; 3]| {
+            for i in 0..3 {
+                v[i].set_lane(j, w[i]);
+            }
+        };
+        self.sum_sq_err.set_lane(j, one.sum_sq_err);
+        self.max_abs_err.set_lane(j, one.max_abs_err);
+        self.sum_abs_err.set_lane(j, one.sum_abs_err);
+        self.total_variation.set_lane(j, one.total_variation);
+        self.saturated_steps.set_lane(j, one.saturated_steps);
+        self.energy_j.set_lane(j, one.energy_j);
+        axes(&mut self.sum_tau, &one.sum_tau);
+        axes(&mut self.sum_sq_tau, &one.sum_sq_tau);
+        self.sum_sq_high.set_lane(j, one.sum_sq_high);
+        axes(&mut self.x1, &one.x1);
+        axes(&mut self.x2, &one.x2);
+        axes(&mut self.y1, &one.y1);
+        axes(&mut self.y2, &one.y2);
+    }
+}
+
+impl<L: Real> Default for MetricsLanes<L> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Streaming accumulator of [`EpisodeMetrics`]: the step count, the failure flag and the sums and
+/// filter memory of one environment ([`MetricsLanes`] with one lane, so that the batch's lane
+/// groups accumulate the same bits). The constants are the caller's ([`MetricsConstants`], the
+/// same for every [`push`](Self::push) and [`finish`](Self::finish) of an episode).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct MetricsAccumulator {
     steps: u32,
-    sum_sq_err: f64,
-    max_abs_err: f64,
-    sum_abs_err: f64,
-    total_variation: f64,
-    saturated_steps: u32,
-    energy_j: f64,
-    sum_tau: Vec3,
-    sum_sq_tau: Vec3,
-    sum_sq_high: f64,
-    // Filter memory per axis: x[k−1], x[k−2], y[k−1], y[k−2]; x[k−1] is also the previous
-    // torque of the total variation and the environment's applied torque (`last_torque`).
-    x1: Vec3,
-    x2: Vec3,
-    y1: Vec3,
-    y2: Vec3,
     failed: bool,
+    sums: MetricsLanes<f64>,
 }
 
 impl MetricsAccumulator {
@@ -188,37 +327,11 @@ impl MetricsAccumulator {
     }
 
     /// Adds one control step: true error `e` (rad), applied torque `tau` (N·m), true rate `qd`
-    /// (rad/s), torque limits `tau_max` (N·m).
+    /// (rad/s), torque limits `tau_max` (N·m); the arithmetic of [`MetricsLanes::push`].
     #[inline(always)]
     pub fn push(&mut self, c: &MetricsConstants, e: &Vec3, tau: &Vec3, qd: &Vec3, tau_max: &[f64; 3]) {
-        let dt_s = c.dt_s;
-        if self.steps == 0 {
-            self.x1 = *tau;
-            self.x2 = *tau;
-        }
-        let copper_loss = c.copper_loss_w_per_nm2;
-        let mut saturated = false;
-        for i in 0..3 {
-            let err = e[i].abs();
-            self.sum_sq_err += err * err;
-            self.sum_abs_err += err;
-            self.max_abs_err = self.max_abs_err.max(err);
-            if self.steps > 0 {
-                self.total_variation += (tau[i] - self.x1[i]).abs() / tau_max[i];
-            }
-            saturated |= tau[i].abs() >= tau_max[i] * (1.0 - 1e-9);
-            self.energy_j += (copper_loss * tau[i] * tau[i] + (tau[i] * qd[i]).max(0.0)) * dt_s;
-            self.sum_tau[i] += tau[i];
-            self.sum_sq_tau[i] += tau[i] * tau[i];
-            let f = &c.filter;
-            let y = f.b0 * (tau[i] - 2.0 * self.x1[i] + self.x2[i]) - f.a1 * self.y1[i] - f.a2 * self.y2[i];
-            self.sum_sq_high += y * y;
-            self.x2[i] = self.x1[i];
-            self.x1[i] = tau[i];
-            self.y2[i] = self.y1[i];
-            self.y1[i] = y;
-        }
-        self.saturated_steps += u32::from(saturated);
+        let axes = |v: &Vec3| [v[0], v[1], v[2]];
+        self.sums.push(c, self.steps == 0, &axes(e), &axes(tau), &axes(qd), tau_max);
         self.steps += 1;
     }
 
@@ -226,12 +339,12 @@ impl MetricsAccumulator {
     /// an episode with a non-finite state (no later step of the episode reads the filter memory
     /// it overwrites).
     pub fn hold_torque(&mut self, tau: &Vec3) {
-        self.x1 = *tau;
+        self.sums.x1 = [tau[0], tau[1], tau[2]];
     }
 
     /// The torque of the last step pushed or held, N·m; zero before the first.
     pub fn last_torque(&self) -> Vec3 {
-        self.x1
+        Vec3::from(self.sums.x1)
     }
 
     /// Marks the episode as failed (terminated early).
@@ -246,18 +359,19 @@ impl MetricsAccumulator {
 
     /// The metrics of the steps pushed so far with the constants `c`.
     pub fn finish(&self, c: &MetricsConstants) -> EpisodeMetrics {
+        let s = &self.sums;
         let dt_s = c.dt_s;
         let k = f64::from(self.steps.max(1));
-        let variance: f64 = (0..3).map(|i| self.sum_sq_tau[i] - self.sum_tau[i] * self.sum_tau[i] / k).sum();
+        let variance: f64 = (0..3).map(|i| s.sum_sq_tau[i] - s.sum_tau[i] * s.sum_tau[i] / k).sum();
         let deg = 180.0 / std::f64::consts::PI;
         EpisodeMetrics {
-            rmse_deg: (self.sum_sq_err / (3.0 * k)).sqrt() * deg,
-            max_err_deg: self.max_abs_err * deg,
-            iae: self.sum_abs_err * dt_s,
-            chattering: self.total_variation / (k * dt_s),
-            hf_power: if variance > 1e-18 { (self.sum_sq_high / variance).min(1.0) } else { 0.0 },
-            energy_j: self.energy_j,
-            saturation: f64::from(self.saturated_steps) / k,
+            rmse_deg: (s.sum_sq_err / (3.0 * k)).sqrt() * deg,
+            max_err_deg: s.max_abs_err * deg,
+            iae: s.sum_abs_err * dt_s,
+            chattering: s.total_variation / (k * dt_s),
+            hf_power: if variance > 1e-18 { (s.sum_sq_high / variance).min(1.0) } else { 0.0 },
+            energy_j: s.energy_j,
+            saturation: s.saturated_steps / k,
             failed: self.failed,
             steps: self.steps,
         }
@@ -277,6 +391,141 @@ mod tests {
             acc.push(&c, &Vec3::new(0.01, -0.01, 0.0), &Vec3::repeat(signal(t)), &Vec3::zeros(), &[1.5; 3]);
         }
         acc.finish(&c)
+    }
+
+    /// The accumulator as written before the lanes (a reference formulation with branches): the
+    /// sums after each push, in the order of [`MetricsLanes`]' fields.
+    #[derive(Default)]
+    struct Reference {
+        steps: u32,
+        sums: [f64; 7],
+        sum_tau: [f64; 3],
+        sum_sq_tau: [f64; 3],
+        x1: [f64; 3],
+        x2: [f64; 3],
+        y1: [f64; 3],
+        y2: [f64; 3],
+    }
+
+    impl Reference {
+        fn push(&mut self, c: &MetricsConstants, e: &[f64; 3], tau: &[f64; 3], qd: &[f64; 3], tau_max: &[f64; 3]) {
+            let [sum_sq_err, max_abs_err, sum_abs_err, total_variation, saturated_steps, energy_j, sum_sq_high] =
+                &mut self.sums;
+            if self.steps == 0 {
+                self.x1 = *tau;
+                self.x2 = *tau;
+            }
+            let mut saturated = false;
+            for i in 0..3 {
+                let err = e[i].abs();
+                *sum_sq_err += err * err;
+                *sum_abs_err += err;
+                *max_abs_err = max_abs_err.max(err);
+                if self.steps > 0 {
+                    *total_variation += (tau[i] - self.x1[i]).abs() / tau_max[i];
+                }
+                saturated |= tau[i].abs() >= tau_max[i] * (1.0 - 1e-9);
+                *energy_j += (c.copper_loss_w_per_nm2 * tau[i] * tau[i] + (tau[i] * qd[i]).max(0.0)) * c.dt_s;
+                self.sum_tau[i] += tau[i];
+                self.sum_sq_tau[i] += tau[i] * tau[i];
+                let f = &c.filter;
+                let y = f.b0 * (tau[i] - 2.0 * self.x1[i] + self.x2[i]) - f.a1 * self.y1[i] - f.a2 * self.y2[i];
+                *sum_sq_high += y * y;
+                self.x2[i] = self.x1[i];
+                self.x1[i] = tau[i];
+                self.y2[i] = self.y1[i];
+                self.y1[i] = y;
+            }
+            *saturated_steps += f64::from(u8::from(saturated));
+            self.steps += 1;
+        }
+    }
+
+    /// Every value of `m` (lane 0), NaNs as one canonical NaN (Rust leaves their payloads
+    /// unspecified).
+    fn values(m: &MetricsLanes<f64>) -> Vec<u64> {
+        let mut v = vec![
+            m.sum_sq_err,
+            m.max_abs_err,
+            m.sum_abs_err,
+            m.total_variation,
+            m.saturated_steps,
+            m.energy_j,
+            m.sum_sq_high,
+        ];
+        for axes in [m.sum_tau, m.sum_sq_tau, m.x1, m.x2, m.y1, m.y2] {
+            v.extend(axes);
+        }
+        v.into_iter().map(|x| if x.is_nan() { f64::NAN.to_bits() } else { x.to_bits() }).collect()
+    }
+
+    fn reference_values(r: &Reference) -> Vec<u64> {
+        let mut v = r.sums.to_vec();
+        for axes in [r.sum_tau, r.sum_sq_tau, r.x1, r.x2, r.y1, r.y2] {
+            v.extend(axes);
+        }
+        v.into_iter().map(|x| if x.is_nan() { f64::NAN.to_bits() } else { x.to_bits() }).collect()
+    }
+
+    /// Groups of 8 and of 4 lanes accumulate each lane's episode as a lone accumulator does, and
+    /// the lone accumulator as the reference formulation: episodes restarting at different steps
+    /// per lane, torques at, past and below the limits, signed zeros, NaN and infinities.
+    #[test]
+    fn lanes_accumulate_as_lone_episodes_and_as_the_reference() {
+        use crate::lanes::{F64x4, F64x8};
+        use rand::{RngExt, SeedableRng};
+        let c = MetricsConstants::new(&MetricsConfig::default(), 1e-3);
+        let tau_max = [1.5, 1.2, 0.8];
+        let specials = [f64::NAN, f64::INFINITY, -f64::INFINITY, -0.0, 0.0, 1.5, -1.2, 0.8 * (1.0 - 1e-9), 0.8 * (1.0 - 2e-9)];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (mut eight, mut four) = (MetricsLanes::<F64x8>::new(), MetricsLanes::<F64x4>::new());
+        let mut lone = [MetricsAccumulator::new(); 8];
+        let mut reference: [Reference; 8] = Default::default();
+        let value = |scale: f64, rng: &mut rand_chacha::ChaCha8Rng| {
+            if rng.random_range(0..40) == 0 {
+                specials[rng.random_range(0..specials.len())]
+            } else {
+                scale * rng.random_range(-1.0..1.0)
+            }
+        };
+        for step in 0..3000 {
+            for j in 0..8 {
+                if rng.random_range(0..300) == 0 {
+                    lone[j].reset();
+                    reference[j] = Reference::default();
+                    eight.set_lane(j, &MetricsLanes::new());
+                    if j >= 4 {
+                        four.set_lane(j - 4, &MetricsLanes::new());
+                    }
+                }
+            }
+            let rows: Vec<[[f64; 3]; 3]> = (0..8)
+                .map(|_| {
+                    let mut axes = |scale| [value(scale, &mut rng), value(scale, &mut rng), value(scale, &mut rng)];
+                    [axes(0.3), axes(1.6), axes(20.0)]
+                })
+                .collect();
+            fn group<L: Real>(rows: &[[[f64; 3]; 3]], part: usize) -> V3<L> {
+                crate::each_axis!(|i| L::from_fn(|j| rows[j][part][i]))
+            }
+            let first = |j: usize| lone[j].steps() == 0;
+            let first8 = F64x8::from_fn(|j| if first(j) { 1.0 } else { 0.0 }).gt(F64x8::splat(0.5));
+            let first4 = F64x4::from_fn(|j| if first(j + 4) { 1.0 } else { 0.0 }).gt(F64x4::splat(0.5));
+            eight.push(&c, first8, &group(&rows, 0), &group(&rows, 1), &group(&rows, 2), &tau_max);
+            four.push(&c, first4, &group(&rows[4..], 0), &group(&rows[4..], 1), &group(&rows[4..], 2), &tau_max);
+            for (j, [e, tau, qd]) in rows.iter().enumerate() {
+                lone[j].push(&c, &Vec3::from(*e), &Vec3::from(*tau), &Vec3::from(*qd), &tau_max);
+                reference[j].push(&c, e, tau, qd, &tau_max);
+                let expected = values(&lone[j].sums);
+                assert_eq!(expected, reference_values(&reference[j]), "step {step}, lane {j}: {rows:?}");
+                assert_eq!(values(&eight.lane(j)), expected, "step {step}, lane {j} of 8");
+                if j >= 4 {
+                    assert_eq!(values(&four.lane(j - 4)), expected, "step {step}, lane {} of 4", j - 4);
+                }
+            }
+        }
+        // The torque limits were met: some steps saturated.
+        assert!(lone.iter().any(|m| m.sums.saturated_steps > 0.0));
     }
 
     #[test]
