@@ -474,16 +474,21 @@ fn advance_group<const W: usize, L: Real>(
     let zeros = [L::splat(0.0); 3];
     let mut state = PlantLanes::<L> { q: zeros, qd: zeros, actuator_torque: zeros };
     let (mut tau, mut dist) = (zeros, zeros);
-    let mut params = {
-        let env = envs[any].as_mut().expect("a stepped lane has its environment");
-        ParamLanes::<L>::splat(&env.plant_mut().1)
+    let (config, nominal) = {
+        let config = envs[any].as_deref().expect("a stepped lane has its environment").config();
+        (Arc::as_ptr(config), &config.scenario.nominal)
     };
+    // The nominal model's values in every lane, the drawn ones set per lane below.
+    let mut params = ParamLanes::<L>::splat(nominal);
+    let mut friction_scale = L::splat(0.0);
+    let mut shared = true;
     let mut min_substeps = [0u32; W];
     let dt_s = envs[any].as_ref().expect("a stepped lane has its environment").config().dt_s;
     for (j, min) in min_substeps.iter_mut().enumerate() {
         let k = source(j);
         let env = envs[k].as_mut().expect("a stepped lane has its environment");
         *min = env.config().substeps;
+        shared &= Arc::as_ptr(env.config()) == config;
         let (plant, p) = env.plant_mut();
         let input = inputs[k].as_ref().expect("the source lane is stepped");
         for i in 0..3 {
@@ -492,16 +497,34 @@ fn advance_group<const W: usize, L: Real>(
             state.actuator_torque[i].set_lane(j, plant.actuator_torque[i]);
             tau[i].set_lane(j, input.tau_sat[i]);
             dist[i].set_lane(j, input.disturbance[i]);
-            params.viscous[i].set_lane(j, p.viscous_nms_per_rad[i]);
-            params.coulomb[i].set_lane(j, p.coulomb_nm[i]);
             params.torque_gain[i].set_lane(j, p.torque_gain[i]);
         }
         params.rotor.ixx.set_lane(j, p.inertia.ixx);
         params.rotor.iyy.set_lane(j, p.inertia.iyy);
         params.rotor.izz.set_lane(j, p.inertia.izz);
-        params.coulomb_velocity.set_lane(j, p.coulomb_velocity_rad_s);
+        friction_scale.set_lane(j, p.friction_scale);
         params.lag.set_lane(j, p.actuator_lag_s);
         params.unbalance.set_lane(j, p.unbalance_nm);
+    }
+    if shared {
+        // The friction b·s and τc·s of every lane from the shared nominal b and τc
+        // ([`SampledPlant::params`]' products, the same bits).
+        for i in 0..3 {
+            params.viscous[i] = params.viscous[i] * friction_scale;
+            params.coulomb[i] = params.coulomb[i] * friction_scale;
+        }
+    } else {
+        // `step_lanes`' environments need not share a configuration: each lane its own nominal
+        // model's values.
+        for j in 0..W {
+            let env = envs[source(j)].as_deref().expect("a stepped lane has its environment");
+            let p = env.plant_params();
+            for i in 0..3 {
+                params.viscous[i].set_lane(j, p.viscous_nms_per_rad[i]);
+                params.coulomb[i].set_lane(j, p.coulomb_nm[i]);
+            }
+            params.coulomb_velocity.set_lane(j, p.coulomb_velocity_rad_s);
+        }
     }
     let demand = substep_demand_lanes(&state.q, &params, dt_s);
     let substeps = L::from_fn(|j| {
@@ -1106,6 +1129,11 @@ mod tests {
         let mut scaled = EnvConfig::preset("uncertain").unwrap();
         scaled.observation.angle_rad = 0.5;
         scaled.observation.rate_rad_s = 3.0;
+        // Another nominal friction model too: a group's lanes then take their own nominal values.
+        let nominal = &mut scaled.scenario.nominal;
+        nominal.viscous_nms_per_rad = nominal.viscous_nms_per_rad.map(|b| b * 1.5);
+        nominal.coulomb_nm = nominal.coulomb_nm.map(|c| c * 0.7);
+        nominal.coulomb_velocity_rad_s *= 2.5;
         let configs: Vec<Arc<EnvConfig>> =
             [EnvConfig::preset("uncertain").unwrap(), scaled, EnvConfig::preset("noisy").unwrap()]
                 .into_iter()

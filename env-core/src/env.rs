@@ -8,7 +8,7 @@ use serde::Serialize;
 use crate::config::EnvConfig;
 use crate::metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConstants};
 use crate::observation::{encode, encode_inputs, ObservationInputs, OBS_DIM};
-use crate::params::PlantParams;
+use crate::params::{PlantParams, SampledPlant};
 use crate::plant::{advance_substeps, saturate, substeps_for, PlantState};
 use crate::reward::RewardTerms;
 use crate::rng::EnvRng;
@@ -256,8 +256,14 @@ impl Env {
     /// The plant state and parameters the batch integrates (between `begin_step` and
     /// `finish_judged_step`).
     #[inline]
-    pub(crate) fn plant_mut(&mut self) -> (&mut PlantState, PlantParams) {
-        (&mut self.state, self.sampled.plant.params(&self.shared.config.scenario.nominal))
+    pub(crate) fn plant_mut(&mut self) -> (&mut PlantState, &SampledPlant) {
+        (&mut self.state, &self.sampled.plant)
+    }
+
+    /// The true plant's parameters ([`SampledPlant::params`] of the nominal model).
+    #[inline(always)]
+    pub(crate) fn plant_params(&self) -> PlantParams {
+        self.sampled.plant.params(&self.shared.config.scenario.nominal)
     }
 
     /// The second half of [`Env::step`], after the plant has been advanced with `input`: the
