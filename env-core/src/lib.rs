@@ -34,6 +34,7 @@ pub mod scenario;
 pub mod sensor;
 mod share;
 pub mod simulate;
+pub mod soa_bound;
 pub mod trajectory;
 mod verdict;
 

@@ -226,10 +226,9 @@ impl<L: Real> MetricsLanes<L> {
         let (dt_s, copper_loss, f) = (splat(c.dt_s), splat(c.copper_loss_w_per_nm2), &c.filter);
         let mut saturated = splat(0.0).gt(splat(0.0));
         for i in 0..3 {
+            // The filter starts in steady state at the first torque.
             self.x1[i] = L::select(first, tau[i], self.x1[i]);
             self.x2[i] = L::select(first, tau[i], self.x2[i]);
-        }
-        for i in 0..3 {
             let err = e[i].abs();
             self.sum_sq_err = self.sum_sq_err + err * err;
             self.sum_abs_err = self.sum_abs_err + err;
@@ -251,6 +250,28 @@ impl<L: Real> MetricsLanes<L> {
             self.y1[i] = y;
         }
         self.saturated_steps = self.saturated_steps + L::select(saturated, splat(1.0), splat(0.0));
+    }
+
+    /// `a`'s sums in the lanes of `mask`, `b`'s in the others.
+    #[inline(always)]
+    pub fn select(mask: L::Mask, a: &Self, b: &Self) -> Self {
+        let one = |x: L, y: L| L::select(mask, x, y);
+        let axes = |x: &V3<L>, y: &V3<L>| [one(x[0], y[0]), one(x[1], y[1]), one(x[2], y[2])];
+        MetricsLanes {
+            sum_sq_err: one(a.sum_sq_err, b.sum_sq_err),
+            max_abs_err: one(a.max_abs_err, b.max_abs_err),
+            sum_abs_err: one(a.sum_abs_err, b.sum_abs_err),
+            total_variation: one(a.total_variation, b.total_variation),
+            saturated_steps: one(a.saturated_steps, b.saturated_steps),
+            energy_j: one(a.energy_j, b.energy_j),
+            sum_tau: axes(&a.sum_tau, &b.sum_tau),
+            sum_sq_tau: axes(&a.sum_sq_tau, &b.sum_sq_tau),
+            sum_sq_high: one(a.sum_sq_high, b.sum_sq_high),
+            x1: axes(&a.x1, &b.x1),
+            x2: axes(&a.x2, &b.x2),
+            y1: axes(&a.y1, &b.y1),
+            y2: axes(&a.y2, &b.y2),
+        }
     }
 
     /// Lane `j`'s sums.
@@ -408,7 +429,14 @@ mod tests {
     }
 
     impl Reference {
-        fn push(&mut self, c: &MetricsConstants, e: &[f64; 3], tau: &[f64; 3], qd: &[f64; 3], tau_max: &[f64; 3]) {
+        fn push(
+            &mut self,
+            c: &MetricsConstants,
+            e: &[f64; 3],
+            tau: &[f64; 3],
+            qd: &[f64; 3],
+            tau_max: &[f64; 3],
+        ) {
             let [sum_sq_err, max_abs_err, sum_abs_err, total_variation, saturated_steps, energy_j, sum_sq_high] =
                 &mut self.sums;
             if self.steps == 0 {
@@ -429,7 +457,8 @@ mod tests {
                 self.sum_tau[i] += tau[i];
                 self.sum_sq_tau[i] += tau[i] * tau[i];
                 let f = &c.filter;
-                let y = f.b0 * (tau[i] - 2.0 * self.x1[i] + self.x2[i]) - f.a1 * self.y1[i] - f.a2 * self.y2[i];
+                let y =
+                    f.b0 * (tau[i] - 2.0 * self.x1[i] + self.x2[i]) - f.a1 * self.y1[i] - f.a2 * self.y2[i];
                 *sum_sq_high += y * y;
                 self.x2[i] = self.x1[i];
                 self.x1[i] = tau[i];
@@ -476,7 +505,17 @@ mod tests {
         use rand::{RngExt, SeedableRng};
         let c = MetricsConstants::new(&MetricsConfig::default(), 1e-3);
         let tau_max = [1.5, 1.2, 0.8];
-        let specials = [f64::NAN, f64::INFINITY, -f64::INFINITY, -0.0, 0.0, 1.5, -1.2, 0.8 * (1.0 - 1e-9), 0.8 * (1.0 - 2e-9)];
+        let specials = [
+            f64::NAN,
+            f64::INFINITY,
+            -f64::INFINITY,
+            -0.0,
+            0.0,
+            1.5,
+            -1.2,
+            0.8 * (1.0 - 1e-9),
+            0.8 * (1.0 - 2e-9),
+        ];
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let (mut eight, mut four) = (MetricsLanes::<F64x8>::new(), MetricsLanes::<F64x4>::new());
         let mut lone = [MetricsAccumulator::new(); 8];
@@ -501,7 +540,8 @@ mod tests {
             }
             let rows: Vec<[[f64; 3]; 3]> = (0..8)
                 .map(|_| {
-                    let mut axes = |scale| [value(scale, &mut rng), value(scale, &mut rng), value(scale, &mut rng)];
+                    let mut axes =
+                        |scale| [value(scale, &mut rng), value(scale, &mut rng), value(scale, &mut rng)];
                     [axes(0.3), axes(1.6), axes(20.0)]
                 })
                 .collect();
@@ -512,7 +552,14 @@ mod tests {
             let first8 = F64x8::from_fn(|j| if first(j) { 1.0 } else { 0.0 }).gt(F64x8::splat(0.5));
             let first4 = F64x4::from_fn(|j| if first(j + 4) { 1.0 } else { 0.0 }).gt(F64x4::splat(0.5));
             eight.push(&c, first8, &group(&rows, 0), &group(&rows, 1), &group(&rows, 2), &tau_max);
-            four.push(&c, first4, &group(&rows[4..], 0), &group(&rows[4..], 1), &group(&rows[4..], 2), &tau_max);
+            four.push(
+                &c,
+                first4,
+                &group(&rows[4..], 0),
+                &group(&rows[4..], 1),
+                &group(&rows[4..], 2),
+                &tau_max,
+            );
             for (j, [e, tau, qd]) in rows.iter().enumerate() {
                 lone[j].push(&c, &Vec3::from(*e), &Vec3::from(*tau), &Vec3::from(*qd), &tau_max);
                 reference[j].push(&c, e, tau, qd, &tau_max);

@@ -87,6 +87,23 @@ impl<L: Real> ParamLanes<L> {
     }
 }
 
+impl<L: Real> ParamLanes<L> {
+    /// Sets lane `j` to the parameters `p`.
+    pub fn set_lane(&mut self, j: usize, p: &PlantParams) {
+        for i in 0..3 {
+            self.viscous[i].set_lane(j, p.viscous_nms_per_rad[i]);
+            self.coulomb[i].set_lane(j, p.coulomb_nm[i]);
+            self.torque_gain[i].set_lane(j, p.torque_gain[i]);
+        }
+        self.rotor.ixx.set_lane(j, p.inertia.ixx);
+        self.rotor.iyy.set_lane(j, p.inertia.iyy);
+        self.rotor.izz.set_lane(j, p.inertia.izz);
+        self.coulomb_velocity.set_lane(j, p.coulomb_velocity_rad_s);
+        self.lag.set_lane(j, p.actuator_lag_s);
+        self.unbalance.set_lane(j, p.unbalance_nm);
+    }
+}
+
 impl From<&PlantParams> for ParamLanes<f64> {
     fn from(p: &PlantParams) -> Self {
         ParamLanes::splat(p)

@@ -45,13 +45,13 @@ pub(crate) struct VerdictInputs<L: Real> {
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct VerdictLanes<L: Real> {
     /// [`Termination::code`] (0: none), as a float.
-    code: L,
+    pub code: L,
     /// The true tracking error e, rad.
-    e: V3<L>,
+    pub e: V3<L>,
     /// The reward terms, in the order of [`RewardTerms::NAMES`].
     terms: [L; 5],
     /// Their sum.
-    reward: L,
+    pub reward: L,
 }
 
 /// One environment's verdict: a lane of [`VerdictLanes`].
