@@ -6,7 +6,7 @@
 //! written into the caller's buffers ([`BatchEnv::step_into`]) or the batch's outcome column
 //! ([`BatchEnv::step`], allocated at the first), which [`BatchEnv::write_step`] gathers. A step
 //! on several threads makes one small allocation per helper thread and one for their shared
-//! record ([`crate::share`]), whatever N.
+//! record (the `share` module), whatever N.
 
 use std::sync::Arc;
 
@@ -931,7 +931,7 @@ impl BatchEnv {
     }
 
     /// Calls `f` on consecutive row ranges that cover `0..len()` once each, on the threads the
-    /// batch steps on ([`share_runs`]: the calling thread and the pool's, rayon's global pool for
+    /// batch steps on (`share_runs`: the calling thread and the pool's, rayon's global pool for
     /// `threads` = 0) in ranges of `rows_per_task` rows (the last one shorter; 0 counts as 1), or
     /// once with `0..len()` on the calling thread where the batch steps serially (`threads` = 1)
     /// or the rows make one range (no hand-off to the pool for work it would not split).

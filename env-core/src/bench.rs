@@ -322,7 +322,7 @@ fn compute_probe(rounds: u64) -> f64 {
 }
 
 /// How many cores' worth of compute the host gives `threads` threads right now: the rate of
-/// `threads` threads running [`compute_probe`]`(rounds)` each, at once, over the rate of one
+/// `threads` threads running `compute_probe(rounds)` each, at once, over the rate of one
 /// thread running it alone (one run of each, the single thread first). About `threads` on idle
 /// dedicated cores; about 1 where the guest's vCPUs share one physical core (SMT siblings, or a
 /// host that time-slices them), which no batch can scale past. Memory plays no part: it bounds

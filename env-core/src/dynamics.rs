@@ -93,7 +93,7 @@ pub struct Trig<L: Real = f64> {
 }
 
 impl<L: Real> Trig<L> {
-    /// The sines and cosines of β = q[1] and γ = q[2] ([`lanes::math::sin_cos`]).
+    /// The sines and cosines of β = `q[1]` and γ = `q[2]` ([`crate::lanes::math::sin_cos`]).
     #[inline(always)]
     pub fn of_lanes(q: &V3<L>) -> Self {
         let (sb, cb) = math::sin_cos(q[1]);

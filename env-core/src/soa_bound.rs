@@ -5,7 +5,7 @@
 //! parameters, the multi-sine episode, the metric sums and the previous action in lanes (as a
 //! structure-of-arrays batch would store them) and steps them with the batch's own lane functions:
 //! the substep demand and RK4 ([`advance_lanes`]), the reference ([`MultiSineLanes::sample`]),
-//! the verdict and reward ([`verdict_lanes`]), the metrics ([`MetricsLanes::push`]) and the
+//! the verdict and reward (`verdict_lanes`), the metrics ([`MetricsLanes::push`]) and the
 //! observation ([`encode_lanes`], [`round_lanes`]), writing the observation and reward rows into
 //! output buffers as `step_into` does. Nothing moves between rows and lanes except the actions in
 //! and the outputs out.
