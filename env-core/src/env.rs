@@ -224,7 +224,7 @@ impl Env {
     pub fn step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<StepOutcome, EpisodeOver> {
         let input = self.begin_step(action, offset_nm)?;
         let config = &*self.shared.config;
-        let plant = self.sampled.plant.params(&config.scenario.nominal);
+        let plant = self.plant_params();
         let substeps = substeps_for(&self.state.q, &plant, config.dt_s, config.substeps);
         advance_substeps(&mut self.state, &input.tau_sat, &input.disturbance, &plant, config.dt_s, substeps);
         Ok(self.finish_step(action, &input))
@@ -253,8 +253,9 @@ impl Env {
         Ok(PlantInput { tau_sat, disturbance })
     }
 
-    /// The plant state and parameters the batch integrates (between `begin_step` and
-    /// `finish_judged_step`).
+    /// The plant state the batch integrates (between `begin_step` and `finish_judged_step`) and
+    /// the values drawn for the episode's plant (the batch forms the rest of its parameters in
+    /// lanes from the nominal model).
     #[inline]
     pub(crate) fn plant_mut(&mut self) -> (&mut PlantState, &SampledPlant) {
         (&mut self.state, &self.sampled.plant)

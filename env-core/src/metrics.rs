@@ -157,8 +157,9 @@ impl MetricsConstants {
 /// is the accumulator of the group's j-th environment. [`MetricsAccumulator`] is this with one
 /// lane (`f64`), so a lane group's metrics are its environments' own, bit for bit.
 ///
-/// The step counts are lanes too (whole numbers, exact in a double far beyond any horizon), so a
-/// group's push is branch-free: lanes at their episode's first step are selected by a mask.
+/// The count of saturated steps is a lane too (a whole number, exact in a double far beyond any
+/// horizon); the step count stays with the caller, which marks the lanes at their episode's first
+/// step by a mask, so a group's push is branch-free.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MetricsLanes<L: Real> {
     sum_sq_err: L,

@@ -85,9 +85,7 @@ impl<L: Real> ParamLanes<L> {
             unbalance: L::splat(p.unbalance_nm),
         }
     }
-}
 
-impl<L: Real> ParamLanes<L> {
     /// Sets lane `j` to the parameters `p`.
     pub fn set_lane(&mut self, j: usize, p: &PlantParams) {
         for i in 0..3 {
