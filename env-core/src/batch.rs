@@ -17,13 +17,11 @@ use crate::config::EnvConfig;
 use crate::share::share_runs;
 use multiversion::multiversion;
 
-use crate::env::{Env, EpisodeOver, PlantInput, Shared, StepOutcome, Termination};
-use crate::lanes::{F64x4, F64x8, Real, V3};
+use crate::env::{Env, EnvView, Shared, StepOutcome, Termination};
+use crate::group::{new_lane, reset_lane, step_group, LaneState, Record, WhenOver};
+use crate::lanes::{F64x8, Real, V3};
 use crate::metrics::EpisodeMetrics;
-use crate::observation::{encode_inputs, encode_lanes, round_lanes, write_lane, ObservationInputs, OBS_DIM};
-use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes};
-use crate::trajectory::{MultiSineLanes, ReferenceLanes, Trajectory, TrajectorySpec};
-use crate::verdict::{verdict_lanes, Verdict, VerdictInputs, VerdictLanes};
+use crate::observation::OBS_DIM;
 use crate::Vec3;
 
 /// Environments one parallel task steps (whole lane groups; a batch of at most this many is
@@ -159,19 +157,6 @@ impl std::fmt::Display for BatchError {
 
 impl std::error::Error for BatchError {}
 
-/// An environment of the batch and what the last step did to it (its outcome row is the caller's
-/// buffers' or the batch's outcome column, [`StepRows`]).
-#[derive(Clone, Debug)]
-pub(crate) struct Slot {
-    env: Env,
-    /// An episode ended in this step: its metrics are the environment's
-    /// [`Env::last_episode_metrics`] (kept through the same-step reset), and in same-step mode
-    /// its last observation is the batch's `final_obs` row.
-    ended: bool,
-    /// This step reset the environment instead of stepping it (next-step autoreset).
-    was_reset: bool,
-}
-
 /// A step's outcome as the batch's outputs hold it: the f32 reward and terms, the flags and the
 /// termination code (half the bytes of the f64 [`StepOutcome`]; the outputs are f32).
 #[derive(Clone, Copy, Debug)]
@@ -199,380 +184,50 @@ impl OutcomeRow {
 const NO_OUTCOME: OutcomeRow =
     OutcomeRow { reward: 0.0, terms: [0.0; 5], terminated: false, truncated: false, termination: 0 };
 
-impl Slot {
-    fn new(env: Env) -> Self {
-        Slot { env, ended: false, was_reset: false }
-    }
+/// Environments per lane group of the batch: eight, one 512-bit register per value with AVX-512
+/// and two 256-bit ones with AVX2 (the group's storage is one layout whatever the CPU).
+const GROUP: usize = 8;
 
-    /// Forgets the results of the last step.
-    fn clear(&mut self) {
-        self.ended = false;
-        self.was_reset = false;
-    }
+/// The batch's lane groups, [`GROUP`] environments each.
+type GroupLanes = LaneState<F64x8>;
 
-    /// The first half of a step: resets the environment where its episode is over in next-step
-    /// mode (`None`: nothing to integrate, the step's outcome is [`NO_OUTCOME`]), else the plant's
-    /// inputs ([`Env::begin_step`]). (In same-step mode an episode never stays over, so only a
-    /// disabled autoreset reports [`EpisodeOver`].)
-    #[inline(always)]
-    fn begin(
-        &mut self,
-        action: &Vec3,
-        offset: &Vec3,
-        mode: AutoresetMode,
-    ) -> Result<Option<PlantInput>, EpisodeOver> {
-        self.ended = false;
-        self.was_reset = false;
-        if self.env.is_done() && mode == AutoresetMode::NextStep {
-            self.env.reset(None);
-            self.was_reset = true;
-            return Ok(None);
-        }
-        self.env.begin_step(action, offset).map(Some)
-    }
+/// Bytes of the batch's state per environment: its record and its share of a lane group.
+pub const STATE_BYTES_PER_ENV: usize = size_of::<Record>() + size_of::<GroupLanes>() / GROUP;
 
-    /// The second half of a step up to the observation, after the plant was advanced with
-    /// `input` and the step judged (`verdict`, the group's lane of this environment): the step's
-    /// outcome and the measured angles and rates its observation is made of
-    /// ([`Env::finish_judged_step`]; the group encodes its observations together).
-    #[inline(always)]
-    fn finish(
-        &mut self,
-        action: &Vec3,
-        input: &PlantInput,
-        verdict: &Verdict,
-    ) -> (OutcomeRow, Option<(Vec3, Vec3)>) {
-        let (outcome, measured) = self.env.finish_judged_step(action, input, verdict);
-        self.ended = outcome.terminated || outcome.truncated;
-        (OutcomeRow::of(&outcome), measured)
-    }
-
-    /// After the step's observation was written: in same-step mode (`final_obs`, this slot's row
-    /// of the batch's final observations; `None` in the others) an ended episode's observation is
-    /// kept there and the environment reset.
-    #[inline(always)]
-    fn end_episode(&mut self, final_obs: Option<&mut [f32; OBS_DIM]>) {
-        if let (true, Some(row)) = (self.ended, final_obs) {
-            *row = *self.env.observation();
-            self.env.reset(None);
-        }
-    }
-
-    /// Writes this slot's observation and the step's outcome `o` into row `i` of the buffers.
-    #[inline]
-    fn write_row(&self, out: &mut StepBuffers<'_>, i: usize, o: &OutcomeRow) {
-        out.obs[OBS_DIM * i..OBS_DIM * (i + 1)].copy_from_slice(self.env.observation());
-        out.rewards[i] = o.reward;
-        out.terminated[i] = o.terminated;
-        out.truncated[i] = o.truncated;
-        out.termination[i] = o.termination;
-        out.reward_terms[5 * i..5 * (i + 1)].copy_from_slice(&o.terms);
-    }
+/// Writes environment `i`'s observation `obs` and its step's outcome `o` into row `i` of `out`.
+#[inline(always)]
+fn write_row(out: &mut StepBuffers<'_>, i: usize, obs: &[f32; OBS_DIM], o: &OutcomeRow) {
+    out.obs[OBS_DIM * i..OBS_DIM * (i + 1)].copy_from_slice(obs);
+    out.rewards[i] = o.reward;
+    out.terminated[i] = o.terminated;
+    out.truncated[i] = o.truncated;
+    out.termination[i] = o.termination;
+    out.reward_terms[5 * i..5 * (i + 1)].copy_from_slice(&o.terms);
 }
 
-/// Steps one lane group (at most `W` slots, the first of them environment `first`): each
-/// environment's step up to the plant, the plants of the group integrated together in
-/// [`advance_lanes`] over lanes of `L` (`L::LANES == W`), then each environment's step after the
-/// plant. Returns the outcomes of the group's steps ([`NO_OUTCOME`] for a reset), or the index of
-/// an environment stepped after its episode ended (autoreset disabled).
-///
-/// Lanes of environments that were reset instead of stepped, and the lanes past the end of a
-/// short group, carry a copy of a stepped lane with zero substeps (left unchanged, discarded).
+/// The actions (rows `first..first + n` of `actions`) and torque offsets (N·m; zero without
+/// `offsets`) of a group's `n` environments, in lanes.
 #[inline(always)]
-fn step_group<const W: usize, L: Real>(
-    group: &mut [Slot],
-    final_obs: &mut [[f32; OBS_DIM]],
-    first: usize,
+fn group_inputs<L: Real>(
     actions: ActionRows<'_>,
     offsets: Option<&[f64]>,
-    mode: AutoresetMode,
-) -> Result<[OutcomeRow; W], usize> {
-    let row = |v: &[f64], i: usize| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
-    let mut inputs: [Option<PlantInput>; W] = [None; W];
-    let mut group_actions = [Vec3::zeros(); W];
-    for (j, slot) in group.iter_mut().enumerate() {
-        let i = first + j;
-        let offset = offsets.map_or(Vec3::zeros(), |o| row(o, i));
-        group_actions[j] = actions.row(i);
-        inputs[j] = slot.begin(&group_actions[j], &offset, mode).map_err(|EpisodeOver| i)?;
-    }
-    let mut envs: [Option<&mut Env>; W] = [const { None }; W];
-    for (j, slot) in group.iter_mut().enumerate() {
-        envs[j] = Some(&mut slot.env);
-    }
-    let mut outcomes = [NO_OUTCOME; W];
-    let Some(any) = inputs.iter().position(Option::is_some) else { return Ok(outcomes) };
-    let judged = advance_and_judge::<W, L>(&mut envs, &inputs, &group_actions, any);
-    let mut measured = [None; W];
-    for (j, slot) in group.iter_mut().enumerate() {
-        if let Some(input) = inputs[j] {
-            (outcomes[j], measured[j]) = slot.finish(&group_actions[j], &input, &judged.verdicts.lane(j));
-        }
-    }
-    observe_group::<W, L>(group.iter_mut().map(|slot| &mut slot.env), &measured, &judged);
-    // One row per slot in same-step mode, none in the others.
-    let mut final_rows = final_obs.iter_mut();
-    for slot in group.iter_mut() {
-        slot.end_episode(final_rows.next());
-    }
-    Ok(outcomes)
-}
-
-/// A lane group's step after its plants were integrated: the references after the step, the
-/// actions applied, and the steps' verdicts ([`crate::verdict`]).
-struct JudgedGroup<L: Real> {
-    references: ReferenceLanes<L>,
-    actions: V3<L>,
-    verdicts: VerdictLanes<L>,
-}
-
-/// Integrates the plants of a lane group together ([`advance_group`]) and judges the steps: the
-/// group's references after the step (sampled together for multi-sines, else each
-/// environment's), and the verdicts of the group's steps computed together where the stepped
-/// environments share a configuration, one by one otherwise (the same bits). `any` is a stepped
-/// lane; lanes without a stepped environment repeat a stepped one.
-///
-/// Plain loops over the lanes, not closures: LLVM left such closures out of line, outside the
-/// `multiversion` clone's instruction set.
-#[inline(always)]
-fn advance_and_judge<const W: usize, L: Real>(
-    envs: &mut [Option<&mut Env>; W],
-    inputs: &[Option<PlantInput>; W],
-    actions: &[Vec3; W],
-    any: usize,
-) -> JudgedGroup<L> {
-    let state = advance_group::<W, L>(envs, inputs, any);
-    let config = envs[any].as_deref().expect("a stepped lane has its environment").config();
-    let references = group_references::<W, L>(envs, inputs);
+    first: usize,
+    n: usize,
+) -> (V3<L>, V3<L>) {
     let zeros = [L::splat(0.0); 3];
-    let mut each = ReferenceLanes { q: zeros, qd: zeros, qdd: zeros };
-    let (mut action, mut prev_action) = (zeros, zeros);
-    let mut shared = true;
-    for (j, input) in inputs.iter().enumerate() {
-        let k = if input.is_some() { j } else { any };
-        let env = envs[k].as_deref().expect("a stepped lane has its environment");
-        shared &= Arc::ptr_eq(env.config(), config);
-        let prev = env.prev_action();
+    let (mut action, mut offset) = (zeros, zeros);
+    for j in 0..n {
+        let a = actions.row(first + j);
         for i in 0..3 {
-            action[i].set_lane(j, actions[k][i]);
-            prev_action[i].set_lane(j, prev[i]);
+            action[i].set_lane(j, a[i]);
         }
-        if references.is_none() {
-            let r = env.next_reference();
+        if let Some(o) = offsets {
             for i in 0..3 {
-                each.q[i].set_lane(j, r.q[i]);
-                each.qd[i].set_lane(j, r.qd[i]);
-                each.qdd[i].set_lane(j, r.qdd[i]);
+                offset[i].set_lane(j, o[3 * (first + j) + i]);
             }
         }
     }
-    let references = references.unwrap_or(each);
-    let judged = VerdictInputs {
-        q: state.q,
-        qd: state.qd,
-        q_ref: references.q,
-        qd_ref: references.qd,
-        action,
-        prev_action,
-    };
-    // Two arms, not one `let mut` patched per lane: with the mutable binding LLVM copied the
-    // verdicts in the common, shared case (+0.4 % of the kernel's instructions).
-    let verdicts = if shared {
-        verdict_lanes(config, &judged)
-    } else {
-        let mut verdicts = verdict_lanes(config, &judged);
-        for (j, input) in inputs.iter().enumerate() {
-            let env = envs[if input.is_some() { j } else { any }]
-                .as_deref()
-                .expect("a stepped lane has its environment");
-            verdicts.set_lane(j, &verdict_lanes::<f64>(env.config(), &judged.lane(j)));
-        }
-        verdicts
-    };
-    JudgedGroup { references, actions: action, verdicts }
-}
-
-/// Encodes the new observations of a lane group's environments together ([`encode_lanes`] over
-/// lanes of `L`) and writes them into `envs`: the j-th's from `measured[j]`, its measured angles
-/// and rates, and the group's references and actions (`judged`); an environment without
-/// measurements (`None`: not stepped, or a non-finite state) keeps its observation. Where the
-/// environments' observation scales differ (`step_lanes`' environments need not share a
-/// configuration), each is encoded alone, with the same bits.
-#[inline(always)]
-fn observe_group<'e, const W: usize, L: Real>(
-    envs: impl Iterator<Item = &'e mut Env>,
-    measured: &[Option<(Vec3, Vec3)>; W],
-    judged: &JudgedGroup<L>,
-) {
-    let mut envs: [Option<&mut Env>; W] = {
-        let mut envs = envs;
-        std::array::from_fn(|_| envs.next())
-    };
-    let Some(any) = measured.iter().position(Option::is_some) else { return };
-    let measured_lanes = |part: fn(&(Vec3, Vec3)) -> &Vec3| {
-        crate::each_axis!(|i| L::from_fn(|j| measured[j].as_ref().map_or(0.0, |m| part(m)[i])))
-    };
-    let inputs = ObservationInputs {
-        q_meas: measured_lanes(|m| &m.0),
-        qd_meas: measured_lanes(|m| &m.1),
-        q_ref: judged.references.q,
-        qd_ref: judged.references.qd,
-        qdd_ref: judged.references.qdd,
-        prev_action: judged.actions,
-    };
-    let config = envs[any].as_ref().expect("a measured lane has its environment").config();
-    let (config, scales) = (Arc::as_ptr(config), config.observation);
-    // The pointer first: the batch's environments share one configuration, and comparing the
-    // scales of every lane costs 0.7 % of the kernel's instructions.
-    let shared = envs.iter().zip(measured).all(|(env, m)| match (env, m) {
-        (Some(env), Some(_)) => Arc::as_ptr(env.config()) == config || env.config().observation == scales,
-        _ => true,
-    });
-    if shared {
-        let rounded = round_lanes::<W, L>(&encode_lanes(&scales, &inputs));
-        for (j, env) in envs.iter_mut().enumerate() {
-            if let (Some(env), Some(_)) = (env, measured[j]) {
-                write_lane(env.observation_mut(), &rounded, j);
-            }
-        }
-    } else {
-        for (j, env) in envs.iter_mut().enumerate() {
-            if let (Some(env), Some(_)) = (env, measured[j]) {
-                let scales = env.config().observation;
-                encode_inputs(env.observation_mut(), &scales, &inputs.lane(j));
-            }
-        }
-    }
-}
-
-/// Whether the calling `multiversion` clone steps lane groups of eight in [`F64x8`] (true) or of
-/// four in [`F64x4`] (false), as a constant of the clone: eight with 512-bit registers (one per
-/// value), four otherwise.
-///
-/// With AVX2 eight lanes are two registers per value, and the plant's live values then spill to
-/// the stack: on an AVX2 Zen 3, groups of four took 3–7 % less CPU time per kernel step than groups
-/// of eight, while on an AVX-512 Xeon eight lanes were 1.2–1.3× faster than four
-/// (docs/performance.md). Either way every lane computes the single environment's bits.
-macro_rules! wide_groups {
-    () => {
-        multiversion::target::selected_target!().supports_feature_str("avx512f")
-    };
-}
-
-/// Integrates the plants of a lane group together: lane j takes `envs[j]` where `inputs[j]` is
-/// set ([`Env::begin_step`] returned it), else a copy of a stepped lane with zero substeps (left
-/// unchanged, discarded); then the stepped environments get their new plant states back. Returns
-/// the lanes' new states. `any` is a stepped lane (the caller skips groups without one).
-#[inline(always)]
-fn advance_group<const W: usize, L: Real>(
-    envs: &mut [Option<&mut Env>; W],
-    inputs: &[Option<PlantInput>; W],
-    any: usize,
-) -> PlantLanes<L> {
-    const { assert!(W == L::LANES, "one environment per lane") };
-    let source = |j: usize| if inputs[j].is_some() { j } else { any };
-    let zeros = [L::splat(0.0); 3];
-    let mut state = PlantLanes::<L> { q: zeros, qd: zeros, actuator_torque: zeros };
-    let (mut tau, mut dist) = (zeros, zeros);
-    let (config, nominal) = {
-        let config = envs[any].as_deref().expect("a stepped lane has its environment").config();
-        (Arc::as_ptr(config), &config.scenario.nominal)
-    };
-    // The nominal model's values in every lane, the drawn ones set per lane below.
-    let mut params = ParamLanes::<L>::splat(nominal);
-    let mut friction_scale = L::splat(0.0);
-    let mut shared = true;
-    let mut min_substeps = [0u32; W];
-    let dt_s = envs[any].as_ref().expect("a stepped lane has its environment").config().dt_s;
-    for (j, min) in min_substeps.iter_mut().enumerate() {
-        let k = source(j);
-        let env = envs[k].as_mut().expect("a stepped lane has its environment");
-        *min = env.config().substeps;
-        shared &= Arc::as_ptr(env.config()) == config;
-        let (plant, p) = env.plant_mut();
-        let input = inputs[k].as_ref().expect("the source lane is stepped");
-        for i in 0..3 {
-            state.q[i].set_lane(j, plant.q[i]);
-            state.qd[i].set_lane(j, plant.qd[i]);
-            state.actuator_torque[i].set_lane(j, plant.actuator_torque[i]);
-            tau[i].set_lane(j, input.tau_sat[i]);
-            dist[i].set_lane(j, input.disturbance[i]);
-            params.torque_gain[i].set_lane(j, p.torque_gain[i]);
-        }
-        params.rotor.ixx.set_lane(j, p.inertia.ixx);
-        params.rotor.iyy.set_lane(j, p.inertia.iyy);
-        params.rotor.izz.set_lane(j, p.inertia.izz);
-        friction_scale.set_lane(j, p.friction_scale);
-        params.lag.set_lane(j, p.actuator_lag_s);
-        params.unbalance.set_lane(j, p.unbalance_nm);
-    }
-    if shared {
-        // The friction b·s and τc·s of every lane from the shared nominal b and τc
-        // ([`SampledPlant::params`]' products, the same bits).
-        for i in 0..3 {
-            params.viscous[i] = params.viscous[i] * friction_scale;
-            params.coulomb[i] = params.coulomb[i] * friction_scale;
-        }
-    } else {
-        // `step_lanes`' environments need not share a configuration: each lane its own nominal
-        // model's values.
-        for j in 0..W {
-            let env = envs[source(j)].as_deref().expect("a stepped lane has its environment");
-            let p = env.plant_params();
-            for i in 0..3 {
-                params.viscous[i].set_lane(j, p.viscous_nms_per_rad[i]);
-                params.coulomb[i].set_lane(j, p.coulomb_nm[i]);
-            }
-            params.coulomb_velocity.set_lane(j, p.coulomb_velocity_rad_s);
-        }
-    }
-    let demand = substep_demand_lanes(&state.q, &params, dt_s);
-    let substeps = L::from_fn(|j| {
-        if inputs[j].is_some() {
-            f64::from(substep_count(demand.lane(j), min_substeps[j]))
-        } else {
-            0.0
-        }
-    });
-    advance_lanes(&mut state, &tau, &dist, &params, dt_s, substeps);
-    for (j, env) in envs.iter_mut().enumerate() {
-        let (Some(env), Some(_)) = (env, inputs[j]) else { continue };
-        let (plant, _) = env.plant_mut();
-        for i in 0..3 {
-            plant.q[i] = state.q[i].lane(j);
-            plant.qd[i] = state.qd[i].lane(j);
-            plant.actuator_torque[i] = state.actuator_torque[i].lane(j);
-        }
-    }
-    state
-}
-
-/// The references after this step of a lane group's stepped environments, sampled together
-/// ([`MultiSineLanes`]) when they follow multi-sines of one configuration; `None` otherwise (each
-/// environment then samples its own trajectory). Lanes without a stepped environment repeat a
-/// stepped one.
-#[inline(always)]
-fn group_references<const W: usize, L: Real>(
-    envs: &[Option<&mut Env>; W],
-    inputs: &[Option<PlantInput>; W],
-) -> Option<ReferenceLanes<L>> {
-    let any = inputs.iter().position(Option::is_some)?;
-    let config = envs[any].as_deref()?.config();
-    let TrajectorySpec::MultiSine(spec) = &config.trajectory else { return None };
-    let mut episodes = [None; W];
-    let mut t_s = L::splat(0.0);
-    for j in 0..W {
-        let env = envs[if inputs[j].is_some() { j } else { any }].as_deref()?;
-        // The batch's environments share one configuration; `step_lanes`' may not.
-        if !Arc::ptr_eq(env.config(), config) {
-            return None;
-        }
-        let Trajectory::MultiSine(m) = env.trajectory() else { return None };
-        episodes[j] = Some(m);
-        t_s.set_lane(j, env.next_time_s());
-    }
-    let episodes = episodes.map(|m| m.expect("every lane was set"));
-    Some(MultiSineLanes::<L>::gather(spec, &episodes).sample(t_s))
+    (action, offset)
 }
 
 /// Steps independent environments (each with its own configuration's `dt_s`; all must share it)
@@ -594,58 +249,70 @@ pub fn step_lanes(
         envs.len() == actions.len() && envs.len() == offsets_nm.len() && envs.len() == outcomes.len(),
         "step_lanes: one action, offset and outcome per environment"
     );
-    // Groups of eight whatever the instruction set: unlike the batch (`step_run`), the closed
-    // loop measured about 10 % more CPU time with groups of four on AVX2 (docs/performance.md).
-    step_lanes_in::<8, F64x8>(envs, actions, offsets_nm, outcomes);
+    // Groups of eight whatever the instruction set: the closed loop measured about 10 % more CPU
+    // time with groups of four on AVX2 (docs/performance.md).
+    step_lanes_in::<F64x8>(envs, actions, offsets_nm, outcomes);
 }
 
-/// [`step_lanes`] in groups of `W` environments over lanes of `L`.
+/// [`step_lanes`] in groups over lanes of `L`: the environments of a group gathered into lanes,
+/// stepped as the batch's groups are ([`step_group`]), and scattered back; a group whose
+/// environments do not share one configuration is stepped one by one (the same bits).
 #[inline(always)]
-fn step_lanes_in<const W: usize, L: Real>(
+fn step_lanes_in<L: Real>(
     envs: &mut [Env],
     actions: &[Vec3],
     offsets_nm: &[Vec3],
     outcomes: &mut [Option<StepOutcome>],
 ) {
-    for (g, group) in envs.chunks_mut(W).enumerate() {
-        let first = g * W;
-        let mut inputs: [Option<PlantInput>; W] = [None; W];
-        let mut group_actions = [Vec3::zeros(); W];
-        for (j, env) in group.iter_mut().enumerate() {
-            group_actions[j] = actions[first + j];
-            inputs[j] = env.begin_step(&actions[first + j], &offsets_nm[first + j]).ok();
-            outcomes[first + j] = None;
+    for (g, group) in envs.chunks_mut(L::LANES).enumerate() {
+        let first = g * L::LANES;
+        let shared = Arc::clone(group[0].shared());
+        // Not a closure: LLVM left such closures out of line, outside the `multiversion` clone.
+        let mut one_configuration = true;
+        for env in group.iter() {
+            one_configuration &= Arc::ptr_eq(env.config(), &shared.config);
         }
-        let mut lanes: [Option<&mut Env>; W] = [const { None }; W];
-        for (j, env) in group.iter_mut().enumerate() {
-            lanes[j] = Some(env);
+        if !one_configuration {
+            for (j, env) in group.iter_mut().enumerate() {
+                outcomes[first + j] = env.step(&actions[first + j], &offsets_nm[first + j]).ok();
+            }
+            continue;
         }
-        let Some(any) = inputs.iter().position(Option::is_some) else { continue };
-        let judged = advance_and_judge::<W, L>(&mut lanes, &inputs, &group_actions, any);
-        let mut measured = [None; W];
+        let mut lanes = LaneState::<L>::splat(group[0].lanes_mut());
+        let zeros = [L::splat(0.0); 3];
+        let (mut action, mut offset) = (zeros, zeros);
         for (j, env) in group.iter_mut().enumerate() {
-            // Not `Option::map` with a closure: LLVM left that closure out of line, outside the
-            // `multiversion` clone's instruction set.
-            if let Some(input) = inputs[j] {
-                let (outcome, measurement) =
-                    env.finish_judged_step(&group_actions[j], &input, &judged.verdicts.lane(j));
-                (outcomes[first + j], measured[j]) = (Some(outcome), measurement);
+            lanes.set_lane(j, env.lanes_mut());
+            for i in 0..3 {
+                action[i].set_lane(j, actions[first + j][i]);
+                offset[i].set_lane(j, offsets_nm[first + j][i]);
             }
         }
-        observe_group::<W, L>(group.iter_mut(), &measured, &judged);
+        let step = match step_group(&shared, &mut lanes, group, &action, &offset, WhenOver::Skip) {
+            Ok(step) => step,
+            Err(_) => unreachable!("skipped, never refused"),
+        };
+        for (j, env) in group.iter_mut().enumerate() {
+            *env.lanes_mut() = lanes.lane(j);
+            outcomes[first + j] =
+                step.stepped(j).then(|| StepOutcome::of(&step.verdicts.lane(j), env.is_done()));
+        }
     }
 }
 
-/// Steps a run of slots (environment `first` onwards) group by group, and writes each slot's row
-/// into `out` (its rows start at 0) when given. `final_obs` holds the run's rows of the final
-/// observations in same-step mode and is empty in the others.
+/// Steps a run of the batch's groups (environment `first` onwards: `lanes` and their `records`)
+/// and writes each environment's row into `out` (its rows start at 0). `final_obs` holds the
+/// run's rows of the final observations in same-step mode and is empty in the others.
 ///
 /// Compiled for AVX-512, AVX2 + FMA and SSE4.1 and selected at run time for the CPU
 /// (`multiversion`; the baseline x86-64 build otherwise), so that a wheel built for any x86-64
 /// uses the widest vectors it finds. Every clone computes the same bits ([`crate::lanes`]).
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
+#[allow(clippy::too_many_arguments)]
 fn step_run<'a, 'b>(
-    slots: &mut [Slot],
+    shared: &Shared,
+    lanes: &mut [GroupLanes],
+    records: &mut [Record],
     final_obs: &mut [[f32; OBS_DIM]],
     first: usize,
     actions: ActionRows<'b>,
@@ -653,17 +320,16 @@ fn step_run<'a, 'b>(
     mode: AutoresetMode,
     out: StepRows<'a>,
 ) -> Result<(), usize> {
-    if wide_groups!() {
-        step_run_in::<8, F64x8>(slots, final_obs, first, actions, offsets, mode, out)
-    } else {
-        step_run_in::<4, F64x4>(slots, final_obs, first, actions, offsets, mode, out)
-    }
+    step_run_in(shared, lanes, records, final_obs, first, actions, offsets, mode, out)
 }
 
-/// [`step_run`] in lane groups of `W` environments over lanes of `L`.
+/// [`step_run`]'s body, in the calling clone's instruction set.
 #[inline(always)]
-fn step_run_in<'a, const W: usize, L: Real>(
-    slots: &mut [Slot],
+#[allow(clippy::too_many_arguments)]
+fn step_run_in<'a>(
+    shared: &Shared,
+    lanes: &mut [GroupLanes],
+    records: &mut [Record],
     final_obs: &mut [[f32; OBS_DIM]],
     first: usize,
     actions: ActionRows<'_>,
@@ -671,20 +337,37 @@ fn step_run_in<'a, const W: usize, L: Real>(
     mode: AutoresetMode,
     mut out: StepRows<'a>,
 ) -> Result<(), usize> {
-    let mut final_groups = final_obs.chunks_mut(W);
-    for (g, group) in slots.chunks_mut(W).enumerate() {
-        let final_group = final_groups.next().unwrap_or_default();
-        let outcomes = step_group::<W, L>(group, final_group, first + g * W, actions, offsets, mode)?;
-        // Each group's rows right after its step, while its slots are in cache (a second pass
-        // over the run would read every slot again: 35 MB at N = 16384 on one thread).
+    let when_over = if mode == AutoresetMode::NextStep { WhenOver::Reset } else { WhenOver::Refuse };
+    let mut final_groups = final_obs.chunks_mut(GROUP);
+    for (g, (group, records)) in lanes.iter_mut().zip(records.chunks_mut(GROUP)).enumerate() {
+        let base = g * GROUP;
+        let (action, offset) = group_inputs::<F64x8>(actions, offsets, first + base, records.len());
+        let step =
+            step_group(shared, group, records, &action, &offset, when_over).map_err(|j| first + base + j)?;
+        let mut rows = [NO_OUTCOME; GROUP];
+        for (j, r) in records.iter().enumerate() {
+            if step.stepped(j) {
+                rows[j] = OutcomeRow::of(&StepOutcome::of(&step.verdicts.lane(j), r.ended));
+            }
+        }
+        // Same-step mode: an ended episode's observation is kept aside and the environment reset.
+        if let Some(finals) = final_groups.next() {
+            for (j, r) in records.iter_mut().enumerate() {
+                if r.ended {
+                    finals[j] = r.obs;
+                    reset_lane(shared, group, r, j, None);
+                }
+            }
+        }
+        // Each group's rows right after its step, while its records are in cache.
         match &mut out {
             StepRows::Buffers(out) => {
-                for (j, slot) in group.iter().enumerate() {
-                    slot.write_row(out, g * W + j, &outcomes[j]);
+                for (j, r) in records.iter().enumerate() {
+                    write_row(out, base + j, &r.obs, &rows[j]);
                 }
             }
             StepRows::Kept(column) => {
-                column[g * W..g * W + group.len()].copy_from_slice(&outcomes[..group.len()]);
+                column[base..base + records.len()].copy_from_slice(&rows[..records.len()]);
             }
         }
     }
@@ -735,7 +418,12 @@ fn check_buffers(out: &StepBuffers<'_>, n: usize) -> Result<(), BatchError> {
 /// N environments sharing one configuration.
 #[derive(Clone, Debug)]
 pub struct BatchEnv {
-    slots: Vec<Slot>,
+    shared: Arc<Shared>,
+    /// The environments' lanes, group g holding environments [`GROUP`]·g onwards (the last group's
+    /// lanes past the batch hold a copy of its lane 0 and are never stepped).
+    lanes: Vec<GroupLanes>,
+    /// The environments' records, row i for environment i.
+    records: Vec<Record>,
     /// The observations that ended the episodes of the last step, row i for environment i where
     /// its slot `ended` (same-step mode; empty in the others, which keep no final observation).
     final_obs: Vec<[f32; OBS_DIM]>,
@@ -764,21 +452,33 @@ impl BatchEnv {
         let pool = thread_pool(threads)?.map(Arc::new);
         // One copy of the configuration's derived constants for all (`Env::new` makes one each).
         let shared = Arc::new(Shared::new(config));
-        let slots = (0..n)
-            .map(|i| Slot::new(Env::with_shared(Arc::clone(&shared), seed.wrapping_add(i as u64))))
-            .collect();
+        let mut lanes = Vec::with_capacity(n.div_ceil(GROUP));
+        let mut records = Vec::with_capacity(n);
+        for g in 0..n.div_ceil(GROUP) {
+            let mut group = GroupLanes::empty();
+            for j in 0..GROUP.min(n - g * GROUP) {
+                let i = g * GROUP + j;
+                records.push(new_lane(&shared, &mut group, j, seed.wrapping_add(i as u64)));
+            }
+            // Lanes without an environment repeat lane 0 (finite values; never stepped).
+            let first = group.lane(0);
+            for j in GROUP.min(n - g * GROUP)..GROUP {
+                group.set_lane(j, &first);
+            }
+            lanes.push(group);
+        }
         let final_obs = if mode == AutoresetMode::SameStep { vec![[0.0; OBS_DIM]; n] } else { Vec::new() };
-        Ok(Self { slots, final_obs, outcomes: Vec::new(), mode, pool, threads })
+        Ok(Self { shared, lanes, records, final_obs, outcomes: Vec::new(), mode, pool, threads })
     }
 
     /// Number of environments.
     pub fn len(&self) -> usize {
-        self.slots.len()
+        self.records.len()
     }
 
     /// True when the batch is empty.
     pub fn is_empty(&self) -> bool {
-        self.slots.is_empty()
+        self.records.is_empty()
     }
 
     /// Thread setting given at construction.
@@ -791,23 +491,23 @@ impl BatchEnv {
         self.mode
     }
 
-    /// Environment `i`. Panics if `i >= len()`.
-    pub fn env(&self, i: usize) -> &Env {
-        &self.slots[i].env
+    /// Environment `i`'s queries. Panics if `i >= len()`.
+    pub fn env(&self, i: usize) -> EnvView<'_, F64x8> {
+        EnvView::new(&self.shared, &self.lanes[i / GROUP], &self.records[i], i % GROUP)
     }
 
     /// Resets every environment; with `seed`, environment i is reseeded with `seed + i`.
     pub fn reset(&mut self, seed: Option<u64>) {
-        for i in 0..self.slots.len() {
+        for i in 0..self.records.len() {
             self.reset_one(i, seed.map(|s| s.wrapping_add(i as u64)));
         }
     }
 
     /// Resets environment `i` (optionally reseeding it). Panics if `i >= len()`.
     pub fn reset_one(&mut self, i: usize, seed: Option<u64>) {
-        let slot = &mut self.slots[i];
-        slot.env.reset(seed);
-        slot.clear();
+        let record = &mut self.records[i];
+        reset_lane(&self.shared, &mut self.lanes[i / GROUP], record, i % GROUP, seed);
+        (record.ended, record.was_reset) = (false, false);
         if let Some(outcome) = self.outcomes.get_mut(i) {
             *outcome = NO_OUTCOME;
         }
@@ -824,7 +524,7 @@ impl BatchEnv {
     pub fn step_rows(&mut self, actions: ActionRows<'_>, offsets: Option<&[f64]>) -> Result<(), BatchError> {
         self.check_inputs(actions, offsets)?;
         // The outcome column, at the first such step (the only allocation of the batch's steps).
-        self.outcomes.resize(self.slots.len(), NO_OUTCOME);
+        self.outcomes.resize(self.records.len(), NO_OUTCOME);
         let mut outcomes = std::mem::take(&mut self.outcomes);
         let result = self.run(actions, offsets, StepRows::Kept(&mut outcomes));
         self.outcomes = outcomes;
@@ -841,7 +541,7 @@ impl BatchEnv {
         out: StepBuffers<'_>,
     ) -> Result<(), BatchError> {
         self.check_inputs(actions, offsets)?;
-        check_buffers(&out, self.slots.len())?;
+        check_buffers(&out, self.records.len())?;
         // The outcomes are the caller's now: the column (if any) holds no step's any more.
         self.outcomes.clear();
         self.run(actions, offsets, StepRows::Buffers(out))
@@ -849,7 +549,7 @@ impl BatchEnv {
 
     /// Checks that `actions` (and `offsets`, if given) hold N×3 values, naming the argument.
     pub fn check_inputs(&self, actions: ActionRows<'_>, offsets: Option<&[f64]>) -> Result<(), BatchError> {
-        let n = self.slots.len();
+        let n = self.records.len();
         if actions.len() != 3 * n {
             return Err(BatchError::Shape { name: "actions", expected: 3 * n, got: actions.len() });
         }
@@ -874,24 +574,27 @@ impl BatchEnv {
         if mode == AutoresetMode::Disabled {
             // Refuse the whole step before anything moves (one flag per environment), so that an
             // error never leaves the batch half stepped, whatever the thread count.
-            if let Some(index) = self.slots.iter().position(|slot| slot.env.is_done()) {
+            if let Some(index) = self.records.iter().position(|r| r.done) {
                 return Err(BatchError::EpisodeOver { index });
             }
         }
-        let serial = self.threads == 1 || self.slots.len() <= PAR_MIN_LEN;
-        let (slots, final_obs) = (&mut self.slots, &mut self.final_obs);
+        let serial = self.threads == 1 || self.records.len() <= PAR_MIN_LEN;
+        let shared = &*self.shared;
+        let (lanes, records, final_obs) = (&mut self.lanes, &mut self.records, &mut self.final_obs);
         let result = if serial {
-            step_run(slots, final_obs, 0, actions, offsets, mode, out)
+            step_run(shared, lanes, records, final_obs, 0, actions, offsets, mode, out)
         } else {
             let pool = self.pool.as_deref();
-            let step = |(c, (run, finals)): (usize, (&mut [Slot], &mut [[f32; OBS_DIM]])),
-                        rows: StepRows<'_>| {
-                step_run(run, finals, c * PAR_MIN_LEN, actions, offsets, mode, rows)
+            type Run<'r> = ((&'r mut [GroupLanes], &'r mut [Record]), &'r mut [[f32; OBS_DIM]]);
+            let step = |(c, ((lanes, records), finals)): (usize, Run<'_>), rows: StepRows<'_>| {
+                step_run(shared, lanes, records, finals, c * PAR_MIN_LEN, actions, offsets, mode, rows)
             };
             // Each run's rows of the final observations (empty slices outside same-step mode).
             let mut final_runs = final_obs.chunks_mut(PAR_MIN_LEN);
-            let with_finals =
-                slots.chunks_mut(PAR_MIN_LEN).map(move |run| (run, final_runs.next().unwrap_or_default()));
+            let with_finals = lanes
+                .chunks_mut(PAR_MIN_LEN / GROUP)
+                .zip(records.chunks_mut(PAR_MIN_LEN))
+                .map(move |run| (run, final_runs.next().unwrap_or_default()));
             match out {
                 StepRows::Kept(column) => {
                     let runs = with_finals.zip(column.chunks_mut(PAR_MIN_LEN)).enumerate();
@@ -940,7 +643,7 @@ impl BatchEnv {
     /// does, such as zero-filling the rows of a caller's output buffers (the Python binding's
     /// info columns), instead of doing it on the calling thread alone. A panic in `f` propagates.
     pub fn for_each_row_range(&self, rows_per_task: usize, f: impl Fn(std::ops::Range<usize>) + Sync) {
-        let n = self.slots.len();
+        let n = self.records.len();
         let per = rows_per_task.max(1);
         if self.threads == 1 || n <= per {
             f(0..n);
@@ -956,12 +659,12 @@ impl BatchEnv {
 
     /// Copies the current observations into `out` (N×[`OBS_DIM`]).
     pub fn write_observations(&self, out: &mut [f32]) -> Result<(), BatchError> {
-        let expected = self.slots.len() * OBS_DIM;
+        let expected = self.records.len() * OBS_DIM;
         if out.len() != expected {
             return Err(BatchError::Shape { name: "obs", expected, got: out.len() });
         }
-        for (slot, row) in self.slots.iter().zip(out.chunks_exact_mut(OBS_DIM)) {
-            row.copy_from_slice(slot.env.observation());
+        for (r, row) in self.records.iter().zip(out.chunks_exact_mut(OBS_DIM)) {
+            row.copy_from_slice(&r.obs);
         }
         Ok(())
     }
@@ -970,9 +673,9 @@ impl BatchEnv {
     /// observations and the step's outcome rows (after a reset, or a [`BatchEnv::step_into`] that
     /// wrote its rows to its own buffers, those of no step: zero reward, no flags).
     pub fn write_step(&self, mut out: StepBuffers<'_>) -> Result<(), BatchError> {
-        check_buffers(&out, self.slots.len())?;
-        for (i, slot) in self.slots.iter().enumerate() {
-            slot.write_row(&mut out, i, self.outcomes.get(i).unwrap_or(&NO_OUTCOME));
+        check_buffers(&out, self.records.len())?;
+        for (i, r) in self.records.iter().enumerate() {
+            write_row(&mut out, i, &r.obs, self.outcomes.get(i).unwrap_or(&NO_OUTCOME));
         }
         Ok(())
     }
@@ -981,16 +684,15 @@ impl BatchEnv {
     /// only: the environment itself already shows the first observation of the next episode).
     /// Panics if `i >= len()`.
     pub fn final_observation(&self, i: usize) -> Option<&[f32; OBS_DIM]> {
-        let ended = self.slots[i].ended;
+        let ended = self.records[i].ended;
         (ended && self.mode == AutoresetMode::SameStep).then(|| &self.final_obs[i])
     }
 
     /// Metrics of the episode of environment `i` that ended in the last step. Panics if
     /// `i >= len()`.
     pub fn final_metrics(&self, i: usize) -> Option<EpisodeMetrics> {
-        let slot = &self.slots[i];
-        if slot.ended {
-            slot.env.last_episode_metrics()
+        if self.records[i].ended {
+            self.env(i).last_episode_metrics()
         } else {
             None
         }
@@ -999,7 +701,7 @@ impl BatchEnv {
     /// Environment `i` was reset by the last step instead of stepped (next-step mode). Panics if
     /// `i >= len()`.
     pub fn was_reset(&self, i: usize) -> bool {
-        self.slots[i].was_reset
+        self.records[i].was_reset
     }
 }
 
@@ -1063,11 +765,10 @@ mod tests {
         assert!(err.to_string().starts_with("could not start a pool of 4 threads (`threads` = 4)"), "{err}");
     }
 
-    /// The batch's `multiversion` clones step one group width each (eight with AVX-512, four
-    /// otherwise), so this CPU runs only one of them in the batch: both widths of the group step
-    /// run here, in the baseline instruction set, against lone environments, bit for bit. The
+    /// `step_lanes` gathers single environments into groups of any width: groups of four and of
+    /// eight, in the baseline instruction set, against lone environments, bit for bit. The
     /// episodes end at one horizon and only some are reset, so groups mix stepped lanes with
-    /// lanes that ride along (and the last group of 21 environments is short for both widths).
+    /// lanes that are over (and the last group of 21 environments is short for both widths).
     #[test]
     fn groups_of_four_and_of_eight_give_each_environment_its_lone_bits() {
         // A Lissajous reference as well: its references are sampled per environment and
@@ -1093,8 +794,8 @@ mod tests {
                         Vec3::new(x.sin(), (1.3 * x).cos(), 0.5 * (0.7 * x).sin())
                     })
                     .collect();
-                step_lanes_in::<4, F64x4>(&mut four, &actions, &offsets, &mut out4);
-                step_lanes_in::<8, F64x8>(&mut eight, &actions, &offsets, &mut out8);
+                step_lanes_in::<crate::lanes::F64x4>(&mut four, &actions, &offsets, &mut out4);
+                step_lanes_in::<F64x8>(&mut eight, &actions, &offsets, &mut out8);
                 for i in 0..n {
                     let expected = lone[i].step(&actions[i], &offsets[i]).ok();
                     for (width, env, got) in [(4, &four[i], out4[i]), (8, &eight[i], out8[i])] {
@@ -1151,7 +852,7 @@ mod tests {
         for step in 0..100u32 {
             let actions: Vec<Vec3> =
                 (0..n).map(|i| Vec3::repeat((f64::from(step) * 0.1 + i as f64).sin() * 0.8)).collect();
-            step_lanes_in::<8, F64x8>(&mut grouped, &actions, &offsets, &mut outcomes);
+            step_lanes_in::<F64x8>(&mut grouped, &actions, &offsets, &mut outcomes);
             for i in 0..n {
                 let expected = lone[i].step(&actions[i], &offsets[i]).ok();
                 let at = format!("step {step}, environment {i}");
@@ -1162,11 +863,12 @@ mod tests {
         }
     }
 
-    /// The batch's run of groups (`step_run_in`) at both widths against lone environments in
-    /// next-step autoreset mode, bit for bit; each environment was stepped alone for a few steps
-    /// first, so the episodes end (and the next steps reset them) at different steps.
+    /// The batch's run of groups (`step_run_in`, in the baseline instruction set) against lone
+    /// environments in next-step autoreset mode, bit for bit; environment i starts a new episode
+    /// at step i, so the episodes end (and the next steps reset them) at different steps, and the
+    /// last of the three groups of 21 environments is short.
     #[test]
-    fn runs_of_groups_of_four_and_of_eight_step_as_lone_environments() {
+    fn runs_of_groups_step_as_lone_environments() {
         let mut config = EnvConfig::preset("uncertain").unwrap();
         config.horizon_steps = 30;
         let config = Arc::new(config);
@@ -1175,26 +877,32 @@ mod tests {
             let x = f64::from(step * 7 + i as u32 * 13 % 19) * 0.41;
             Vec3::new(x.cos(), (0.9 * x).sin(), -0.3 * x.sin())
         };
-        let lone_env = |i: usize| {
-            let mut env = Env::new(Arc::clone(&config), 900 + i as u64);
-            for step in 0..i as u32 {
-                env.step(&action(step, i), &Vec3::zeros()).unwrap();
-            }
-            env
-        };
-        let mut lone: Vec<Env> = (0..n).map(lone_env).collect();
-        let mut four: Vec<Slot> = (0..n).map(|i| Slot::new(lone_env(i))).collect();
-        let mut eight: Vec<Slot> = (0..n).map(|i| Slot::new(lone_env(i))).collect();
+        let mut lone: Vec<Env> = (0..n).map(|i| Env::new(Arc::clone(&config), 900 + i as u64)).collect();
+        let mut batch = BatchEnv::new(Arc::clone(&config), n, 900, AutoresetMode::NextStep, 1).unwrap();
         let mut reset_steps = std::collections::BTreeSet::new();
-        let (mut four_out, mut eight_out) = (vec![NO_OUTCOME; n], vec![NO_OUTCOME; n]);
+        let mut out = vec![NO_OUTCOME; n];
         for step in 0..90u32 {
+            // Environment `step` starts a new episode before this step (in both), so that the
+            // episodes end at different steps.
+            if let Some(i) = Some(step as usize).filter(|&i| i < n) {
+                lone[i].reset(None);
+                batch.reset_one(i, None);
+            }
             let actions: Vec<f64> = (0..n).flat_map(|i| action(step, i).as_slice().to_vec()).collect();
-            let mode = AutoresetMode::NextStep;
             let rows = ActionRows::f64(&actions);
-            step_run_in::<4, F64x4>(&mut four, &mut [], 0, rows, None, mode, StepRows::Kept(&mut four_out))
-                .unwrap();
-            step_run_in::<8, F64x8>(&mut eight, &mut [], 0, rows, None, mode, StepRows::Kept(&mut eight_out))
-                .unwrap();
+            let shared = Arc::clone(&batch.shared);
+            step_run_in(
+                &shared,
+                &mut batch.lanes,
+                &mut batch.records,
+                &mut [],
+                0,
+                rows,
+                None,
+                AutoresetMode::NextStep,
+                StepRows::Kept(&mut out),
+            )
+            .unwrap();
             for (i, env) in lone.iter_mut().enumerate() {
                 let (reset, outcome) = if env.is_done() {
                     env.reset(None);
@@ -1203,14 +911,12 @@ mod tests {
                 } else {
                     (false, OutcomeRow::of(&env.step(&action(step, i), &Vec3::zeros()).unwrap()))
                 };
-                for (width, slot, got) in [(4, &four[i], &four_out[i]), (8, &eight[i], &eight_out[i])] {
-                    let at = format!("width {width}, step {step}, environment {i}");
-                    assert_eq!(slot.was_reset, reset, "{at}: reset");
-                    assert_eq!(format!("{got:?}"), format!("{outcome:?}"), "{at}: outcome");
-                    let bits = |o: &[f32; OBS_DIM]| o.map(f32::to_bits);
-                    assert_eq!(bits(slot.env.observation()), bits(env.observation()), "{at}: observation");
-                    assert_eq!(slot.env.state().q.map(f64::to_bits), env.state().q.map(f64::to_bits), "{at}");
-                }
+                let at = format!("step {step}, environment {i}");
+                assert_eq!(batch.was_reset(i), reset, "{at}: reset");
+                assert_eq!(format!("{:?}", out[i]), format!("{outcome:?}"), "{at}: outcome");
+                let bits = |o: &[f32; OBS_DIM]| o.map(f32::to_bits);
+                assert_eq!(bits(batch.env(i).observation()), bits(env.observation()), "{at}: observation");
+                assert_eq!(batch.env(i).state().q.map(f64::to_bits), env.state().q.map(f64::to_bits), "{at}");
             }
         }
         assert!(reset_steps.len() > 10, "resets at steps {reset_steps:?}");

@@ -249,7 +249,7 @@ pub fn hot_path_profile(
             k += 1;
             black_box(env.step(&Vec3::new(a[0], a[1], a[2]), &zero).ok());
             if visited.len() < KEEP && !env.is_done() {
-                visited.push((*env.state(), env.reference()));
+                visited.push((env.state(), env.reference()));
             }
         }
     });
@@ -355,9 +355,10 @@ pub struct StateSizes {
     /// `size_of::<Env>()`: the sampled plant, sensors, trajectory, generator, observation and
     /// metrics accumulator of one environment.
     pub env: usize,
-    /// The batch's per-environment record: the `Env` plus the last step's outcome row and two
-    /// flags (same-step autoreset adds a final-observation row of [`StateSizes::obs_row`] bytes,
-    /// kept beside the records).
+    /// The batch's state per environment: its record (generator, draws, trajectory, observation,
+    /// counters and flags) and its share of a lane group (plant state, drawn parameters, previous
+    /// action, metric sums; [`BatchEnv`](crate::batch::BatchEnv)). Same-step autoreset adds a
+    /// final-observation row of [`StateSizes::obs_row`] bytes, kept beside the records.
     pub slot: usize,
     /// Bytes of the observation row of a step's outputs.
     pub obs_row: usize,
@@ -373,7 +374,7 @@ pub fn state_sizes() -> StateSizes {
     let obs_row = OBS_DIM * size_of::<f32>();
     StateSizes {
         env: size_of::<Env>(),
-        slot: size_of::<crate::batch::Slot>(),
+        slot: crate::batch::STATE_BYTES_PER_ENV,
         obs_row,
         step_outputs: obs_row
             + size_of::<f32>()
@@ -458,7 +459,9 @@ mod tests {
             ("trajectory", size_of::<Trajectory>()),
             ("metrics accumulator", size_of::<MetricsAccumulator>()),
             ("env", size_of::<Env>()),
-            ("batch slot", size_of::<crate::batch::Slot>()),
+            ("batch record", size_of::<crate::group::Record>()),
+            ("batch lanes per env", size_of::<crate::group::LaneState<crate::lanes::F64x8>>() / 8),
+            ("batch state per env", crate::batch::STATE_BYTES_PER_ENV),
         ];
         for (name, bytes) in parts {
             println!("{name:>20}: {bytes} B");
@@ -466,7 +469,7 @@ mod tests {
         assert!(size_of::<Trajectory>() <= 128, "{parts:?}");
         assert!(size_of::<MetricsAccumulator>() <= 208, "{parts:?}");
         assert!(size_of::<Env>() <= 1008, "{parts:?}");
-        assert!(size_of::<crate::batch::Slot>() <= 1016, "{parts:?}");
+        assert!(crate::batch::STATE_BYTES_PER_ENV <= 1016, "{parts:?}");
     }
 
     #[test]
@@ -477,7 +480,7 @@ mod tests {
         }
         assert_eq!(p.substeps, 1);
         let s = state_sizes();
-        assert!(s.env < s.slot, "{s:?}");
+        assert!(s.slot <= 1024 && s.env <= 1024, "{s:?}");
         assert_eq!(s.step_outputs, 26 * 4 + 4 + 2 + 5 * 4 + 1);
     }
 }

@@ -22,6 +22,7 @@ pub mod dynamics;
 pub mod env;
 pub mod error;
 pub mod fingerprint;
+mod group;
 pub mod interval;
 pub mod lanes;
 pub mod metrics;

@@ -296,6 +296,23 @@ impl<L: Real> MetricsLanes<L> {
         }
     }
 
+    /// `one`'s sums in every lane.
+    pub fn splat(one: &MetricsLanes<f64>) -> Self {
+        let mut all = Self::new();
+        for j in 0..L::LANES {
+            all.set_lane(j, one);
+        }
+        all
+    }
+
+    /// Records `tau` (N·m) as lane `j`'s last applied torque without counting a step
+    /// ([`MetricsAccumulator::hold_torque`]).
+    pub fn hold_torque_lane(&mut self, j: usize, tau: &[f64; 3]) {
+        for i in 0..3 {
+            self.x1[i].set_lane(j, tau[i]);
+        }
+    }
+
     /// Sets lane `j` to `one`'s sums.
     #[inline(always)]
     pub fn set_lane(&mut self, j: usize, one: &MetricsLanes<f64>) {
@@ -341,6 +358,12 @@ impl MetricsAccumulator {
     /// An empty accumulator.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// The accumulator of `steps` pushed steps, failed or not, with the sums `sums` (a lane of a
+    /// group's [`MetricsLanes`]).
+    pub fn from_parts(steps: u32, failed: bool, sums: MetricsLanes<f64>) -> Self {
+        MetricsAccumulator { steps, failed, sums }
     }
 
     /// Clears the accumulator for a new episode.

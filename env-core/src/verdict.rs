@@ -59,7 +59,9 @@ pub(crate) struct VerdictLanes<L: Real> {
 pub(crate) struct Verdict {
     /// Why the episode ends at this step, if it does.
     pub termination: Option<Termination>,
-    /// The true tracking error e, rad (not meaningful after a `non_finite` state).
+    /// The true tracking error e, rad (not meaningful after a `non_finite` state; the steps read
+    /// the group's lanes, the tests a lane's).
+    #[cfg_attr(not(test), allow(dead_code))]
     pub e: Vec3,
     /// The reward terms.
     pub terms: RewardTerms,
@@ -108,19 +110,6 @@ pub(crate) fn verdict_lanes<L: Real>(config: &EnvConfig, x: &VerdictInputs<L>) -
 }
 
 impl<L: Real> VerdictLanes<L> {
-    /// Sets lane `j` to `one`'s verdict.
-    #[inline(always)]
-    pub(crate) fn set_lane(&mut self, j: usize, one: &VerdictLanes<f64>) {
-        self.code.set_lane(j, one.code);
-        for i in 0..3 {
-            self.e[i].set_lane(j, one.e[i]);
-        }
-        for k in 0..5 {
-            self.terms[k].set_lane(j, one.terms[k]);
-        }
-        self.reward.set_lane(j, one.reward);
-    }
-
     /// Lane `j`'s verdict.
     #[inline(always)]
     pub(crate) fn lane(&self, j: usize) -> Verdict {
@@ -136,45 +125,6 @@ impl<L: Real> VerdictLanes<L> {
                 termination: t[4],
             },
             reward: self.reward.lane(j),
-        }
-    }
-}
-
-impl<L: Real> VerdictInputs<L> {
-    /// Lane `j`'s inputs.
-    #[inline(always)]
-    pub(crate) fn lane(&self, j: usize) -> VerdictInputs<f64> {
-        let lane = |v: &V3<L>| v.map(|x| x.lane(j));
-        VerdictInputs {
-            q: lane(&self.q),
-            qd: lane(&self.qd),
-            q_ref: lane(&self.q_ref),
-            qd_ref: lane(&self.qd_ref),
-            action: lane(&self.action),
-            prev_action: lane(&self.prev_action),
-        }
-    }
-}
-
-impl VerdictInputs<f64> {
-    /// One lane's inputs.
-    #[inline(always)]
-    pub(crate) fn one(
-        q: &Vec3,
-        qd: &Vec3,
-        q_ref: &Vec3,
-        qd_ref: &Vec3,
-        action: &Vec3,
-        prev_action: &Vec3,
-    ) -> Self {
-        let axes = |v: &Vec3| [v.x, v.y, v.z];
-        VerdictInputs {
-            q: axes(q),
-            qd: axes(qd),
-            q_ref: axes(q_ref),
-            qd_ref: axes(qd_ref),
-            action: axes(action),
-            prev_action: axes(prev_action),
         }
     }
 }

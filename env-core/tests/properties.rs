@@ -320,7 +320,7 @@ proptest! {
                 let state = |s: &env_core::plant::PlantState| {
                     s.q.iter().chain(s.qd.iter()).chain(s.actuator_torque.iter()).map(|v| v.to_bits()).collect::<Vec<_>>()
                 };
-                prop_assert_eq!(state(batch.env(i).state()), state(env.state()), "step {} env {}", k, i);
+                prop_assert_eq!(state(&batch.env(i).state()), state(&env.state()), "step {} env {}", k, i);
             }
         }
     }

@@ -232,16 +232,27 @@ impl<'a, L: Real> MultiSineLanes<'a, L> {
     #[inline(always)]
     pub fn gather(spec: &'a MultiSineSpec, lanes: &[&MultiSineTrajectory]) -> Self {
         assert_eq!(lanes.len(), L::LANES, "one episode per lane");
-        let phases = |i: usize| {
-            let of = |k: usize| L::from_fn(|j| lanes[j].phase[i][k]);
-            [of(0), of(1), of(2), of(3)]
-        };
-        let scale = |i: usize| L::from_fn(|j| lanes[j].scale[i]);
-        MultiSineLanes {
-            spec,
-            scale: [scale(0), scale(1), scale(2)],
-            phase: [phases(0), phases(1), phases(2)],
+        Self::gather_with(spec, |j| lanes[j])
+    }
+
+    /// The episodes `episode(j)` of `spec` in lane j, for every lane j.
+    #[inline(always)]
+    pub fn gather_with<'t>(
+        spec: &'a MultiSineSpec,
+        episode: impl Fn(usize) -> &'t MultiSineTrajectory,
+    ) -> Self {
+        let zero = L::splat(0.0);
+        let (mut scale, mut phase) = ([zero; 3], [[zero; MAX_COMPONENTS]; 3]);
+        for j in 0..L::LANES {
+            let m = episode(j);
+            for i in 0..3 {
+                scale[i].set_lane(j, m.scale[i]);
+                for k in 0..MAX_COMPONENTS {
+                    phase[i][k].set_lane(j, m.phase[i][k]);
+                }
+            }
         }
+        MultiSineLanes { spec, scale, phase }
     }
 
     /// The references at `t` (s, per lane): [`MultiSineSpec::sample`] in every lane.
