@@ -243,8 +243,12 @@ def test_hot_path_profile_reports_every_piece() -> None:
 def test_env_state_bytes_breakdown_is_consistent() -> None:
     parts = _native.env_state_breakdown()
     assert _native.env_state_bytes() == parts["total"] == parts["slot"] + parts["binding"]
-    assert parts["env"] <= parts["slot"]
-    # Regression guard at the current layout: 1016 B (1304 B before the environment kept only the
+    # A single environment is a lane group of one (its lanes, its record and a pointer to the
+    # configuration), the batch's state per environment its record and its share of a group of
+    # eight.
+    assert parts["env"] <= 1024
+    # Regression guard at the current layout: 1000 B (1016 B before the batch stored its
+    # environments as lane groups; 1304 B before the environment kept only the
     # drawn values of its plant, one sensor memory, no copy of the ended episode's metrics, of the
     # applied torque or of the metrics' filter, and the slot no outcome row, and the binding read
     # the actions in place; 2160 B before the one-block generator,
@@ -253,7 +257,7 @@ def test_env_state_bytes_breakdown_is_consistent() -> None:
     # same-step final observations beside the slots; 1400 B before the reference was sampled on
     # request and the metrics accumulator read its settings from the configuration;
     # docs/performance.md).
-    assert _native.env_state_bytes() <= 1016
+    assert _native.env_state_bytes() <= 1000
 
 
 def test_env_state_bytes_meets_the_one_kib_target() -> None:

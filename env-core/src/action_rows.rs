@@ -6,6 +6,7 @@
 //! whole array into a float64 copy, saves the batch a buffer of 24 bytes per environment and one
 //! pass over the actions on the calling thread.
 
+use crate::lanes::{Real, V3};
 use crate::Vec3;
 
 /// The values of [`ActionRows`], row-major.
@@ -53,6 +54,41 @@ impl<'a> ActionRows<'a> {
     /// True when there are no values.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// Rows `first..first + n` in lanes, row `first + j` in lane j (the lanes past `n` zero):
+    /// the values of [`ActionRows::row`], read and clipped group by group. Panics if a row is
+    /// out of range or `n` exceeds the lanes.
+    #[inline(always)]
+    pub(crate) fn lanes<L: Real>(&self, first: usize, n: usize) -> V3<L> {
+        assert!(n <= L::LANES, "at most one row per lane");
+        let mut a = [L::splat(0.0); 3];
+        match self.values {
+            Values::F64(v) => {
+                let rows = &v[3 * first..3 * (first + n)];
+                for j in 0..n {
+                    for i in 0..3 {
+                        a[i].set_lane(j, rows[3 * j + i]);
+                    }
+                }
+            }
+            Values::F32(v) => {
+                let rows = &v[3 * first..3 * (first + n)];
+                for j in 0..n {
+                    for i in 0..3 {
+                        a[i].set_lane(j, f64::from(rows[3 * j + i]));
+                    }
+                }
+            }
+        }
+        if self.clip {
+            // `f64::clamp(-1, 1)`'s bits, NaN kept: the comparisons are false for NaN.
+            let (lo, hi) = (L::splat(-1.0), L::splat(1.0));
+            for x in a.iter_mut() {
+                *x = L::select(x.lt(lo), lo, L::select(x.gt(hi), hi, *x));
+            }
+        }
+        a
     }
 
     /// Row `i` as float64 (clipped where asked). Panics if the values have no row `i`.

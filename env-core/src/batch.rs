@@ -17,8 +17,8 @@ use crate::config::EnvConfig;
 use crate::share::share_runs;
 use multiversion::multiversion;
 
-use crate::env::{Env, EnvView, Shared, StepOutcome, Termination};
-use crate::group::{new_lane, reset_lane, step_group, LaneState, Record, WhenOver};
+use crate::env::{Env, EnvView, Shared, StepOutcome};
+use crate::group::{new_lane, reset_lane, step_group, GroupStep, LaneState, Record, WhenOver};
 use crate::lanes::{F64x8, Real, V3};
 use crate::metrics::EpisodeMetrics;
 use crate::observation::OBS_DIM;
@@ -165,18 +165,19 @@ struct OutcomeRow {
     terms: [f32; 5],
     terminated: bool,
     truncated: bool,
-    /// [`Termination::code`].
+    /// [`Termination::code`](crate::env::Termination::code).
     termination: u8,
 }
 
 impl OutcomeRow {
+    #[cfg(test)]
     fn of(o: &StepOutcome) -> Self {
         OutcomeRow {
             reward: o.reward as f32,
             terms: o.terms.to_array().map(|v| v as f32),
             terminated: o.terminated,
             truncated: o.truncated,
-            termination: Termination::code(o.termination),
+            termination: crate::env::Termination::code(o.termination),
         }
     }
 }
@@ -205,29 +206,52 @@ fn write_row(out: &mut StepBuffers<'_>, i: usize, obs: &[f32; OBS_DIM], o: &Outc
     out.reward_terms[5 * i..5 * (i + 1)].copy_from_slice(&o.terms);
 }
 
-/// The actions (rows `first..first + n` of `actions`) and torque offsets (N·m; zero without
-/// `offsets`) of a group's `n` environments, in lanes.
+/// The torque offsets (N·m; zero without `offsets`) of a group's `n` environments (rows
+/// `first..first + n`), in lanes.
 #[inline(always)]
-fn group_inputs<L: Real>(
-    actions: ActionRows<'_>,
-    offsets: Option<&[f64]>,
-    first: usize,
-    n: usize,
-) -> (V3<L>, V3<L>) {
-    let zeros = [L::splat(0.0); 3];
-    let (mut action, mut offset) = (zeros, zeros);
-    for j in 0..n {
-        let a = actions.row(first + j);
-        for i in 0..3 {
-            action[i].set_lane(j, a[i]);
-        }
-        if let Some(o) = offsets {
+fn group_offsets<L: Real>(offsets: Option<&[f64]>, first: usize, n: usize) -> V3<L> {
+    let mut offset = [L::splat(0.0); 3];
+    if let Some(o) = offsets {
+        let rows = &o[3 * first..3 * (first + n)];
+        for j in 0..n {
             for i in 0..3 {
-                offset[i].set_lane(j, o[3 * (first + j) + i]);
+                offset[i].set_lane(j, rows[3 * j + i]);
             }
         }
     }
-    (action, offset)
+    offset
+}
+
+/// The outcome rows of a group's step ([`OutcomeRow::of`] each stepped environment's outcome,
+/// [`NO_OUTCOME`] for the others), converted from the verdicts' lanes.
+#[inline(always)]
+fn outcome_rows(step: &GroupStep<F64x8>, records: &[Record]) -> [OutcomeRow; GROUP] {
+    let v = &step.verdicts;
+    let (reward, terms) = (f32_lanes(v.reward), v.terms.map(f32_lanes));
+    let mut rows = [NO_OUTCOME; GROUP];
+    for (j, r) in records.iter().enumerate() {
+        if step.stepped(j) {
+            let code = v.code.lane(j) as u8;
+            rows[j] = OutcomeRow {
+                reward: reward[j],
+                terms: [terms[0][j], terms[1][j], terms[2][j], terms[3][j], terms[4][j]],
+                terminated: code != 0,
+                truncated: r.ended && code == 0,
+                termination: code,
+            };
+        }
+    }
+    rows
+}
+
+/// The lanes of `x` rounded to f32.
+#[inline(always)]
+fn f32_lanes(x: F64x8) -> [f32; GROUP] {
+    let mut out = [0.0; GROUP];
+    for (o, v) in out.iter_mut().zip(x.0) {
+        *o = v as f32;
+    }
+    out
 }
 
 /// Steps independent environments (each with its own configuration's `dt_s`; all must share it)
@@ -251,14 +275,14 @@ pub fn step_lanes(
     );
     // Groups of eight whatever the instruction set: the closed loop measured about 10 % more CPU
     // time with groups of four on AVX2 (docs/performance.md).
-    step_lanes_in::<F64x8>(envs, actions, offsets_nm, outcomes);
+    step_lanes_in::<8, F64x8>(envs, actions, offsets_nm, outcomes);
 }
 
 /// [`step_lanes`] in groups over lanes of `L`: the environments of a group gathered into lanes,
 /// stepped as the batch's groups are ([`step_group`]), and scattered back; a group whose
 /// environments do not share one configuration is stepped one by one (the same bits).
 #[inline(always)]
-fn step_lanes_in<L: Real>(
+fn step_lanes_in<const W: usize, L: Real>(
     envs: &mut [Env],
     actions: &[Vec3],
     offsets_nm: &[Vec3],
@@ -288,7 +312,7 @@ fn step_lanes_in<L: Real>(
                 offset[i].set_lane(j, offsets_nm[first + j][i]);
             }
         }
-        let step = match step_group(&shared, &mut lanes, group, &action, &offset, WhenOver::Skip) {
+        let step = match step_group::<W, L, _>(&shared, &mut lanes, group, &action, &offset, WhenOver::Skip) {
             Ok(step) => step,
             Err(_) => unreachable!("skipped, never refused"),
         };
@@ -341,15 +365,11 @@ fn step_run_in<'a>(
     let mut final_groups = final_obs.chunks_mut(GROUP);
     for (g, (group, records)) in lanes.iter_mut().zip(records.chunks_mut(GROUP)).enumerate() {
         let base = g * GROUP;
-        let (action, offset) = group_inputs::<F64x8>(actions, offsets, first + base, records.len());
-        let step =
-            step_group(shared, group, records, &action, &offset, when_over).map_err(|j| first + base + j)?;
-        let mut rows = [NO_OUTCOME; GROUP];
-        for (j, r) in records.iter().enumerate() {
-            if step.stepped(j) {
-                rows[j] = OutcomeRow::of(&StepOutcome::of(&step.verdicts.lane(j), r.ended));
-            }
-        }
+        let n = records.len();
+        let (action, offset) = (actions.lanes(first + base, n), group_offsets(offsets, first + base, n));
+        let step = step_group::<GROUP, F64x8, _>(shared, group, records, &action, &offset, when_over)
+            .map_err(|j| first + base + j)?;
+        let rows = outcome_rows(&step, records);
         // Same-step mode: an ended episode's observation is kept aside and the environment reset.
         if let Some(finals) = final_groups.next() {
             for (j, r) in records.iter_mut().enumerate() {
@@ -394,7 +414,7 @@ pub struct StepBuffers<'a> {
     pub truncated: &'a mut [bool],
     /// Reward terms, N×5 in the order of [`crate::reward::RewardTerms::NAMES`].
     pub reward_terms: &'a mut [f32],
-    /// Termination codes, N ([`Termination::code`]).
+    /// Termination codes, N ([`Termination::code`](crate::env::Termination::code)).
     pub termination: &'a mut [u8],
 }
 
@@ -794,8 +814,8 @@ mod tests {
                         Vec3::new(x.sin(), (1.3 * x).cos(), 0.5 * (0.7 * x).sin())
                     })
                     .collect();
-                step_lanes_in::<crate::lanes::F64x4>(&mut four, &actions, &offsets, &mut out4);
-                step_lanes_in::<F64x8>(&mut eight, &actions, &offsets, &mut out8);
+                step_lanes_in::<4, crate::lanes::F64x4>(&mut four, &actions, &offsets, &mut out4);
+                step_lanes_in::<8, F64x8>(&mut eight, &actions, &offsets, &mut out8);
                 for i in 0..n {
                     let expected = lone[i].step(&actions[i], &offsets[i]).ok();
                     for (width, env, got) in [(4, &four[i], out4[i]), (8, &eight[i], out8[i])] {
@@ -852,7 +872,7 @@ mod tests {
         for step in 0..100u32 {
             let actions: Vec<Vec3> =
                 (0..n).map(|i| Vec3::repeat((f64::from(step) * 0.1 + i as f64).sin() * 0.8)).collect();
-            step_lanes_in::<F64x8>(&mut grouped, &actions, &offsets, &mut outcomes);
+            step_lanes_in::<8, F64x8>(&mut grouped, &actions, &offsets, &mut outcomes);
             for i in 0..n {
                 let expected = lone[i].step(&actions[i], &offsets[i]).ok();
                 let at = format!("step {step}, environment {i}");

@@ -357,7 +357,7 @@ pub struct StateSizes {
     pub env: usize,
     /// The batch's state per environment: its record (generator, draws, trajectory, observation,
     /// counters and flags) and its share of a lane group (plant state, drawn parameters, previous
-    /// action, metric sums; [`BatchEnv`](crate::batch::BatchEnv)). Same-step autoreset adds a
+    /// action, metric sums; [`BatchEnv`]). Same-step autoreset adds a
     /// final-observation row of [`StateSizes::obs_row`] bytes, kept beside the records.
     pub slot: usize,
     /// Bytes of the observation row of a step's outputs.
@@ -469,7 +469,8 @@ mod tests {
         assert!(size_of::<Trajectory>() <= 128, "{parts:?}");
         assert!(size_of::<MetricsAccumulator>() <= 208, "{parts:?}");
         assert!(size_of::<Env>() <= 1008, "{parts:?}");
-        assert!(crate::batch::STATE_BYTES_PER_ENV <= 1016, "{parts:?}");
+        // Checked when the tests compile (the parts are printed above when run).
+        const { assert!(crate::batch::STATE_BYTES_PER_ENV <= 1000) };
     }
 
     #[test]

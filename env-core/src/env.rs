@@ -117,7 +117,7 @@ impl Shared {
 
 /// A single spherical-actuator environment.
 ///
-/// All randomness comes from one ChaCha8 generator ([`EnvRng`], the stream of
+/// All randomness comes from one ChaCha8 generator ([`EnvRng`](crate::rng::EnvRng), the stream of
 /// `rand_chacha::ChaCha8Rng`): [`Env::reset`] with a seed reseeds it, so the
 /// same seed gives the same episode bit for bit; without a seed the generator continues.
 #[derive(Clone, Debug)]
@@ -151,11 +151,11 @@ impl Env {
     /// The command is τ_cmd = offset + a·τ_max (per axis), saturated at ±τ_max; `offset_nm` is the
     /// built-in controller's torque in residual mode and zero otherwise. The action is expected in
     /// [−1, 1]³ (the Python layer validates it); the saturation models the actuator. The step is
-    /// [`crate::group`]'s with one lane, the batch's arithmetic.
+    /// the lane group's (`group::step_group`) with one lane, the batch's arithmetic.
     pub fn step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<StepOutcome, EpisodeOver> {
         let (action, offset) = ((*action).into(), (*offset_nm).into());
         let records = std::slice::from_mut(&mut self.record);
-        let step = step_group::<f64, [Record]>(
+        let step = step_group::<1, f64, [Record]>(
             &self.shared,
             &mut self.lanes,
             records,

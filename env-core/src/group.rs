@@ -25,7 +25,7 @@ use crate::dynamics::RotorLanes;
 use crate::env::{Shared, Termination};
 use crate::lanes::{Real, V3};
 use crate::metrics::MetricsLanes;
-use crate::observation::{encode, encode_lanes, round_lanes_to, ObservationInputs, OBS_DIM};
+use crate::observation::{encode, encode_lanes, round_lanes, write_lane, ObservationInputs, OBS_DIM};
 use crate::params::{PlantParams, SampledPlant};
 use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes, PlantState};
 use crate::rng::EnvRng;
@@ -379,7 +379,7 @@ impl<L: Real> GroupStep<L> {
 ///    applied torque);
 /// 4. the observation of the measured state (kept from the last finite step otherwise).
 #[inline(always)]
-pub(crate) fn step_group<L: Real, S: Records + ?Sized>(
+pub(crate) fn step_group<const W: usize, L: Real, S: Records + ?Sized>(
     shared: &Shared,
     lanes: &mut LaneState<L>,
     records: &mut S,
@@ -387,6 +387,7 @@ pub(crate) fn step_group<L: Real, S: Records + ?Sized>(
     offset_nm: &V3<L>,
     when_over: WhenOver,
 ) -> Result<GroupStep<L>, usize> {
+    const { assert!(W == L::LANES, "one environment per lane") };
     let config = &*shared.config;
     let dt_s = config.dt_s;
     if when_over == WhenOver::Refuse {
@@ -494,8 +495,8 @@ pub(crate) fn step_group<L: Real, S: Records + ?Sized>(
         let all = (1u32 << L::LANES) - 1;
         if stepped != all {
             let m = lane_mask(stepped);
-            for i in 0..3 {
-                lanes.prev_action[i] = L::select(m, action[i], lanes.prev_action[i]);
+            for (prev, a) in lanes.prev_action.iter_mut().zip(action) {
+                *prev = L::select(m, *a, *prev);
             }
         } else {
             lanes.prev_action = *action;
@@ -510,10 +511,11 @@ pub(crate) fn step_group<L: Real, S: Records + ?Sized>(
             qdd_ref: references.qdd,
             prev_action: *action,
         };
-        let components = encode_lanes(&config.observation, &inputs);
+        // Rounded component by component (a vector conversion each), then copied row by row.
+        let rounded = round_lanes::<W, L>(&encode_lanes(&config.observation, &inputs));
         for j in 0..records.count() {
             if pushed >> j & 1 == 1 {
-                round_lanes_to(&mut records.at_mut(j).obs, &components, j);
+                write_lane(&mut records.at_mut(j).obs, &rounded, j);
             }
         }
     }

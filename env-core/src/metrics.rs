@@ -308,8 +308,8 @@ impl<L: Real> MetricsLanes<L> {
     /// Records `tau` (N·m) as lane `j`'s last applied torque without counting a step
     /// ([`MetricsAccumulator::hold_torque`]).
     pub fn hold_torque_lane(&mut self, j: usize, tau: &[f64; 3]) {
-        for i in 0..3 {
-            self.x1[i].set_lane(j, tau[i]);
+        for (x, t) in self.x1.iter_mut().zip(tau) {
+            x.set_lane(j, *t);
         }
     }
 

@@ -276,15 +276,6 @@ pub fn round_lanes<const W: usize, L: Real>(components: &[L; OBS_DIM]) -> [[f32;
     rounded
 }
 
-/// Writes lane `j` of [`encode_lanes`]' `components`, rounded to f32, into `out` (the bits of
-/// [`round_lanes`] and [`write_lane`]).
-#[inline(always)]
-pub fn round_lanes_to<L: Real>(out: &mut [f32; OBS_DIM], components: &[L; OBS_DIM], j: usize) {
-    for (o, c) in out.iter_mut().zip(components) {
-        *o = c.lane(j) as f32;
-    }
-}
-
 /// Writes lane `j` of [`round_lanes`]' result into `out`.
 #[inline(always)]
 pub fn write_lane<const W: usize>(out: &mut [f32; OBS_DIM], rounded: &[[f32; W]; OBS_DIM], j: usize) {

@@ -49,7 +49,7 @@ pub(crate) struct VerdictLanes<L: Real> {
     /// The true tracking error e, rad.
     pub e: V3<L>,
     /// The reward terms, in the order of [`RewardTerms::NAMES`].
-    terms: [L; 5],
+    pub terms: [L; 5],
     /// Their sum.
     pub reward: L,
 }

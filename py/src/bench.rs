@@ -130,9 +130,9 @@ pub fn hot_path_profile<'py>(
     Ok(d)
 }
 
-/// Bytes of Rust state per environment of a batch: the batch slot (an `Env` with its sampled
-/// plant, sensors, trajectory, generator, observation and metrics accumulator, plus the last
-/// outcome) and the binding's per-environment action and offset buffers, in next-step and
+/// Bytes of Rust state per environment of a batch: its share of a lane group (plant state, drawn
+/// plant, previous action, metric sums) and its record (generator, disturbance, sensors,
+/// trajectory, observation, counters and flags), and the binding's per-environment action and offset buffers, in next-step and
 /// disabled autoreset (same-step mode adds one final-observation row, `obs_row` bytes, per
 /// environment). The environments of
 /// every preset allocate nothing on the heap (the configuration is shared through an `Arc`;
@@ -142,8 +142,8 @@ pub fn env_state_bytes() -> usize {
     bench::state_sizes().slot + BUFFER_BYTES_PER_ENV
 }
 
-/// The parts of [`env_state_bytes`]: `env` (size_of `Env`), `slot` (the batch's per-environment
-/// record, `Env` included), `binding` (action/offset buffers), `total`, and for reference
+/// The parts of [`env_state_bytes`]: `env` (size_of `Env`, a lane group of one), `slot` (the
+/// batch's state per environment: its record and its share of a lane group of eight), `binding` (action/offset buffers), `total`, and for reference
 /// `obs_row` (bytes of the observation row of every step's outputs) and `step_outputs` (all
 /// per-environment output bytes of one step: observation, reward, flags, reward terms, code).
 #[pyfunction]

@@ -247,8 +247,8 @@ impl<'a, L: Real> MultiSineLanes<'a, L> {
             let m = episode(j);
             for i in 0..3 {
                 scale[i].set_lane(j, m.scale[i]);
-                for k in 0..MAX_COMPONENTS {
-                    phase[i][k].set_lane(j, m.phase[i][k]);
+                for (p, v) in phase[i].iter_mut().zip(&m.phase[i]) {
+                    p.set_lane(j, *v);
                 }
             }
         }
