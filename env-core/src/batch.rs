@@ -302,7 +302,11 @@ fn step_lanes_in<const W: usize, L: Real>(
             }
             continue;
         }
-        let mut lanes = LaneState::<L>::splat(group[0].lanes_mut());
+        // Lanes past a short group repeat its first environment (finite values, not stepped).
+        let mut lanes = LaneState::<L>::empty();
+        for j in group.len()..L::LANES {
+            lanes.set_lane(j, group[0].lanes_mut());
+        }
         let zeros = [L::splat(0.0); 3];
         let (mut action, mut offset) = (zeros, zeros);
         for (j, env) in group.iter_mut().enumerate() {
@@ -317,7 +321,7 @@ fn step_lanes_in<const W: usize, L: Real>(
             Err(_) => unreachable!("skipped, never refused"),
         };
         for (j, env) in group.iter_mut().enumerate() {
-            *env.lanes_mut() = lanes.lane(j);
+            lanes.store_step(j, env.lanes_mut());
             outcomes[first + j] =
                 step.stepped(j).then(|| StepOutcome::of(&step.verdicts.lane(j), env.is_done()));
         }

@@ -142,21 +142,6 @@ impl<L: Real> LaneState<L> {
         }
     }
 
-    /// `one`'s values in every lane.
-    pub(crate) fn splat(one: &LaneState<f64>) -> Self {
-        let v3 = |v: &V3<f64>| v.map(L::splat);
-        LaneState {
-            plant: PlantLanes {
-                q: v3(&one.plant.q),
-                qd: v3(&one.plant.qd),
-                actuator_torque: v3(&one.plant.actuator_torque),
-            },
-            drawn: DrawnLanes::splat(&one.drawn.lane(0)),
-            prev_action: v3(&one.prev_action),
-            metrics: MetricsLanes::splat(&one.metrics),
-        }
-    }
-
     /// Lane `j`'s values.
     pub(crate) fn lane(&self, j: usize) -> LaneState<f64> {
         let v3 = |v: &V3<L>| [v[0].lane(j), v[1].lane(j), v[2].lane(j)];
@@ -172,14 +157,38 @@ impl<L: Real> LaneState<L> {
         }
     }
 
-    /// Sets lane `j` to `one`'s values.
+    /// Sets lane `j` to `one`'s values (plain loops: LLVM leaves closures out of line, outside the
+    /// `multiversion` clone of `step_lanes`).
+    #[inline(always)]
     pub(crate) fn set_lane(&mut self, j: usize, one: &LaneState<f64>) {
-        self.set_plant(j, &one.plant_state());
-        self.drawn.set_lane(j, &one.drawn.lane(0));
         for i in 0..3 {
+            self.plant.q[i].set_lane(j, one.plant.q[i]);
+            self.plant.qd[i].set_lane(j, one.plant.qd[i]);
+            self.plant.actuator_torque[i].set_lane(j, one.plant.actuator_torque[i]);
             self.prev_action[i].set_lane(j, one.prev_action[i]);
+            self.drawn.torque_gain[i].set_lane(j, one.drawn.torque_gain[i]);
         }
+        let d = &one.drawn;
+        self.drawn.rotor.ixx.set_lane(j, d.rotor.ixx);
+        self.drawn.rotor.iyy.set_lane(j, d.rotor.iyy);
+        self.drawn.rotor.izz.set_lane(j, d.rotor.izz);
+        self.drawn.friction_scale.set_lane(j, d.friction_scale);
+        self.drawn.lag.set_lane(j, d.lag);
+        self.drawn.unbalance.set_lane(j, d.unbalance);
         self.metrics.set_lane(j, &one.metrics);
+    }
+
+    /// Writes what a step changes in lane `j` (the plant state, the previous action, the metrics;
+    /// not the draw) into `one`.
+    #[inline(always)]
+    pub(crate) fn store_step(&self, j: usize, one: &mut LaneState<f64>) {
+        for i in 0..3 {
+            one.plant.q[i] = self.plant.q[i].lane(j);
+            one.plant.qd[i] = self.plant.qd[i].lane(j);
+            one.plant.actuator_torque[i] = self.plant.actuator_torque[i].lane(j);
+            one.prev_action[i] = self.prev_action[i].lane(j);
+        }
+        one.metrics = self.metrics.lane(j);
     }
 
     /// Lane `j`'s plant state.
@@ -198,13 +207,6 @@ impl<L: Real> LaneState<L> {
             self.plant.qd[i].set_lane(j, s.qd[i]);
             self.plant.actuator_torque[i].set_lane(j, s.actuator_torque[i]);
         }
-    }
-}
-
-impl LaneState<f64> {
-    /// The plant state of the one lane.
-    pub(crate) fn plant_state(&self) -> PlantState {
-        self.plant_state_of(0)
     }
 }
 

@@ -275,34 +275,49 @@ impl<L: Real> MetricsLanes<L> {
         }
     }
 
-    /// Lane `j`'s sums.
+    /// Lane `j`'s sums (plain loops: LLVM leaves closures out of line, outside the `multiversion`
+    /// clones).
     #[inline(always)]
     pub fn lane(&self, j: usize) -> MetricsLanes<f64> {
-        let axes = |v: &V3<L>| [v[0].lane(j), v[1].lane(j), v[2].lane(j)];
-        MetricsLanes {
+        let mut one = MetricsLanes::<f64> {
             sum_sq_err: self.sum_sq_err.lane(j),
             max_abs_err: self.max_abs_err.lane(j),
             sum_abs_err: self.sum_abs_err.lane(j),
             total_variation: self.total_variation.lane(j),
             saturated_steps: self.saturated_steps.lane(j),
             energy_j: self.energy_j.lane(j),
-            sum_tau: axes(&self.sum_tau),
-            sum_sq_tau: axes(&self.sum_sq_tau),
             sum_sq_high: self.sum_sq_high.lane(j),
-            x1: axes(&self.x1),
-            x2: axes(&self.x2),
-            y1: axes(&self.y1),
-            y2: axes(&self.y2),
+            ..MetricsLanes::new()
+        };
+        for i in 0..3 {
+            one.sum_tau[i] = self.sum_tau[i].lane(j);
+            one.sum_sq_tau[i] = self.sum_sq_tau[i].lane(j);
+            one.x1[i] = self.x1[i].lane(j);
+            one.x2[i] = self.x2[i].lane(j);
+            one.y1[i] = self.y1[i].lane(j);
+            one.y2[i] = self.y2[i].lane(j);
         }
+        one
     }
 
-    /// `one`'s sums in every lane.
-    pub fn splat(one: &MetricsLanes<f64>) -> Self {
-        let mut all = Self::new();
-        for j in 0..L::LANES {
-            all.set_lane(j, one);
+    /// Sets lane `j` to `one`'s sums.
+    #[inline(always)]
+    pub fn set_lane(&mut self, j: usize, one: &MetricsLanes<f64>) {
+        self.sum_sq_err.set_lane(j, one.sum_sq_err);
+        self.max_abs_err.set_lane(j, one.max_abs_err);
+        self.sum_abs_err.set_lane(j, one.sum_abs_err);
+        self.total_variation.set_lane(j, one.total_variation);
+        self.saturated_steps.set_lane(j, one.saturated_steps);
+        self.energy_j.set_lane(j, one.energy_j);
+        self.sum_sq_high.set_lane(j, one.sum_sq_high);
+        for i in 0..3 {
+            self.sum_tau[i].set_lane(j, one.sum_tau[i]);
+            self.sum_sq_tau[i].set_lane(j, one.sum_sq_tau[i]);
+            self.x1[i].set_lane(j, one.x1[i]);
+            self.x2[i].set_lane(j, one.x2[i]);
+            self.y1[i].set_lane(j, one.y1[i]);
+            self.y2[i].set_lane(j, one.y2[i]);
         }
-        all
     }
 
     /// Records `tau` (N·m) as lane `j`'s last applied torque without counting a step
@@ -311,29 +326,6 @@ impl<L: Real> MetricsLanes<L> {
         for (x, t) in self.x1.iter_mut().zip(tau) {
             x.set_lane(j, *t);
         }
-    }
-
-    /// Sets lane `j` to `one`'s sums.
-    #[inline(always)]
-    pub fn set_lane(&mut self, j: usize, one: &MetricsLanes<f64>) {
-        let axes = |v: &mut V3<L>, w: &[f64; 3]| {
-            for i in 0..3 {
-                v[i].set_lane(j, w[i]);
-            }
-        };
-        self.sum_sq_err.set_lane(j, one.sum_sq_err);
-        self.max_abs_err.set_lane(j, one.max_abs_err);
-        self.sum_abs_err.set_lane(j, one.sum_abs_err);
-        self.total_variation.set_lane(j, one.total_variation);
-        self.saturated_steps.set_lane(j, one.saturated_steps);
-        self.energy_j.set_lane(j, one.energy_j);
-        axes(&mut self.sum_tau, &one.sum_tau);
-        axes(&mut self.sum_sq_tau, &one.sum_sq_tau);
-        self.sum_sq_high.set_lane(j, one.sum_sq_high);
-        axes(&mut self.x1, &one.x1);
-        axes(&mut self.x2, &one.x2);
-        axes(&mut self.y1, &one.y1);
-        axes(&mut self.y2, &one.y2);
     }
 }
 
