@@ -14,9 +14,12 @@
 //! and a multi-sine reference (the `uncertain` and `nominal` presets); an ended episode starts
 //! again from its initial state in its lanes (the batch draws a new episode, with a new plant and
 //! reference: that work is not in the bound), and it checks nothing per step. What it measures is how fast the
-//! step's arithmetic runs when the storage is in lanes; the gap to
+//! step's arithmetic runs with nothing but the lanes; the gap to
 //! [`kernel_throughput`](crate::bench::kernel_throughput) on the same configuration is what the
-//! rows cost (docs/performance.md).
+//! rest of the batch's step costs. It measured the rows of the batch before the batch stored its
+//! environments as lane groups (1.57×); since then it measures the records' per-environment work
+//! (the generator, the counters and flags, the observation and outcome rows, the resets: 1.19×;
+//! docs/performance.md).
 
 use std::hint::black_box;
 use std::sync::Arc;
