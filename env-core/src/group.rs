@@ -597,3 +597,79 @@ fn references<L: Real, S: Records + ?Sized>(
 pub(crate) fn scenario_flags(spec: &crate::scenario::ScenarioSpec) -> (bool, bool) {
     (spec.sensor == SensorSpec::PERFECT, spec.disturbance != DisturbanceSpec::NONE)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::EnvConfig;
+    use crate::lanes::F64x8;
+    use std::sync::Arc;
+
+    /// The shortcuts of a configuration with perfect sensors and no disturbance (the measured
+    /// state taken as the true one, the zero torque not evaluated) give the bits of the full
+    /// path: a group stepped with the flags cleared (every sensor read, every disturbance
+    /// evaluated and advanced) matches the group stepped with them, lane by lane, through episode
+    /// ends and next-step resets.
+    #[test]
+    fn the_perfect_sensor_and_no_disturbance_shortcuts_give_the_full_paths_bits() {
+        for preset in ["uncertain", "nominal"] {
+            let mut config = EnvConfig::preset(preset).unwrap();
+            config.horizon_steps = 25;
+            let fast = Shared::new(Arc::new(config));
+            assert!(fast.perfect_sensors && !fast.disturbed, "{preset}: the shortcuts apply");
+            let full =
+                Shared { perfect_sensors: false, disturbed: true, ..Shared::new(Arc::clone(&fast.config)) };
+            let group = |shared: &Shared| {
+                let mut lanes = LaneState::<F64x8>::empty();
+                let records: Vec<Record> =
+                    (0..6).map(|j| new_lane(shared, &mut lanes, j, 40 + j as u64)).collect();
+                (lanes, records)
+            };
+            let (mut fast_lanes, mut fast_records) = group(&fast);
+            let (mut full_lanes, mut full_records) = group(&full);
+            for step in 0..60 {
+                let action: V3<F64x8> =
+                    [0.9, -0.6, 0.3].map(|a| F64x8::from_fn(|j| a * (0.3 * (step + j) as f64).sin()));
+                let zeros = [F64x8::splat(0.0); 3];
+                let a = step_group::<8, F64x8, [Record]>(
+                    &fast,
+                    &mut fast_lanes,
+                    &mut fast_records,
+                    &action,
+                    &zeros,
+                    WhenOver::Reset,
+                )
+                .unwrap();
+                let b = step_group::<8, F64x8, [Record]>(
+                    &full,
+                    &mut full_lanes,
+                    &mut full_records,
+                    &action,
+                    &zeros,
+                    WhenOver::Reset,
+                )
+                .unwrap();
+                assert_eq!(a.stepped, b.stepped, "{preset}, step {step}");
+                assert_eq!(
+                    a.verdicts.reward.to_bits().0,
+                    b.verdicts.reward.to_bits().0,
+                    "{preset}, step {step}"
+                );
+                for (j, (x, y)) in fast_records.iter().zip(&full_records).enumerate() {
+                    let at = format!("{preset}, step {step}, lane {j}");
+                    assert_eq!(x.obs.map(f32::to_bits), y.obs.map(f32::to_bits), "{at}: observation");
+                    assert_eq!(
+                        (x.step_index, x.done, x.was_reset),
+                        (y.step_index, y.done, y.was_reset),
+                        "{at}"
+                    );
+                    let (p, q) = (fast_lanes.plant_state_of(j), full_lanes.plant_state_of(j));
+                    assert_eq!(p.q.map(f64::to_bits), q.q.map(f64::to_bits), "{at}: plant state");
+                    assert_eq!(p.qd.map(f64::to_bits), q.qd.map(f64::to_bits), "{at}: plant state");
+                    assert_eq!(fast_lanes.metrics.lane(j), full_lanes.metrics.lane(j), "{at}: metrics");
+                }
+            }
+            assert!(fast_records.iter().any(|r| r.step_index < 25), "{preset}: episodes restarted");
+        }
+    }
+}
