@@ -189,6 +189,9 @@ const NO_OUTCOME: OutcomeRow =
 /// and two 256-bit ones with AVX2 (the group's storage is one layout whatever the CPU).
 const GROUP: usize = 8;
 
+// A parallel run is whole lane groups.
+const _: () = assert!(PAR_MIN_LEN.is_multiple_of(GROUP));
+
 /// The batch's lane groups, [`GROUP`] environments each.
 type GroupLanes = LaneState<F64x8>;
 

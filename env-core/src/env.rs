@@ -200,7 +200,8 @@ impl Env {
     }
 
     /// True plant, disturbance and sensors of the current episode (never in the observation), the
-    /// disturbance noise and the sensors' memory at their current values.
+    /// disturbance noise and the sensors' memory at their current values (with perfect sensors the
+    /// memory keeps the reset's sample: no step reads or measures it).
     pub fn sampled(&self) -> SampledScenario {
         self.view().sampled()
     }
@@ -313,7 +314,8 @@ impl<'a, L: Real> EnvView<'a, L> {
     }
 
     /// True plant, disturbance and sensors of the current episode (never in the observation), the
-    /// disturbance noise and the sensors' memory at their current values.
+    /// disturbance noise and the sensors' memory at their current values (with perfect sensors the
+    /// memory keeps the reset's sample: no step reads or measures it).
     pub fn sampled(&self) -> SampledScenario {
         let draw = ScenarioDraw {
             plant: self.lanes.drawn.lane(self.lane),

@@ -83,7 +83,9 @@ pub struct Sensor {
     pub delay_steps: u32,
     /// The latest measured sample (angles, rates): the previous angles of the finite difference
     /// and, with a delay of one step, the sample the next measurement returns (one memory for
-    /// both, 24 bytes less than two).
+    /// both, 24 bytes less than two). A configuration whose sensors are all perfect never reads
+    /// it, and its steps do not measure (the measured state is the true one, `group::step_group`):
+    /// there it keeps the reset's sample.
     #[serde(skip)]
     latest: (Vec3, Vec3),
 }
