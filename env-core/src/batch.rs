@@ -307,13 +307,11 @@ fn step_lanes_in<const W: usize, L: Real>(
         }
         // Lanes past a short group repeat its first environment (finite values, not stepped).
         let mut lanes = LaneState::<L>::empty();
-        for j in group.len()..L::LANES {
-            lanes.set_lane(j, group[0].lanes_mut());
-        }
+        lanes.fill_from(group.len(), group[0].lanes());
         let zeros = [L::splat(0.0); 3];
         let (mut action, mut offset) = (zeros, zeros);
         for (j, env) in group.iter_mut().enumerate() {
-            lanes.set_lane(j, env.lanes_mut());
+            lanes.set_lane(j, env.lanes());
             for i in 0..3 {
                 action[i].set_lane(j, actions[first + j][i]);
                 offset[i].set_lane(j, offsets_nm[first + j][i]);
@@ -488,10 +486,7 @@ impl BatchEnv {
                 records.push(new_lane(&shared, &mut group, j, seed.wrapping_add(i as u64)));
             }
             // Lanes without an environment repeat lane 0 (finite values; never stepped).
-            let first = group.lane(0);
-            for j in GROUP.min(n - g * GROUP)..GROUP {
-                group.set_lane(j, &first);
-            }
+            group.fill_from(GROUP.min(n - g * GROUP), &group.lane(0));
             lanes.push(group);
         }
         let final_obs = if mode == AutoresetMode::SameStep { vec![[0.0; OBS_DIM]; n] } else { Vec::new() };

@@ -5,13 +5,15 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use crate::config::EnvConfig;
-use crate::group::{new_lane, reset_lane, scenario_flags, step_group, LaneState, Record, Records, WhenOver};
+use crate::disturbance::DisturbanceSpec;
+use crate::group::{new_lane, reset_lane, step_group, LaneState, Record, Records, WhenOver};
 use crate::lanes::Real;
 use crate::metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConstants};
 use crate::observation::OBS_DIM;
 use crate::plant::PlantState;
 use crate::reward::RewardTerms;
 use crate::scenario::{SampledScenario, ScenarioDraw};
+use crate::sensor::SensorSpec;
 use crate::trajectory::{Reference, Trajectory};
 use crate::verdict::Verdict;
 use crate::Vec3;
@@ -110,7 +112,8 @@ impl Shared {
     /// `config` with its derived constants.
     pub(crate) fn new(config: Arc<EnvConfig>) -> Self {
         let metrics = MetricsConstants::new(&config.metrics, config.dt_s);
-        let (perfect_sensors, disturbed) = scenario_flags(&config.scenario);
+        let perfect_sensors = config.scenario.sensor == SensorSpec::PERFECT;
+        let disturbed = config.scenario.disturbance != DisturbanceSpec::NONE;
         Shared { config, metrics, perfect_sensors, disturbed }
     }
 }
@@ -178,7 +181,12 @@ impl Env {
         &self.shared
     }
 
-    /// The lanes of this environment (`step_lanes` gathers and scatters them).
+    /// The lanes of this environment (`step_lanes` gathers them).
+    pub(crate) fn lanes(&self) -> &LaneState<f64> {
+        &self.lanes
+    }
+
+    /// The lanes of this environment, to write (`step_lanes` writes back what a step changed).
     pub(crate) fn lanes_mut(&mut self) -> &mut LaneState<f64> {
         &mut self.lanes
     }

@@ -20,7 +20,7 @@
 
 use rand::{RngExt, SeedableRng};
 
-use crate::disturbance::{Disturbance, DisturbanceSpec};
+use crate::disturbance::Disturbance;
 use crate::dynamics::RotorLanes;
 use crate::env::{Shared, Termination};
 use crate::lanes::{Real, V3};
@@ -29,7 +29,7 @@ use crate::observation::{encode, encode_lanes, round_lanes, write_lane, Observat
 use crate::params::{PlantParams, SampledPlant};
 use crate::plant::{advance_lanes, substep_count, substep_demand_lanes, ParamLanes, PlantLanes, PlantState};
 use crate::rng::EnvRng;
-use crate::sensor::{Sensor, SensorSpec};
+use crate::sensor::Sensor;
 use crate::trajectory::{MultiSineLanes, ReferenceLanes, Trajectory, TrajectorySpec};
 use crate::verdict::{verdict_lanes, VerdictInputs, VerdictLanes};
 use crate::Vec3;
@@ -176,6 +176,14 @@ impl<L: Real> LaneState<L> {
         self.drawn.lag.set_lane(j, d.lag);
         self.drawn.unbalance.set_lane(j, d.unbalance);
         self.metrics.set_lane(j, &one.metrics);
+    }
+
+    /// `one`'s values in the lanes from `first` on: the lanes past a short group's environments,
+    /// which hold finite values and are never stepped.
+    pub(crate) fn fill_from(&mut self, first: usize, one: &LaneState<f64>) {
+        for j in first..L::LANES {
+            self.set_lane(j, one);
+        }
     }
 
     /// Writes what a step changes in lane `j` (the plant state, the previous action, the metrics;
@@ -402,7 +410,7 @@ pub(crate) fn step_group<const W: usize, L: Real, S: Records + ?Sized>(
     let mut stepped = 0u32;
     let mut substeps = L::splat(0.0);
     let mut disturbance = [L::splat(0.0); 3];
-    let mut first_push = L::splat(0.0);
+    let mut first_push = 0u32;
     for j in 0..records.count() {
         let r = records.at_mut(j);
         (r.ended, r.was_reset) = (false, false);
@@ -418,7 +426,7 @@ pub(crate) fn step_group<const W: usize, L: Real, S: Records + ?Sized>(
             r.ended_metrics_kept = false;
         }
         stepped |= 1 << j;
-        first_push.set_lane(j, if r.metric_steps == 0 { 1.0 } else { 0.0 });
+        first_push |= u32::from(r.metric_steps == 0) << j;
         if shared.disturbed {
             let tau_d = r.disturbance.torque(f64::from(r.step_index) * dt_s);
             for i in 0..3 {
@@ -473,14 +481,8 @@ pub(crate) fn step_group<const W: usize, L: Real, S: Records + ?Sized>(
             pushed |= 1 << j;
             r.metric_steps += 1;
             if !shared.perfect_sensors {
-                let q =
-                    Vec3::new(lanes.plant.q[0].lane(j), lanes.plant.q[1].lane(j), lanes.plant.q[2].lane(j));
-                let qd = Vec3::new(
-                    lanes.plant.qd[0].lane(j),
-                    lanes.plant.qd[1].lane(j),
-                    lanes.plant.qd[2].lane(j),
-                );
-                let (qm, qdm) = r.sensor.measure(&q, &qd, dt_s, &mut r.rng);
+                let true_state = lanes.plant_state_of(j);
+                let (qm, qdm) = r.sensor.measure(&true_state.q, &true_state.qd, dt_s, &mut r.rng);
                 for i in 0..3 {
                     measured.0[i].set_lane(j, qm[i]);
                     measured.1[i].set_lane(j, qdm[i]);
@@ -491,17 +493,13 @@ pub(crate) fn step_group<const W: usize, L: Real, S: Records + ?Sized>(
         r.done = terminated || truncated;
         r.ended = r.done;
     }
-    push_metrics(shared, lanes, stepped, pushed, first_push.gt(L::splat(0.5)), &verdicts.e, &tau_sat);
-    let lane_mask = |bits: u32| L::from_fn(|j| if bits >> j & 1 == 1 { 1.0 } else { 0.0 }).gt(L::splat(0.5));
-    if stepped != 0 {
-        let all = (1u32 << L::LANES) - 1;
-        if stepped != all {
-            let m = lane_mask(stepped);
-            for (prev, a) in lanes.prev_action.iter_mut().zip(action) {
-                *prev = L::select(m, *a, *prev);
-            }
-        } else {
-            lanes.prev_action = *action;
+    push_metrics(shared, lanes, stepped, pushed, lane_mask::<L>(first_push), &verdicts.e, &tau_sat);
+    if stepped == all_lanes::<L>() {
+        lanes.prev_action = *action;
+    } else if stepped != 0 {
+        let m = lane_mask::<L>(stepped);
+        for (prev, a) in lanes.prev_action.iter_mut().zip(action) {
+            *prev = L::select(m, *a, *prev);
         }
     }
     if pushed != 0 {
@@ -540,16 +538,14 @@ fn push_metrics<L: Real>(
 ) {
     let config = &*shared.config;
     let limits = &config.scenario.nominal.torque_limit_nm;
-    let all = (1u32 << L::LANES) - 1;
-    if pushed == all {
+    if pushed == all_lanes::<L>() {
         lanes.metrics.push(&shared.metrics, first, e, tau_sat, &lanes.plant.qd, limits);
         return;
     }
     if pushed != 0 {
         let mut after = lanes.metrics;
         after.push(&shared.metrics, first, e, tau_sat, &lanes.plant.qd, limits);
-        let m = L::from_fn(|j| if pushed >> j & 1 == 1 { 1.0 } else { 0.0 }).gt(L::splat(0.5));
-        lanes.metrics = MetricsLanes::select(m, &after, &lanes.metrics);
+        lanes.metrics = MetricsLanes::select(lane_mask::<L>(pushed), &after, &lanes.metrics);
     }
     let held = stepped & !pushed;
     for j in 0..L::LANES {
@@ -592,10 +588,16 @@ fn references<L: Real, S: Records + ?Sized>(
     each
 }
 
-/// Whether every environment of `spec`'s scenarios has perfect sensors, and whether any has a
-/// disturbance (the group then skips the sensors' identity and the zero torque).
-pub(crate) fn scenario_flags(spec: &crate::scenario::ScenarioSpec) -> (bool, bool) {
-    (spec.sensor == SensorSpec::PERFECT, spec.disturbance != DisturbanceSpec::NONE)
+/// The mask of the lanes whose bits are set in `bits` (bit j for lane j).
+#[inline(always)]
+fn lane_mask<L: Real>(bits: u32) -> L::Mask {
+    L::from_fn(|j| f64::from(bits >> j & 1)).gt(L::splat(0.5))
+}
+
+/// The bits of every lane of `L`.
+#[inline(always)]
+fn all_lanes<L: Real>() -> u32 {
+    (1u32 << L::LANES) - 1
 }
 
 #[cfg(test)]

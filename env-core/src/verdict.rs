@@ -22,7 +22,6 @@ use crate::env::{Termination, DIVERGED_RATE_RAD_S};
 use crate::lanes::{Real, V3};
 use crate::observation::wrap_angles;
 use crate::reward::RewardTerms;
-use crate::Vec3;
 
 /// What a step's verdict is judged on, per lane.
 #[derive(Clone, Copy, Debug)]
@@ -59,10 +58,6 @@ pub(crate) struct VerdictLanes<L: Real> {
 pub(crate) struct Verdict {
     /// Why the episode ends at this step, if it does.
     pub termination: Option<Termination>,
-    /// The true tracking error e, rad (not meaningful after a `non_finite` state; the steps read
-    /// the group's lanes, the tests a lane's).
-    #[cfg_attr(not(test), allow(dead_code))]
-    pub e: Vec3,
     /// The reward terms.
     pub terms: RewardTerms,
     /// The reward.
@@ -116,7 +111,6 @@ impl<L: Real> VerdictLanes<L> {
         let t = self.terms.map(|v| v.lane(j));
         Verdict {
             termination: Termination::from_code(self.code.lane(j) as u8),
-            e: Vec3::new(self.e[0].lane(j), self.e[1].lane(j), self.e[2].lane(j)),
             terms: RewardTerms {
                 tracking: t[0],
                 rate: t[1],
@@ -136,6 +130,7 @@ mod tests {
     use crate::lanes::{F64x4, F64x8};
     use crate::observation::angle_error;
     use crate::plant::PlantState;
+    use crate::Vec3;
 
     /// The verdict as written with nalgebra, independently of the lanes: `PlantState::is_finite`,
     /// `amax`, `norm_squared` and the scalar angle wrap.
@@ -184,9 +179,11 @@ mod tests {
         }
     }
 
-    fn bits(v: &Verdict) -> ([u64; 3], [u64; 5], u64, Option<Termination>) {
-        let t = v.terms.to_array();
-        (<[f64; 3]>::from(v.e).map(canonical), t.map(canonical), canonical(v.reward), v.termination)
+    /// Lane `j` of `v`: its error, terms, reward and termination, NaNs made one.
+    fn bits<L: Real>(v: &VerdictLanes<L>, j: usize) -> ([u64; 3], [u64; 5], u64, Option<Termination>) {
+        let one = v.lane(j);
+        let e = [0, 1, 2].map(|i| canonical(v.e[i].lane(j)));
+        (e, one.terms.to_array().map(canonical), canonical(one.reward), one.termination)
     }
 
     /// Every lane of groups of four and eight judges as the one-lane call, bit for bit, and the
@@ -236,14 +233,15 @@ mod tests {
                 })
                 .collect();
             for x in &rows {
-                let lone = verdict_lanes::<f64>(&config, x).lane(0);
+                let lone_lanes = verdict_lanes::<f64>(&config, x);
+                let lone = lone_lanes.lane(0);
                 let (termination, e, terms) = reference_verdict(&config, x);
                 seen[usize::from(Termination::code(termination))] += 1;
                 assert_eq!(lone.termination, termination, "{x:?}");
                 assert_eq!(lone.terms.to_array().map(canonical), terms.to_array().map(canonical), "{x:?}");
                 assert_eq!(canonical(lone.reward), canonical(terms.total()), "{x:?}");
                 if termination != Some(Termination::NonFinite) {
-                    assert_eq!(<[f64; 3]>::from(lone.e).map(canonical), <[f64; 3]>::from(e).map(canonical));
+                    assert_eq!(lone_lanes.e.map(canonical), <[f64; 3]>::from(e).map(canonical));
                 }
             }
             fn group<L: Real>(rows: &[VerdictInputs<f64>]) -> VerdictInputs<L> {
@@ -262,10 +260,10 @@ mod tests {
             let eight = verdict_lanes(&config, &group::<F64x8>(&rows));
             let four = verdict_lanes(&config, &group::<F64x4>(&rows[4..]));
             for (j, row) in rows.iter().enumerate() {
-                let lone = verdict_lanes::<f64>(&config, row).lane(0);
-                assert_eq!(bits(&eight.lane(j)), bits(&lone), "lane {j} of 8: {row:?}");
+                let lone = verdict_lanes::<f64>(&config, row);
+                assert_eq!(bits(&eight, j), bits(&lone, 0), "lane {j} of 8: {row:?}");
                 if j >= 4 {
-                    assert_eq!(bits(&four.lane(j - 4)), bits(&lone), "lane {} of 4: {row:?}", j - 4);
+                    assert_eq!(bits(&four, j - 4), bits(&lone, 0), "lane {} of 4: {row:?}", j - 4);
                 }
             }
         }
