@@ -1,5 +1,5 @@
 """The paper-claims tables of docs/controllers.md: AFLSMC against sign SMC and boundary-layer SMC on
-the current (v3) leaderboard suites and on scenarios outside them (other encoders, a heavy payload, a
+the current (v4) leaderboard suites and on scenarios outside them (other encoders, a heavy payload, a
 faster disturbance spectrum).
 
 Run: ``PYTHONPATH=py/python python scripts/paper_claims.py [--threads 2]`` (about 10 s on the 2-core machine).

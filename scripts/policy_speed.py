@@ -1,7 +1,7 @@
 """Times the shipped PPO on a 32-episode suite through both paths (issue 15's target: the
 safetensors path at least 3x faster than the zip path, with the same rmse to 2 %).
 
-``python scripts/policy_speed.py [--suite disturbed-v3] [--repeats 3] [--threads 0]``: for each
+``python scripts/policy_speed.py [--suite disturbed-v4] [--repeats 3] [--threads 0]``: for each
 path, the median over repeats of (a) loading the policy and (b) ``evaluate_policy`` on the suite,
 interleaved (zip, safetensors, zip, ...), and the mean rmse of each path. Prints one JSON object.
 """
@@ -27,7 +27,7 @@ MODELS = Path(__file__).resolve().parents[1] / "training" / "models"
 def main() -> None:
     """Runs the comparison and prints the figures."""
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--suite", default="disturbed-v3")
+    parser.add_argument("--suite", default="disturbed-v4")
     parser.add_argument("--model", default="ppo")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=0)

@@ -1,6 +1,6 @@
 """Measures the distributed leaderboard on a local Ray cluster (the numbers in docs/scaling.md).
 
-    PYTHONPATH=py/python .venv-gym12/bin/python scripts/ray_scaling.py [--suite disturbed-v3] [--policies 8]
+    PYTHONPATH=py/python .venv-gym12/bin/python scripts/ray_scaling.py [--suite disturbed-v4] [--policies 8]
 
 For one suite and N built-in policies (gain variants of smc, so nothing is cached), it times:
 the local run (one process, 1 native thread per unit, the units one after another), the same
@@ -37,7 +37,7 @@ def main() -> None:
     from spherical_gym.evaluation.suites import get_suite
 
     parser = argparse.ArgumentParser()
-    parser.add_argument("--suite", default="disturbed-v3")
+    parser.add_argument("--suite", default="disturbed-v4")
     parser.add_argument("--policies", type=int, default=8)
     parser.add_argument("--noop", type=int, default=2000)
     args = parser.parse_args()

@@ -46,7 +46,7 @@ def _episodes(doc: dict, label: str) -> list[dict]:
 def test_a_callable_policy_is_evaluated_again_not_served_a_stale_cached_row(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ):
-    suite = get_suite("smoke-v3")
+    suite = get_suite("smoke-v4")
     out = tmp_path / "board"
     _gain_policy(tmp_path, monkeypatch, 0.5)
     before = resolve_policy("sg_gain_policy:act")

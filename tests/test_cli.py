@@ -37,8 +37,8 @@ def _one_line(text: str) -> str:
 
 
 def _evaluate(policy: str, out: Path, *extra: str) -> list[str]:
-    """``evaluate`` on smoke-v3, trusting pickles (the models these tests make are their own)."""
-    argv = ["evaluate", "--suite", "smoke-v3", "--policy", policy, "--out", str(out), "--quiet"]
+    """``evaluate`` on smoke-v4, trusting pickles (the models these tests make are their own)."""
+    argv = ["evaluate", "--suite", "smoke-v4", "--policy", policy, "--out", str(out), "--quiet"]
     return [*argv, "--trust-pickle", *extra]
 
 
@@ -127,7 +127,7 @@ def test_sidecar_with_protocol_options_is_evaluated(trained_model: Path, tmp_pat
     doc = json.loads((tmp_path / "out" / "results.json").read_text())
     (desc,) = doc["policies"].values()
     assert desc["env_options"] == options and desc["action_repeat"] == 10 and desc["vecnormalize"]
-    assert [r["suite_digest"] for r in doc["runs"]] == [doc["suites"]["smoke-v3"]["digest"]]
+    assert [r["suite_digest"] for r in doc["runs"]] == [doc["suites"]["smoke-v4"]["digest"]]
 
 
 @pytest.mark.parametrize(
@@ -184,7 +184,7 @@ def test_evaluation_refuses_env_options_set_behind_the_resolver(tmp_path: Path, 
     monkeypatch.syspath_prepend(str(tmp_path))
     policy = resolve_policy("zero_policy:zero")
     policy.env_options = {"horizon": 10}
-    suite = get_suite("smoke-v3")
+    suite = get_suite("smoke-v4")
     with pytest.raises(ValueError, match="horizon"):
         evaluate_policy(policy, suite)
     with pytest.raises(ValueError, match="horizon"):
@@ -225,7 +225,7 @@ def test_no_normalization_flag_evaluates_on_raw_observations(trained_model: Path
             [
                 "leaderboard",
                 "--suite",
-                "smoke-v3",
+                "smoke-v4",
                 "--policy",
                 str(model),
                 "--out",
@@ -314,7 +314,7 @@ def _env_with(tmp_path: Path) -> dict[str, str]:
 def test_two_concurrent_leaderboard_runs_keep_every_row(tmp_path: Path):
     out = tmp_path / "board"
     env = _env_with(tmp_path)
-    board = [CLI, "leaderboard", "--suite", "smoke-v3", "--out", str(out), "--quiet"]
+    board = [CLI, "leaderboard", "--suite", "smoke-v4", "--out", str(out), "--quiet"]
     first = subprocess.Popen(
         [*board, "--policy", "sg_slow_policy:slow"], env=env, stderr=subprocess.PIPE, text=True
     )
@@ -343,14 +343,14 @@ def test_two_concurrent_leaderboard_runs_keep_every_row(tmp_path: Path):
     assert all(f"| {label} |" in table for label in labels)
     with np.load(out / "traces.npz") as traces:
         assert {k.rpartition("/")[0] for k in traces.files} == {
-            f"{r['policy']}|smoke-v3" for r in doc["runs"]
+            f"{r['policy']}|smoke-v4" for r in doc["runs"]
         }
     figures = {p.name for p in (out / "figures").glob("*.png")}
     assert {"tracking_slow.png", "tracking_smc.png", "tracking_pid.png", "metrics.png"} <= figures
 
 
 def _board(out: Path, *policies: str, figures: bool = True) -> None:
-    argv = ["leaderboard", "--suite", "smoke-v3", "--out", str(out), "--quiet"]
+    argv = ["leaderboard", "--suite", "smoke-v4", "--out", str(out), "--quiet"]
     for p in policies:
         argv += ["--policy", p]
     assert main(argv + ([] if figures else ["--no-figures"])) == 0
@@ -377,7 +377,7 @@ def test_superseded_and_stale_rows_leave_no_figures_or_traces(tmp_path: Path):
     doc = json.loads((out / "results.json").read_text())
     assert [doc["policies"][r["policy"]]["label"] for r in doc["runs"]] == ["smc"]
     with np.load(out / "traces.npz") as traces:
-        assert {k.rpartition("/")[0] for k in traces.files} == {"builtin:smc|smoke-v3"}
+        assert {k.rpartition("/")[0] for k in traces.files} == {"builtin:smc|smoke-v4"}
     figures = {p.name for p in (out / "figures").iterdir()}
     assert "tracking_pid.png" not in figures and "tracking_smc.png" in figures
     # smc re-evaluated without figures: its old trace and every figure showing the old row go.
@@ -400,7 +400,7 @@ def test_out_is_locked_while_results_are_merged(tmp_path: Path):
         with pytest.raises(ValueError, match="lock"):
             leaderboard.run_leaderboard(
                 [resolve_policy("smc")],
-                [leaderboard.get_suite("smoke-v3")],
+                [leaderboard.get_suite("smoke-v4")],
                 out,
                 progress=False,
                 figures=False,
@@ -415,7 +415,7 @@ def test_out_is_locked_while_results_are_merged(tmp_path: Path):
 def test_threads_out_of_range_is_one_line(tmp_path: Path, capsys, value: str):
     with pytest.raises(SystemExit) as exit_info:
         main(
-            ["evaluate", "--policy", "smc", "--suite", "smoke-v3", "--out", str(tmp_path), "--threads", value]
+            ["evaluate", "--policy", "smc", "--suite", "smoke-v4", "--out", str(tmp_path), "--threads", value]
         )
     assert exit_info.value.code == 2
     line = _one_line(capsys.readouterr().err)
@@ -424,7 +424,7 @@ def test_threads_out_of_range_is_one_line(tmp_path: Path, capsys, value: str):
 
 def test_threads_minus_one_in_a_real_process(tmp_path: Path):
     run = subprocess.run(
-        [CLI, "leaderboard", "--suite", "smoke-v3", "--threads", "-1", "--out", str(tmp_path)],
+        [CLI, "leaderboard", "--suite", "smoke-v4", "--threads", "-1", "--out", str(tmp_path)],
         capture_output=True,
         text=True,
     )
@@ -436,7 +436,7 @@ def test_out_naming_a_file_is_one_line(tmp_path: Path, capsys):
     target = tmp_path / "results.txt"
     target.write_text("mine")
     with pytest.raises(SystemExit) as exit_info:
-        main(["leaderboard", "--suite", "smoke-v3", "--policy", "smc", "--out", str(target)])
+        main(["leaderboard", "--suite", "smoke-v4", "--policy", "smc", "--out", str(target)])
     assert exit_info.value.code == 2
     line = _one_line(capsys.readouterr().err)
     assert "--out" in line and "results.txt" in line and "not a directory" in line
@@ -449,7 +449,7 @@ def test_out_naming_a_file_from_the_library(tmp_path: Path):
     target = tmp_path / "results.txt"
     target.write_text("mine")
     with pytest.raises(ValueError, match="not a directory"):
-        run_leaderboard([resolve_policy("smc")], [get_suite("smoke-v3")], target, progress=False)
+        run_leaderboard([resolve_policy("smc")], [get_suite("smoke-v4")], target, progress=False)
 
 
 @pytest.mark.parametrize("suite", ["", " , ", ","])
@@ -471,7 +471,7 @@ def test_non_zip_file_as_policy_is_named(tmp_path: Path, capsys):
 
 def test_duplicate_policies_are_evaluated_and_reported_once(tmp_path: Path, capsys):
     out = tmp_path / "board"
-    argv = ["leaderboard", "--suite", "smoke-v3", "--out", str(out), "--no-figures"]
+    argv = ["leaderboard", "--suite", "smoke-v4", "--out", str(out), "--no-figures"]
     assert main([*argv, "--policy", "smc", "--policy", "pid", "--policy", "smc", "--policy", "smc@{}"]) == 0
     captured = capsys.readouterr()
     notices = [line for line in captured.err.splitlines() if "note:" in line]
@@ -481,13 +481,13 @@ def test_duplicate_policies_are_evaluated_and_reported_once(tmp_path: Path, caps
     assert "(2 runs evaluated, 0 cached)" in captured.out
     doc = json.loads((out / "results.json").read_text())
     assert sorted(doc["policies"][r["policy"]]["label"] for r in doc["runs"]) == ["pid", "smc"]
-    assert captured.out.count("| smoke-v3 |") == 2
+    assert captured.out.count("| smoke-v4 |") == 2
     assert (
-        main(["evaluate", "--suite", "smoke-v3, smoke-v3", "--policy", "smc", "--out", str(out), "--quiet"])
+        main(["evaluate", "--suite", "smoke-v4, smoke-v4", "--policy", "smc", "--out", str(out), "--quiet"])
         == 0
     )
     assert _one_line(capsys.readouterr().err) == (
-        "spherical-gym evaluate: note: suite smoke-v3 given 2 times: evaluated once"
+        "spherical-gym evaluate: note: suite smoke-v4 given 2 times: evaluated once"
     )
 
 
@@ -548,7 +548,7 @@ def test_unexpected_errors_keep_their_traceback(monkeypatch):
         (["train", "ppo", "--timesteps", "0"], "--timesteps"),
         (["train", "ppo", "--seed", "-3"], "--seed"),
         (["bogus-command"], "invalid choice"),
-        (["evaluate", "--suite", "smoke-v3"], "--policy"),
+        (["evaluate", "--suite", "smoke-v4"], "--policy"),
     ],
 )
 def test_usage_errors_are_one_line(capsys, argv: list[str], needle: str):

@@ -25,7 +25,7 @@ def policy_files(tmp_path: Path) -> dict[str, Path]:
 
 
 def _leaderboard(out: Path, policies: list[str], *extra: str) -> int:
-    argv = ["leaderboard", "--suite", "smoke-v3", "--out", str(out), "--quiet"]
+    argv = ["leaderboard", "--suite", "smoke-v4", "--out", str(out), "--quiet"]
     for p in policies:
         argv += ["--policy", p]
     return main([*argv, *extra])
@@ -60,7 +60,7 @@ def test_ray_cpus_needs_ray(tmp_path: Path, capsys):
     "argv, message",
     [
         (["--grid", "seed=1,2"], "parameter 'seed' cannot be swept"),
-        (["--grid", "validation_suite=disturbed-v3"], "parameter 'validation_suite' cannot be swept"),
+        (["--grid", "validation_suite=disturbed-v4"], "parameter 'validation_suite' cannot be swept"),
         (["--grid", "num_envs=0,4"], "'num_envs' must be a positive integer"),
         (["--grid", "env.horizon=-5"], "invalid [env]"),
         (["--grid", "learning_rate"], "expected KEY=VALUES"),
@@ -81,7 +81,7 @@ def test_sweep_arguments_are_checked_before_any_trial(tmp_path: Path, capsys, ar
 
 def test_sweep_refuses_a_recipe_validated_on_a_leaderboard_suite(tmp_path: Path, capsys):
     recipe = tmp_path / "r.toml"
-    recipe.write_text('algo = "ppo"\ntotal_timesteps = 100\nvalidation_suite = "disturbed-v3"\n')
+    recipe.write_text('algo = "ppo"\ntotal_timesteps = 100\nvalidation_suite = "disturbed-v4"\n')
     assert main(["sweep", str(recipe), "--out", str(tmp_path / "o")]) == 2
     assert "is not a validation split" in capsys.readouterr().err
 

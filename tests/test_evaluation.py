@@ -19,15 +19,20 @@ from spherical_gym.evaluation.suites import SUITES, SUPERSEDED_SUITES, VALIDATIO
 
 # Released suite definitions must never change: a change is a new version.
 RELEASED_DIGESTS = {
+    "nominal-v4": "cae8ce25fa4540b7",
+    "uncertain-v4": "c3024271a3473e81",
+    "disturbed-v4": "75bc469d00d41209",
+    "noisy-v4": "e6c3fc29041e2517",
+    "stress-v4": "2c2a2b4634f421ed",
+}
+# The superseded physics-1, physics-2 and physics-3 suites keep the digests they were released with
+# (old results files).
+SUPERSEDED_DIGESTS = {
     "nominal-v3": "7f0a82fd1326bd54",
     "uncertain-v3": "0c9f98fde95032fc",
     "disturbed-v3": "b1a9b4efc60490fd",
     "noisy-v3": "f70ab87cd1b892b7",
     "stress-v3": "5678b3cfe2ae67f6",
-}
-# The superseded physics-1 and physics-2 suites keep the digests they were released with (old
-# results files).
-SUPERSEDED_DIGESTS = {
     "nominal-v2": "a7733f479aa27ce7",
     "uncertain-v2": "bc11afe6d17e001c",
     "disturbed-v2": "df6171932e0ee13c",
@@ -46,7 +51,7 @@ def test_suites_are_frozen_and_large_enough():
     for name, suite in SUITES.items():
         assert len(suite.episodes) >= 32
         assert suite.horizon_steps == 5000 and suite.dt_s == 1e-3
-        assert suite.physics_version == PHYSICS_VERSION == 3
+        assert suite.physics_version == PHYSICS_VERSION == 4
         assert len({e.seed for e in suite.episodes}) == len(suite.episodes)
         assert suite.digest == RELEASED_DIGESTS[name], f"{name} changed: release a new version instead"
 
@@ -56,7 +61,7 @@ def test_superseded_suites_keep_their_digests_and_refuse_evaluation(tmp_path: Pa
         suite = get_suite(name)
         version = int(name[-1])
         assert suite.digest == digest and suite.physics_version == version
-        assert suite.superseded_by == name.replace(f"-v{version}", "-v3")
+        assert suite.superseded_by == name.replace(f"-v{version}", "-v4")
         # Same episodes as the replacement, different digest: the physics version is covered.
         replacement = get_suite(suite.superseded_by)
         assert suite.episodes == replacement.episodes and suite.digest != replacement.digest
@@ -75,7 +80,7 @@ def test_validation_seeds_are_disjoint_from_leaderboard_seeds():
 
 
 def test_unknown_suite_lists_known_ones():
-    with pytest.raises(ValueError, match="nominal-v3"):
+    with pytest.raises(ValueError, match="nominal-v4"):
         get_suite("nominal-v9")
 
 
@@ -122,16 +127,16 @@ def test_cli_end_to_end_on_smoke_suite(tmp_path: Path, capsys):
     out = tmp_path / "board"
     assert (
         _run_cli(
-            "leaderboard", "--suite", "smoke-v3", "--policy", "smc", "--policy", "pid", "--out", str(out)
+            "leaderboard", "--suite", "smoke-v4", "--policy", "smc", "--policy", "pid", "--out", str(out)
         )
         == 0
     )
     table = (out / "leaderboard.md").read_text()
-    assert "| smoke-v3 | 1 |" in table and "smc" in table and "pid" in table
+    assert "| smoke-v4 | 1 |" in table and "smc" in table and "pid" in table
     doc = json.loads((out / "results.json").read_text())
     assert doc["schema"] == "spherical-gym/results" and doc["schema_version"] == 1
     assert {"package_version", "git_commit", "created_utc", "suites", "policies", "runs"} <= set(doc)
-    assert doc["suites"]["smoke-v3"]["digest"] == get_suite("smoke-v3").digest
+    assert doc["suites"]["smoke-v4"]["digest"] == get_suite("smoke-v4").digest
     for run in doc["runs"]:
         assert len(run["episodes"]) == 2
         for ep in run["episodes"]:
@@ -143,16 +148,16 @@ def test_cli_end_to_end_on_smoke_suite(tmp_path: Path, capsys):
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert "metrics.png" in figures and "rmse_distribution.png" in figures
     assert (
-        "tracking_smc.png" in figures and "tracking_pid.png" in figures and "torque_smoke-v3.png" in figures
+        "tracking_smc.png" in figures and "tracking_pid.png" in figures and "torque_smoke-v4.png" in figures
     )
     assert _run_cli("plot", "--out", str(out)) == 0
     assert "metrics.png" in capsys.readouterr().out
     assert _run_cli("suites") == 0
     listed = capsys.readouterr().out
-    assert "disturbed-v3" in listed and "disturbed-v1" not in listed and "disturbed-v2" not in listed
+    assert "disturbed-v4" in listed and not any(f"disturbed-v{v}" in listed for v in (1, 2, 3))
     assert _run_cli("suites", "--all") == 0
     listed = capsys.readouterr().out
-    assert "physics v1, digest 4009a6e3a8a85576, superseded by disturbed-v3" in listed
+    assert "physics v1, digest 4009a6e3a8a85576, superseded by disturbed-v4" in listed
 
 
 def test_same_command_gives_same_results(tmp_path: Path):
@@ -162,7 +167,7 @@ def test_same_command_gives_same_results(tmp_path: Path):
             [
                 "evaluate",
                 "--suite",
-                "smoke-v3",
+                "smoke-v4",
                 "--policy",
                 "aflsmc",
                 "--out",
@@ -178,13 +183,13 @@ def test_same_command_gives_same_results(tmp_path: Path):
 
 
 def test_adding_a_policy_reuses_cached_runs(tmp_path: Path):
-    suite = get_suite("smoke-v3")
+    suite = get_suite("smoke-v4")
     _, _, first = run_leaderboard([resolve_policy("smc")], [suite], tmp_path, progress=False, figures=False)
-    assert first == [("builtin:smc", "smoke-v3")]
+    assert first == [("builtin:smc", "smoke-v4")]
     _doc, rows, second = run_leaderboard(
         [resolve_policy("smc"), resolve_policy("ctc")], [suite], tmp_path, progress=False, figures=False
     )
-    assert second == [("builtin:ctc", "smoke-v3")]
+    assert second == [("builtin:ctc", "smoke-v4")]
     assert {r.policy for r in rows} == {"smc", "ctc"}
     _, _, third = run_leaderboard(
         [resolve_policy('smc@{"k": [0.5, 0.5, 0.5]}')], [suite], tmp_path, progress=False, figures=False
@@ -195,7 +200,7 @@ def test_adding_a_policy_reuses_cached_runs(tmp_path: Path):
 def test_rust_and_batched_paths_agree(tmp_path: Path):
     from spherical_gym import baselines
 
-    suite = get_suite("smoke-v3")
+    suite = get_suite("smoke-v4")
     rust = evaluate_policy(BuiltinPolicy("aflsmc"), suite)
     wrapped = CallablePolicy.__new__(CallablePolicy)
     config_policy = baselines.make("aflsmc", "uncertain")
@@ -218,7 +223,7 @@ def test_rust_and_batched_paths_agree(tmp_path: Path):
 )
 def test_cli_errors_are_clear(tmp_path: Path, capsys, policy: str, message: str):
     assert (
-        _run_cli("evaluate", "--suite", "smoke-v3", "--policy", policy, "--out", str(tmp_path), "--quiet")
+        _run_cli("evaluate", "--suite", "smoke-v4", "--policy", policy, "--out", str(tmp_path), "--quiet")
         == 2
     )
     assert message in capsys.readouterr().err
@@ -227,7 +232,7 @@ def test_cli_errors_are_clear(tmp_path: Path, capsys, policy: str, message: str)
 def test_corrupt_model_and_unknown_suite(tmp_path: Path, capsys):
     bad = tmp_path / "model.zip"
     bad.write_bytes(b"this is not a zip archive")
-    argv = ("evaluate", "--suite", "smoke-v3", "--policy", str(bad), "--out", str(tmp_path), "--trust-pickle")
+    argv = ("evaluate", "--suite", "smoke-v4", "--policy", str(bad), "--out", str(tmp_path), "--trust-pickle")
     assert _run_cli(*argv) == 2
     assert "not a readable stable-baselines3 model" in capsys.readouterr().err
     assert _run_cli("leaderboard", "--suite", "bogus-v1", "--out", str(tmp_path)) == 2
@@ -235,7 +240,7 @@ def test_corrupt_model_and_unknown_suite(tmp_path: Path, capsys):
 
 
 def test_interrupted_write_keeps_previous_results(tmp_path: Path, monkeypatch):
-    suite = get_suite("smoke-v3")
+    suite = get_suite("smoke-v4")
     run_leaderboard([resolve_policy("smc")], [suite], tmp_path, progress=False, figures=False)
     before = (tmp_path / "results.json").read_bytes()
 
@@ -277,7 +282,7 @@ def test_sb3_model_file_is_evaluated_with_vecnormalize(tmp_path: Path):
             [
                 "evaluate",
                 "--suite",
-                "smoke-v3",
+                "smoke-v4",
                 "--policy",
                 str(tmp_path / "ppo_tiny.zip"),
                 "--out",

@@ -164,7 +164,7 @@ def test_residual_over_a_tuned_preset_round_trips_through_the_policy_file(tmp_pa
         reward="score",
         hyperparams={"n_steps": 64, "batch_size": 128, "n_epochs": 1},
         policy_kwargs={"net_arch": [16, 16]},
-        validation_suite="smoke-v3",
+        validation_suite="smoke-v4",
         eval_every=512,
         checkpoint_every=512,
     )
@@ -172,7 +172,7 @@ def test_residual_over_a_tuned_preset_round_trips_through_the_policy_file(tmp_pa
     path = export_policy(best, tmp_path / "agent.safetensors")
     policy = resolve_policy(str(path))
     assert policy.env_options == cfg.env_options
-    suite = get_suite("smoke-v3")
+    suite = get_suite("smoke-v4")
     rust = aggregate("a", suite.name, evaluate_policy(policy, suite, threads=1))
     zipped = aggregate(
         "b", suite.name, evaluate_policy(resolve_policy(str(best), trust_pickle=True), suite, threads=1)
@@ -254,7 +254,7 @@ def test_dagger_fits_the_teacher_on_the_agents_own_states(tmp_path: Path):
         env={"scenario": "disturbed", "horizon": 300},
         hyperparams={"n_steps": 64, "batch_size": 256, "n_epochs": 1},
         policy_kwargs={"net_arch": [64, 64]},
-        validation_suite="smoke-v3",
+        validation_suite="smoke-v4",
         imitation={"teacher": "smc_sat", "iterations": 3, "epochs": 30, "batch_size": 512},
     )
     from spherical_gym.training.imitation import pretrain

@@ -1,6 +1,6 @@
 """The leaderboard page (issue 15): HTML generation, and the page in a real headless Chromium.
 
-The results come from a real leaderboard run (smoke-v3, 2 episodes; smc and pid). The browser
+The results come from a real leaderboard run (smoke-v4, 2 episodes; smc and pid). The browser
 tests use the distribution's chromium and chromedriver (`apt-get install chromium
 chromium-driver`, which .ci/run does) through selenium, with no driver download, and skip with the
 reason where either is missing.
@@ -79,10 +79,10 @@ def _pages(out: Path) -> list[Path]:
 
 @pytest.fixture(scope="module")
 def board(tmp_path_factory) -> Path:
-    """A leaderboard of smc and pid on smoke-v3, with figures."""
+    """A leaderboard of smc and pid on smoke-v4, with figures."""
     out = tmp_path_factory.mktemp("board")
     run_leaderboard(
-        [resolve_policy("smc"), resolve_policy("pid")], resolve_suites("smoke-v3"), out, progress=False
+        [resolve_policy("smc"), resolve_policy("pid")], resolve_suites("smoke-v4"), out, progress=False
     )
     return out
 
@@ -150,7 +150,7 @@ def test_leaderboard_writes_a_page_for_every_policy(board: Path):
     assert sorted(p.name for p in (board / POLICY_DIR).iterdir()) == sorted(
         Path(policy_page_name(pid, p["label"])).name for pid, p in doc["policies"].items()
     )
-    for name in ("results.json", "results.csv", "figures/metrics.png", "figures/torque_smoke-v3.png"):
+    for name in ("results.json", "results.csv", "figures/metrics.png", "figures/torque_smoke-v4.png"):
         assert ("a", name) in index.links, name
 
 
@@ -183,7 +183,7 @@ def test_policy_page_has_identity_episodes_and_traces(board: Path):
         assert f"<td>{ep['scenario']}</td><td>{ep['trajectory']}</td>" in text
         assert f'data-value="{float(ep["rmse_deg"])!r}"' in text
     assert ("img", "../figures/tracking_smc.png") in page.links
-    assert ("img", "../figures/torque_smoke-v3.png") in page.links
+    assert ("img", "../figures/torque_smoke-v4.png") in page.links
 
 
 def test_rmse_cells_sort_by_their_mean(board: Path):
@@ -237,7 +237,7 @@ def test_missing_figures_leave_no_broken_image(board: Path, tmp_path: Path):
 
 def test_no_figures_run_writes_the_page(tmp_path: Path):
     out = tmp_path / "plain"
-    run_leaderboard([resolve_policy("pid")], resolve_suites("smoke-v3"), out, progress=False, figures=False)
+    run_leaderboard([resolve_policy("pid")], resolve_suites("smoke-v4"), out, progress=False, figures=False)
     assert ("a", policy_page_name("builtin:pid", "pid")) in _parse(out / INDEX_NAME).links
     assert not (out / "figures").exists()
 
@@ -332,7 +332,7 @@ def _check_clean(driver) -> None:
 
 
 def _order(driver) -> list[str]:
-    rows = driver.find_elements("css selector", "#suite-smoke-v3 tbody tr")
+    rows = driver.find_elements("css selector", "#suite-smoke-v4 tbody tr")
     return [row.get_attribute("data-policy") for row in rows]
 
 
@@ -362,7 +362,7 @@ def test_sorting_a_column_reorders_the_rows(browser, board: Path):
 
     def click(header: str) -> None:
         button = browser.find_element(
-            "xpath", f"//section[@id='suite-smoke-v3']//th/button[normalize-space()='{header}']"
+            "xpath", f"//section[@id='suite-smoke-v4']//th/button[normalize-space()='{header}']"
         )
         button.click()
 
@@ -370,7 +370,7 @@ def test_sorting_a_column_reorders_the_rows(browser, board: Path):
     assert _order(browser) == by_rmse
     click("rmse [°] (95% CI)")
     assert _order(browser) == by_rmse[::-1]
-    th = browser.find_element("xpath", "//section[@id='suite-smoke-v3']//th[@aria-sort]")
+    th = browser.find_element("xpath", "//section[@id='suite-smoke-v4']//th[@aria-sort]")
     assert th.get_attribute("aria-sort") == "descending"
     click("policy")
     assert _order(browser) == sorted(rmse, key=lambda pid: doc["policies"][pid]["label"])
@@ -380,13 +380,13 @@ def test_sorting_a_column_reorders_the_rows(browser, board: Path):
 
 def test_policy_link_opens_its_page(browser, board: Path):
     _open(browser, (board / INDEX_NAME).as_uri())
-    browser.find_element("css selector", "#suite-smoke-v3 tr[data-policy='builtin:smc'] a").click()
+    browser.find_element("css selector", "#suite-smoke-v4 tr[data-policy='builtin:smc'] a").click()
     assert browser.current_url == (board / policy_page_name("builtin:smc", "smc")).as_uri()
     _check_clean(browser)
     assert browser.title == "smc · spherical-gym leaderboard"
     assert browser.find_element("css selector", "h1").text == "smc"
     run = next(r for r in load_results(board)["runs"] if r["policy"] == "builtin:smc")
-    rows = browser.find_elements("css selector", "#suite-smoke-v3 table:nth-of-type(2) tbody tr")
+    rows = browser.find_elements("css selector", "#suite-smoke-v4 table:nth-of-type(2) tbody tr")
     seeds = [row.find_elements("css selector", "td")[3].text for row in rows]
     assert seeds == [str(ep["seed"]) for ep in run["episodes"]]
     assert len(browser.find_elements("css selector", "img")) == 2
@@ -396,7 +396,7 @@ def test_policy_link_opens_its_page(browser, board: Path):
 
 def test_markup_in_results_renders_as_text(browser, evil_board: Path):
     _open(browser, (evil_board / INDEX_NAME).as_uri())
-    link = browser.find_element("css selector", "#suite-smoke-v3 tr[data-policy='builtin:smc'] a")
+    link = browser.find_element("css selector", "#suite-smoke-v4 tr[data-policy='builtin:smc'] a")
     assert link.text == EVIL_LABEL
     assert browser.execute_script("return window.__injected === undefined;")
     link.click()
@@ -412,10 +412,10 @@ def test_every_column_sorts_numbers_by_value_and_missing_last(browser, wide_boar
     rmse = {r["policy"]: aggregate(r["policy"], r["suite"], r["episodes"]).rmse_deg for r in doc["runs"]}
     texts = {
         row.get_attribute("data-policy"): row.find_elements("css selector", "td")[3].text
-        for row in browser.find_elements("css selector", "#suite-smoke-v3 tbody tr")
+        for row in browser.find_elements("css selector", "#suite-smoke-v4 tbody tr")
     }
     assert sorted(rmse, key=texts.get) != sorted(rmse, key=rmse.get), "the text order must differ"
-    headers = browser.find_elements("css selector", "#suite-smoke-v3 thead th")
+    headers = browser.find_elements("css selector", "#suite-smoke-v4 thead th")
     assert len(headers) == 11
     for column, header in enumerate(headers):
         for direction in ("ascending", "descending"):
@@ -423,7 +423,7 @@ def test_every_column_sorts_numbers_by_value_and_missing_last(browser, wide_boar
             assert header.get_attribute("aria-sort") == direction
             # (policy id, sort key, text) of the column's cell in every row, top to bottom.
             rows = browser.execute_script(
-                "return Array.from(document.querySelectorAll('#suite-smoke-v3 tbody tr')).map(r => "
+                "return Array.from(document.querySelectorAll('#suite-smoke-v4 tbody tr')).map(r => "
                 "[r.dataset.policy, r.cells[arguments[0]].getAttribute('data-value'), "
                 "r.cells[arguments[0]].textContent]);",
                 column,

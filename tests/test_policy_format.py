@@ -121,7 +121,7 @@ def test_rust_actions_equal_sb3_predict(trained: dict[str, Path], tmp_path: Path
 
 @pytest.mark.parametrize("name", list(RECIPES))
 def test_leaderboard_metrics_equal_the_zip_path(trained: dict[str, Path], tmp_path: Path, name: str):
-    suite = get_suite("smoke-v3")
+    suite = get_suite("smoke-v4")
     zip_rows = evaluate_policy(SB3Policy(trained[name]), suite)
     st_rows = evaluate_policy(
         SafetensorsPolicy(export_policy(trained[name], tmp_path / "p.safetensors")), suite
@@ -237,7 +237,7 @@ def _eval(policy: str, out: Path, *extra: str) -> list[str]:
     return [
         "evaluate",
         "--suite",
-        "smoke-v3",
+        "smoke-v4",
         "--policy",
         policy,
         "--out",
@@ -276,7 +276,7 @@ def test_a_pickle_is_refused_without_trust(tmp_path: Path, capsys):
 
 
 def test_trusted_pickles_warn_once_per_file_at_run_time(tmp_path: Path, capsys):
-    argv = ["leaderboard", "--suite", "smoke-v3", "--out", str(tmp_path / "o"), "--quiet", "--no-figures"]
+    argv = ["leaderboard", "--suite", "smoke-v4", "--out", str(tmp_path / "o"), "--quiet", "--no-figures"]
     policies = ["--policy", str(MODELS / "ppo.zip"), "--policy", str(MODELS / "ppo.safetensors")]
     assert main([*argv, *policies, "--trust-pickle"]) == 0
     warnings = [x for x in capsys.readouterr().err.splitlines() if "warning" in x]

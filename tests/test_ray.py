@@ -48,7 +48,7 @@ def policy_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def _leaderboard(out: Path, policies: list[str], *extra: str) -> int:
-    argv = ["leaderboard", "--suite", "smoke-v3", "--out", str(out), "--quiet", "--trust-pickle"]
+    argv = ["leaderboard", "--suite", "smoke-v4", "--out", str(out), "--quiet", "--trust-pickle"]
     for p in policies:
         argv += ["--policy", p]
     return main([*argv, *extra])
@@ -95,7 +95,7 @@ def test_ray_leaderboard_caches_like_the_local_run(cluster, tmp_path: Path, caps
         [
             "leaderboard",
             "--suite",
-            "smoke-v3",
+            "smoke-v4",
             "--out",
             str(out),
             "--policy",
@@ -111,7 +111,7 @@ def test_ray_leaderboard_caches_like_the_local_run(cluster, tmp_path: Path, caps
     assert doc["runs"][0] == first["runs"][0]
     assert [r["policy"] for r in doc["runs"]] == ["builtin:smc", "builtin:pid"]
     # The row Ray computed for pid is the one the local evaluation computes.
-    suite = get_suite("smoke-v3")
+    suite = get_suite("smoke-v4")
     assert doc["runs"][1]["episodes"] == json.loads(json.dumps(evaluate_policy(resolve_policy("pid"), suite)))
 
 
@@ -129,7 +129,7 @@ def test_a_killed_worker_is_retried_without_lost_or_duplicated_rows(cluster, pol
     assert doc == _doc(tmp_path / "local")
     for run in doc["runs"]:
         seeds = [(e["scenario"], e["trajectory"], e["seed"]) for e in run["episodes"]]
-        assert len(seeds) == len(set(seeds)) == len(get_suite("smoke-v3").episodes)
+        assert len(seeds) == len(set(seeds)) == len(get_suite("smoke-v4").episodes)
 
 
 def test_a_failing_unit_is_an_error_not_a_retry(cluster, tmp_path: Path, capsys):
@@ -147,11 +147,11 @@ def test_a_failing_unit_is_an_error_not_a_retry(cluster, tmp_path: Path, capsys)
             raise RuntimeError("the policy is broken")
 
     with pytest.raises(
-        ValueError, match=r"unit \('test:broken', 'smoke-v3'.*RuntimeError: the policy is broken"
+        ValueError, match=r"unit \('test:broken', 'smoke-v4'.*RuntimeError: the policy is broken"
     ):
         run_leaderboard(
             [Broken()],
-            [get_suite("smoke-v3")],
+            [get_suite("smoke-v4")],
             tmp_path / "out",
             progress=False,
             figures=False,
@@ -195,14 +195,14 @@ def test_sweep_trains_two_trials_and_exports_their_best_models(cluster, tmp_path
     scores = [float(r["validation_score"]) for r in rows]
     assert scores == sorted(scores) and all(math.isfinite(s) for s in scores)
     assert all(int(r["validations"]) >= 2 for r in rows)  # reported at least at 512 and at the end
-    assert "validation-disturbed-v3" in (out / "sweep.md").read_text()
+    assert "validation-disturbed-v4" in (out / "sweep.md").read_text()
     for row in rows:
         policy = SafetensorsPolicy(out / row["policy"])  # a valid policy file, rankable as is
         sidecar = json.loads((out / row["policy"]).with_suffix(".json").read_text())
-        assert sidecar["validation_suite"] == "validation-disturbed-v3"
+        assert sidecar["validation_suite"] == "validation-disturbed-v4"
         assert sidecar["validation_score"] == pytest.approx(float(row["validation_score"]), rel=1e-5)
         assert sidecar["timesteps"] == int(row["timesteps_at_best"])
-        assert len(evaluate_policy(policy, get_suite("smoke-v3"))) == 2
+        assert len(evaluate_policy(policy, get_suite("smoke-v4"))) == 2
 
 
 def test_a_failed_trial_is_a_row_and_an_error(cluster, tmp_path: Path, capsys):

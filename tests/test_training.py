@@ -41,7 +41,7 @@ def _tiny(algo: str, **env: object) -> TrainConfig:
         env={"scenario": "uncertain", "horizon": 300, **env},
         hyperparams=hyper,
         policy_kwargs={"net_arch": [16, 16]},
-        validation_suite="smoke-v3",
+        validation_suite="smoke-v4",
         eval_every=512,
         checkpoint_every=512,
     )
@@ -70,7 +70,7 @@ def test_train_save_reload_and_evaluate(tmp_path: Path, algo: str, env: dict):
             [
                 "evaluate",
                 "--suite",
-                "smoke-v3",
+                "smoke-v4",
                 "--policy",
                 str(best),
                 "--out",

@@ -22,7 +22,7 @@ def _tune(tmp_path: Path, *extra: str, trials: int = 2, controller: str = "smc_s
             "tune",
             controller,
             "--suite",
-            "smoke-v3",
+            "smoke-v4",
             "--trials",
             str(trials),
             "--out",
@@ -38,9 +38,9 @@ def _tune(tmp_path: Path, *extra: str, trials: int = 2, controller: str = "smc_s
 def test_tune_writes_the_best_and_resumes(tmp_path: Path):
     assert _tune(tmp_path) == 0
     doc = json.loads((tmp_path / "g.json").read_text())
-    assert doc["base"] == "smc_sat" and doc["suite"] == "smoke-v3" and doc["trials"] == 2
+    assert doc["base"] == "smc_sat" and doc["suite"] == "smoke-v4" and doc["trials"] == 2
     assert doc["overrides"]["estimator"]["kind"] == "kalman"  # auto: Kalman for a model-based law
-    assert "spherical-gym tune smc_sat --suite smoke-v3 --trials 2" in doc["command"]
+    assert "spherical-gym tune smc_sat --suite smoke-v4 --trials 2" in doc["command"]
     # The overrides are a policy the leaderboard evaluates to the same score.
     policy = resolve_policy("smc_sat@" + json.dumps(doc["overrides"]))
     assert isinstance(policy, BuiltinPolicy)
@@ -56,7 +56,7 @@ def test_tune_writes_the_best_and_resumes(tmp_path: Path):
 def test_the_first_trial_is_the_base_preset(tmp_path: Path):
     doc = tune(
         TuneSettings(
-            "pid", "smoke-v3", tmp_path / "p.json", trials=1, threads=1, estimator="none", progress=False
+            "pid", "smoke-v4", tmp_path / "p.json", trials=1, threads=1, estimator="none", progress=False
         )
     )
     assert doc["overrides"] == {"kp": 10.0, "ki": 50.0, "kd": 0.4, "estimator": "none"}
@@ -88,11 +88,12 @@ def test_an_interrupted_tuning_keeps_its_best(tmp_path: Path, monkeypatch, capsy
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--suite", "noisy-v3", "--out", "x.json"], "leaderboard suites are never tuned on"),
-        (["--suite", "bogus-v3", "--out", "x.json"], "unknown suite 'bogus-v3'"),
+        (["--suite", "noisy-v4", "--out", "x.json"], "leaderboard suites are never tuned on"),
+        (["--suite", "bogus-v4", "--out", "x.json"], "unknown suite 'bogus-v4'"),
         (["--suite", "validation-noisy-v1", "--out", "x.json"], "physics v1"),
+        (["--suite", "validation-noisy-v3", "--out", "x.json"], "physics v3"),
         (
-            ["--suite", "smoke-v3", "--out", "x.txt"],
+            ["--suite", "smoke-v4", "--out", "x.txt"],
             "invalid `out` = 'x.txt': allowed a path ending in .json",
         ),
     ],
@@ -103,7 +104,7 @@ def test_bad_tuner_inputs_are_one_line_errors(tmp_path: Path, monkeypatch, capsy
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
     assert not (tmp_path / "x.json").exists()
-    assert main(["tune", "lqr", "--suite", "smoke-v3", "--out", "x.json"]) == 2
+    assert main(["tune", "lqr", "--suite", "smoke-v4", "--out", "x.json"]) == 2
     assert "invalid controller 'lqr'" in capsys.readouterr().err
 
 
@@ -118,13 +119,13 @@ def test_bad_tuner_inputs_are_one_line_errors(tmp_path: Path, monkeypatch, capsy
 )
 def test_bad_tuner_arguments_are_usage_errors(tmp_path: Path, capsys, argv, message):
     with pytest.raises(SystemExit) as exit_info:
-        main(["tune", "aflsmc", "--suite", "smoke-v3", "--out", str(tmp_path / "x.json"), *argv])
+        main(["tune", "aflsmc", "--suite", "smoke-v4", "--out", str(tmp_path / "x.json"), *argv])
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
 
 
 def test_settings_validate_each_field(tmp_path: Path):
-    ok = TuneSettings("aflsmc", "validation-noisy-v3", tmp_path / "a.json")
+    ok = TuneSettings("aflsmc", "validation-noisy-v4", tmp_path / "a.json")
     assert ok.check() is ok and ok.storage_path == tmp_path / "a.optuna.db"
     for field, value, message in [
         ("trials", 0, "`trials`"),

@@ -26,7 +26,7 @@ use env_core::PHYSICS_VERSION;
 /// `Env::last_episode_metrics` stopped reporting an ended episode once the next one has stepped
 /// (the residual section hashes it after such steps); the old code hashing only the metrics of
 /// ended episodes gives this value too, so no result moved.
-const PINNED: &[(u32, u64)] = &[(3, 0x38c2_2ff7_85ef_5979)];
+const PINNED: &[(u32, u64)] = &[(3, 0x38c2_2ff7_85ef_5979), (4, 0x6c58_1235_51e7_f290)];
 
 #[test]
 #[cfg_attr(

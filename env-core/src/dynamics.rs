@@ -332,10 +332,86 @@ pub fn solve_mass_matrix_lanes<L: Real>(t: &Trig<L>, rotor: &RotorLanes<L>, r: &
     let i2 = rotor.ixx * t.sg * t.sg + rotor.iyy * t.cg * t.cg;
     let b = (rotor.ixx - rotor.iyy) * t.cb * t.sg * t.cg;
     let inv_i2 = L::splat(1.0) / i2;
-    let x0 = (r[0] - b * inv_i2 * r[1] - t.sb * r[2]) * i2 / (t.cb * t.cb * rotor.ixx * rotor.iyy);
-    let x1 = (r[1] - b * x0) * inv_i2;
-    let x2 = r[2] / rotor.izz - t.sb * x0;
+    let x0 =
+        (-b).mul_add(r[1], (-t.sb * r[2]).mul_add(i2, r[0] * i2)) / (t.cb * t.cb * rotor.ixx * rotor.iyy);
+    let x1 = (-b).mul_add(x0, r[1]) * inv_i2;
+    let x2 = (-t.sb).mul_add(x0, r[2] / rotor.izz);
     [x0, x1, x2]
+}
+
+/// The sines and cosines of a pose per lane: β and γ's ([`Trig`]) and, where the pose's lanes
+/// need it (an unbalance in some lane), α's; 0 otherwise.
+#[derive(Clone, Copy, Debug)]
+pub struct PoseTrig<L: Real = f64> {
+    /// sin β, cos β, sin γ, cos γ.
+    pub t: Trig<L>,
+    /// sin α (0 unless computed `with_alpha`).
+    pub sa: L,
+    /// cos α (0 unless computed `with_alpha`).
+    pub ca: L,
+}
+
+/// Above this |δ| (rad), [`PoseTrig::shifted`] evaluates sin and cos of q + δ directly.
+pub const SHIFT_LIMIT_RAD: f64 = 0.125;
+
+impl<L: Real> PoseTrig<L> {
+    /// The sines and cosines of `q` ([`math::sin_cos`]); α's only `with_alpha`.
+    #[inline(always)]
+    pub fn of_lanes(q: &V3<L>, with_alpha: bool) -> Self {
+        let (sa, ca) = if with_alpha { math::sin_cos(q[0]) } else { (L::splat(0.0), L::splat(0.0)) };
+        PoseTrig { t: Trig::of_lanes(q), sa, ca }
+    }
+
+    /// The sines and cosines of the pose q + δ from this pose's (those of `q`) by angle addition,
+    ///
+    /// ```text
+    /// sin(x + δ) = sin x + (sin x·(cos δ − 1) + cos x·sin δ)
+    /// cos(x + δ) = cos x + (cos x·(cos δ − 1) − sin x·sin δ)
+    /// ```
+    ///
+    /// with sin δ and cos δ − 1 by their Taylor series to δ⁹ and δ¹⁰ (truncation below 3·10⁻¹⁸
+    /// for |δ| ≤ [`SHIFT_LIMIT_RAD`]); a lane whose |δ| exceeds the limit (or is NaN) takes
+    /// [`math::sin_cos`] of q + δ instead. The RK4 stages move the angles by v·h/2 or v·h, a few
+    /// hundredths of a radian at the rate guard, so a stage costs a few multiply-adds per angle
+    /// instead of a reduction and two kernels.
+    #[inline(always)]
+    pub fn shifted(&self, q: &V3<L>, delta: &V3<L>, with_alpha: bool) -> Self {
+        let (sb, cb) = shift(self.t.sb, self.t.cb, q[1], delta[1]);
+        let (sg, cg) = shift(self.t.sg, self.t.cg, q[2], delta[2]);
+        let (sa, ca) = if with_alpha { shift(self.sa, self.ca, q[0], delta[0]) } else { (self.sa, self.ca) };
+        PoseTrig { t: Trig { sb, cb, sg, cg }, sa, ca }
+    }
+}
+
+/// (sin(x + δ), cos(x + δ)) from (sin x, cos x) = (`s`, `c`) ([`PoseTrig::shifted`]).
+#[inline(always)]
+fn shift<L: Real>(s: L, c: L, x: L, delta: L) -> (L, L) {
+    let z = delta * delta;
+    let sin_series = z.mul_add(
+        z.mul_add(z.mul_add(L::splat(1.0 / 362_880.0), L::splat(-1.0 / 5040.0)), L::splat(1.0 / 120.0)),
+        L::splat(-1.0 / 6.0),
+    );
+    let sin_d = (delta * z).mul_add(sin_series, delta);
+    let cos_series = z.mul_add(
+        z.mul_add(
+            z.mul_add(
+                z.mul_add(L::splat(-1.0 / 3_628_800.0), L::splat(1.0 / 40_320.0)),
+                L::splat(-1.0 / 720.0),
+            ),
+            L::splat(1.0 / 24.0),
+        ),
+        L::splat(-0.5),
+    );
+    let cos_d_m1 = z * cos_series;
+    let sin = s + s.mul_add(cos_d_m1, c * sin_d);
+    let cos = c + c.mul_add(cos_d_m1, -(s * sin_d));
+    // Comparisons are false for NaN, so a NaN δ takes the direct path (and gives NaN).
+    let near = delta.abs().lt(L::splat(SHIFT_LIMIT_RAD));
+    if L::all(near) {
+        return (sin, cos);
+    }
+    let (direct_sin, direct_cos) = math::sin_cos(x + delta);
+    (L::select(near, sin, direct_sin), L::select(near, cos, direct_cos))
 }
 
 /// Forward dynamics with the unbalance torque per lane: q̈ = H⁻¹(τ + τ_g(q) − B·v_b − C·v_c),
@@ -348,16 +424,29 @@ pub fn forward_dynamics_lanes<L: Real>(
     rotor: &RotorLanes<L>,
     unbalance_nm: L,
 ) -> V3<L> {
-    let t = Trig::of_lanes(q);
+    let pose = PoseTrig::of_lanes(q, L::any(unbalance_nm.ne(L::splat(0.0))));
+    forward_dynamics_at_lanes(&pose, qd, tau, rotor, unbalance_nm)
+}
+
+/// [`forward_dynamics_lanes`] at a pose given by its sines and cosines (α's are read only where
+/// a lane has an unbalance).
+#[inline(always)]
+pub fn forward_dynamics_at_lanes<L: Real>(
+    pose: &PoseTrig<L>,
+    qd: &V3<L>,
+    tau: &V3<L>,
+    rotor: &RotorLanes<L>,
+    unbalance_nm: L,
+) -> V3<L> {
+    let t = &pose.t;
     let mut tau = *tau;
     let unbalanced = unbalance_nm.ne(L::splat(0.0));
     if L::any(unbalanced) {
-        let (sa, ca) = math::sin_cos(q[0]);
-        tau[0] = L::select(unbalanced, tau[0] + unbalance_nm * sa * t.cb, tau[0]);
-        tau[1] = L::select(unbalanced, tau[1] + unbalance_nm * ca * t.sb, tau[1]);
+        tau[0] = L::select(unbalanced, tau[0] + unbalance_nm * pose.sa * t.cb, tau[0]);
+        tau[1] = L::select(unbalanced, tau[1] + unbalance_nm * pose.ca * t.sb, tau[1]);
     }
-    let v = velocity_term_lanes(&t, qd, rotor);
-    solve_mass_matrix_lanes(&t, rotor, &[tau[0] - v[0], tau[1] - v[1], tau[2] - v[2]])
+    let v = velocity_term_lanes(t, qd, rotor);
+    solve_mass_matrix_lanes(t, rotor, &[tau[0] - v[0], tau[1] - v[1], tau[2] - v[2]])
 }
 
 /// The same velocity term by Newton–Euler, Eᵀ(J·Ė·q̇ + ω × Jω): the independent reference that
@@ -589,6 +678,43 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn shifted_poses_match_the_direct_sines_and_cosines() {
+        // Angle addition against sin/cos of q + δ (δ exact here, so both evaluate the same
+        // angle up to q + δ's rounding): within 2.5·10⁻¹⁶ absolute below the limit; beyond it
+        // and for NaN the direct path, bit for bit; four lanes as one lane.
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let mut worst = 0.0f64;
+        for k in 0..50_000 {
+            let q: V3<f64> = std::array::from_fn(|_| rng.random_range(-4.0..4.0));
+            let limit = if k % 10 == 0 { 0.5 } else { SHIFT_LIMIT_RAD };
+            let mut delta: V3<f64> = std::array::from_fn(|_| rng.random_range(-limit..limit));
+            if k % 1000 == 1 {
+                delta[1] = f64::NAN;
+            }
+            let pose = PoseTrig::of_lanes(&q, true).shifted(&q, &delta, true);
+            let got = [(pose.sa, pose.ca), (pose.t.sb, pose.t.cb), (pose.t.sg, pose.t.cg)];
+            for i in 0..3 {
+                let (s, c) = math::sin_cos(q[i] + delta[i]);
+                if delta[i].abs() < SHIFT_LIMIT_RAD {
+                    // sin(q + δ) moves by at most |q|·2⁻⁵³ with the rounding of q + δ.
+                    let slack = q[i].abs().max(1.0) * f64::EPSILON / 2.0;
+                    let err = (got[i].0 - s).abs().max((got[i].1 - c).abs()) - slack;
+                    worst = worst.max(err);
+                } else {
+                    assert_eq!((got[i].0.to_bits(), got[i].1.to_bits()), (s.to_bits(), c.to_bits()));
+                }
+            }
+            let lanes = |v: &V3<f64>| v.map(|x| crate::lanes::F64x4([x, 0.1, -0.2, 0.3]));
+            let four = PoseTrig::of_lanes(&lanes(&q), true).shifted(&lanes(&q), &lanes(&delta), true);
+            let lane0 =
+                [four.sa.0[0], four.ca.0[0], four.t.sb.0[0], four.t.cb.0[0], four.t.sg.0[0], four.t.cg.0[0]];
+            let one = [pose.sa, pose.ca, pose.t.sb, pose.t.cb, pose.t.sg, pose.t.cg];
+            assert_eq!(lane0.map(f64::to_bits), one.map(f64::to_bits));
+        }
+        assert!(worst < 2.5e-16, "angle addition off by {worst:e}");
     }
 
     #[test]

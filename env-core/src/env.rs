@@ -2,11 +2,12 @@
 
 use std::sync::Arc;
 
+use multiversion::multiversion;
 use serde::Serialize;
 
 use crate::config::EnvConfig;
 use crate::disturbance::DisturbanceSpec;
-use crate::group::{new_lane, reset_lane, step_group, LaneState, Record, Records, WhenOver};
+use crate::group::{new_lane, reset_lane, step_group, GroupStep, LaneState, Record, Records, WhenOver};
 use crate::lanes::Real;
 use crate::metrics::{EpisodeMetrics, MetricsAccumulator, MetricsConstants};
 use crate::observation::OBS_DIM;
@@ -156,15 +157,12 @@ impl Env {
     /// [−1, 1]³ (the Python layer validates it); the saturation models the actuator. The step is
     /// the lane group's (`group::step_group`) with one lane, the batch's arithmetic.
     pub fn step(&mut self, action: &Vec3, offset_nm: &Vec3) -> Result<StepOutcome, EpisodeOver> {
-        let (action, offset) = ((*action).into(), (*offset_nm).into());
-        let records = std::slice::from_mut(&mut self.record);
-        let step = step_group::<1, f64, [Record]>(
+        let step = step_one(
             &self.shared,
             &mut self.lanes,
-            records,
-            &action,
-            &offset,
-            WhenOver::Refuse,
+            &mut self.record,
+            &(*action).into(),
+            &(*offset_nm).into(),
         )
         .map_err(|_| EpisodeOver)?;
         Ok(StepOutcome::of(&step.verdicts.lane(0), self.record.done))
@@ -405,4 +403,25 @@ impl<'a, L: Real> EnvView<'a, L> {
     pub fn episode_seed(&self) -> Option<u64> {
         self.record.seeded.then_some(self.record.episode_seed)
     }
+}
+
+/// One step of a single environment ([`step_group`] over one lane), compiled for the CPU's widest
+/// instruction set: the physics' fused multiply-adds are then single instructions, where the
+/// baseline x86-64 build would call the C library's `fma` for each.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.1"))]
+fn step_one(
+    shared: &Shared,
+    lanes: &mut LaneState<f64>,
+    record: &mut Record,
+    action: &[f64; 3],
+    offset: &[f64; 3],
+) -> Result<GroupStep<f64>, usize> {
+    step_group::<1, f64, [Record]>(
+        shared,
+        lanes,
+        std::slice::from_mut(record),
+        action,
+        offset,
+        WhenOver::Refuse,
+    )
 }

@@ -101,7 +101,7 @@ impl<L: Real> DrawnLanes<L> {
             rotor: self.rotor,
             viscous: nominal.viscous_nms_per_rad.map(|b| L::splat(b) * s),
             coulomb: nominal.coulomb_nm.map(|c| L::splat(c) * s),
-            coulomb_velocity: L::splat(nominal.coulomb_velocity_rad_s),
+            inv_coulomb_velocity: L::splat(1.0 / nominal.coulomb_velocity_rad_s),
             torque_gain: self.torque_gain,
             lag: self.lag,
             unbalance: self.unbalance,

@@ -50,8 +50,11 @@ mod verdict;
 /// - 3: the same integrator on the lanes kernel shared by the single environment and the batch
 ///   ([`lanes`]): fdlibm/Cephes sin, cos, exp and tanh instead of the platform's libm (within 1–2
 ///   ulp), and the explicit inverse of the mass matrix instead of its Cholesky factorization.
-///   Results move in the last bits.
-pub const PHYSICS_VERSION: u32 = 3;
+///   Results move in the last bits;
+/// - 4: the same scheme with fused multiply-adds in the math functions' polynomials and the
+///   integrator, the Coulomb term's 1/v_s as a multiplication, one division per tanh and a
+///   single-division Schur solve. Results move in the last bits.
+pub const PHYSICS_VERSION: u32 = 4;
 
 /// Three-vector of generalized coordinates, rates or torques (SI units).
 pub type Vec3 = nalgebra::Vector3<f64>;

@@ -2,7 +2,8 @@
 //! integrated by classic RK4 with a zero-order hold and stiffness-bounded automatic substeps.
 
 use crate::dynamics::{
-    forward_dynamics_lanes, min_eigenvalue_bound_lanes, min_eigenvalue_quick_bound_lanes, RotorLanes, Trig,
+    forward_dynamics_at_lanes, forward_dynamics_lanes, min_eigenvalue_bound_lanes,
+    min_eigenvalue_quick_bound_lanes, PoseTrig, RotorLanes, Trig,
 };
 use crate::lanes::{math, Real, V3};
 use crate::params::PlantParams;
@@ -57,8 +58,9 @@ pub struct ParamLanes<L: Real> {
     pub viscous: V3<L>,
     /// Coulomb friction τc, N·m.
     pub coulomb: V3<L>,
-    /// Smoothing velocity v_s of the Coulomb term, rad/s.
-    pub coulomb_velocity: L,
+    /// 1/v_s, the reciprocal of the Coulomb term's smoothing velocity, s/rad (a multiplication
+    /// in every RK4 stage instead of a division).
+    pub inv_coulomb_velocity: L,
     /// Torque gain g of the actuator.
     pub torque_gain: V3<L>,
     /// Actuator lag T, s (0 = none).
@@ -79,7 +81,7 @@ impl<L: Real> ParamLanes<L> {
             },
             viscous: v3(p.viscous_nms_per_rad),
             coulomb: v3(p.coulomb_nm),
-            coulomb_velocity: L::splat(p.coulomb_velocity_rad_s),
+            inv_coulomb_velocity: L::splat(1.0 / p.coulomb_velocity_rad_s),
             torque_gain: v3(p.torque_gain),
             lag: L::splat(p.actuator_lag_s),
             unbalance: L::splat(p.unbalance_nm),
@@ -96,7 +98,7 @@ impl<L: Real> ParamLanes<L> {
         self.rotor.ixx.set_lane(j, p.inertia.ixx);
         self.rotor.iyy.set_lane(j, p.inertia.iyy);
         self.rotor.izz.set_lane(j, p.inertia.izz);
-        self.coulomb_velocity.set_lane(j, p.coulomb_velocity_rad_s);
+        self.inv_coulomb_velocity.set_lane(j, 1.0 / p.coulomb_velocity_rad_s);
         self.lag.set_lane(j, p.actuator_lag_s);
         self.unbalance.set_lane(j, p.unbalance_nm);
     }
@@ -112,7 +114,9 @@ impl From<&PlantParams> for ParamLanes<f64> {
 /// [`math::tanh`]).
 #[inline(always)]
 pub fn friction_lanes<L: Real>(qd: &V3<L>, p: &ParamLanes<L>) -> V3<L> {
-    crate::each_axis!(|i| p.viscous[i] * qd[i] + p.coulomb[i] * math::tanh(qd[i] / p.coulomb_velocity))
+    crate::each_axis!(
+        |i| p.viscous[i].mul_add(qd[i], p.coulomb[i] * math::tanh(qd[i] * p.inv_coulomb_velocity))
+    )
 }
 
 /// q̈ of the true plant per lane: H⁻¹(τ_a + τ_d + τ_g(q) − τ_f(q̇) − B·v_b − C·v_c).
@@ -127,6 +131,20 @@ pub fn acceleration_lanes<L: Real>(
     let f = friction_lanes(qd, p);
     let tau = crate::each_axis!(|i| actuator_torque[i] + disturbance[i] - f[i]);
     forward_dynamics_lanes(q, qd, &tau, &p.rotor, p.unbalance)
+}
+
+/// [`acceleration_lanes`] at a pose given by its sines and cosines.
+#[inline(always)]
+fn acceleration_at_lanes<L: Real>(
+    pose: &PoseTrig<L>,
+    qd: &V3<L>,
+    actuator_torque: &V3<L>,
+    disturbance: &V3<L>,
+    p: &ParamLanes<L>,
+) -> V3<L> {
+    let f = friction_lanes(qd, p);
+    let tau = crate::each_axis!(|i| actuator_torque[i] + disturbance[i] - f[i]);
+    forward_dynamics_at_lanes(pose, qd, &tau, &p.rotor, p.unbalance)
 }
 
 /// Friction torque b·q̇ + τc·tanh(q̇/v_s), per axis, N·m (opposes motion).
@@ -211,7 +229,7 @@ pub fn substep_demand_lanes<L: Real>(q: &V3<L>, p: &ParamLanes<L>, dt_s: f64) ->
     let (zero, one) = (L::splat(0.0), L::splat(1.0));
     let mut slope = zero;
     for i in 0..3 {
-        slope = slope.max(p.viscous[i] + p.coulomb[i] / p.coulomb_velocity);
+        slope = slope.max(p.coulomb[i].mul_add(p.inv_coulomb_velocity, p.viscous[i]));
     }
     let has_friction = slope.gt(zero);
     let per_inertia = L::splat(dt_s) * slope / L::splat(FRICTION_STEP_RATIO);
@@ -315,7 +333,8 @@ pub fn advance_lanes<L: Real>(
     while k < n_max {
         let active = L::splat(k).lt(substeps);
         let start: V3<L> = crate::each_axis!(|i| L::select(lagged, state.actuator_torque[i], target[i]));
-        let stage = |keep: L| -> V3<L> { crate::each_axis!(|i| target[i] + (start[i] - target[i]) * keep) };
+        let stage =
+            |keep: L| -> V3<L> { crate::each_axis!(|i| (start[i] - target[i]).mul_add(keep, target[i])) };
         let stages = [start, stage(keep_half), stage(keep_full)];
         let (q, qd) = rk4_step_lanes(&state.q, &state.qd, &stages, disturbance, p, h);
         for i in 0..3 {
@@ -344,18 +363,25 @@ pub fn rk4_step_lanes<L: Real>(
     h: L,
 ) -> (V3<L>, V3<L>) {
     let half = L::splat(0.5) * h;
-    let axpy = |x: &V3<L>, y: &V3<L>, s: L| -> V3<L> { crate::each_axis!(|i| x[i] + y[i] * s) };
-    let a1 = acceleration_lanes(q0, v0, &tau[0], disturbance, p);
-    let (q2, v2) = (axpy(q0, v0, half), axpy(v0, &a1, half));
-    let a2 = acceleration_lanes(&q2, &v2, &tau[1], disturbance, p);
-    let (q3, v3) = (axpy(q0, &v2, half), axpy(v0, &a2, half));
-    let a3 = acceleration_lanes(&q3, &v3, &tau[1], disturbance, p);
-    let (q4, v4) = (axpy(q0, &v3, h), axpy(v0, &a3, h));
-    let a4 = acceleration_lanes(&q4, &v4, &tau[2], disturbance, p);
+    let axpy = |x: &V3<L>, y: &V3<L>, s: L| -> V3<L> { crate::each_axis!(|i| y[i].mul_add(s, x[i])) };
+    let scaled = |y: &V3<L>, s: L| -> V3<L> { crate::each_axis!(|i| y[i] * s) };
+    // The stages' poses q₀ + v·s from q₀'s sines and cosines by angle addition.
+    let with_alpha = L::any(p.unbalance.ne(L::splat(0.0)));
+    let pose0 = PoseTrig::of_lanes(q0, with_alpha);
+    let a1 = acceleration_at_lanes(&pose0, v0, &tau[0], disturbance, p);
+    let v2 = axpy(v0, &a1, half);
+    let pose2 = pose0.shifted(q0, &scaled(v0, half), with_alpha);
+    let a2 = acceleration_at_lanes(&pose2, &v2, &tau[1], disturbance, p);
+    let v3 = axpy(v0, &a2, half);
+    let pose3 = pose0.shifted(q0, &scaled(&v2, half), with_alpha);
+    let a3 = acceleration_at_lanes(&pose3, &v3, &tau[1], disturbance, p);
+    let v4 = axpy(v0, &a3, h);
+    let pose4 = pose0.shifted(q0, &scaled(&v3, h), with_alpha);
+    let a4 = acceleration_at_lanes(&pose4, &v4, &tau[2], disturbance, p);
     let sixth = h / L::splat(6.0);
     let two = L::splat(2.0);
-    let q = crate::each_axis!(|i| q0[i] + (v0[i] + (v2[i] + v3[i]) * two + v4[i]) * sixth);
-    let v = crate::each_axis!(|i| v0[i] + (a1[i] + (a2[i] + a3[i]) * two + a4[i]) * sixth);
+    let q = crate::each_axis!(|i| ((v2[i] + v3[i]).mul_add(two, v0[i]) + v4[i]).mul_add(sixth, q0[i]));
+    let v = crate::each_axis!(|i| ((a2[i] + a3[i]).mul_add(two, a1[i]) + a4[i]).mul_add(sixth, v0[i]));
     (q, v)
 }
 

@@ -56,7 +56,7 @@ fn random_case(rng: &mut ChaCha8Rng) -> Case {
         rotor: RotorLanes { ixx: lanes(2e-3, 6e-3), iyy: lanes(2e-3, 6e-3), izz: lanes(1e-3, 4e-3) },
         viscous: [lanes(0.0, 5e-3), lanes(0.0, 5e-3), lanes(0.0, 5e-3)],
         coulomb: [lanes(0.0, 0.05), lanes(0.0, 0.05), lanes(0.0, 0.05)],
-        coulomb_velocity: lanes(0.005, 0.05),
+        inv_coulomb_velocity: lanes(20.0, 200.0),
         torque_gain: [lanes(0.8, 1.2), lanes(0.8, 1.2), lanes(0.8, 1.2)],
         // Lanes with and without lag and unbalance side by side.
         lag: BatchLanes::from_fn(|k| if k % 2 == 0 { 0.0 } else { 1e-3 }),
@@ -94,7 +94,7 @@ fn every_instruction_set_computes_the_one_lane_bits() {
                 },
                 viscous: lane(&params.viscous),
                 coulomb: lane(&params.coulomb),
-                coulomb_velocity: params.coulomb_velocity.0[k],
+                inv_coulomb_velocity: params.inv_coulomb_velocity.0[k],
                 torque_gain: lane(&params.torque_gain),
                 lag: params.lag.0[k],
                 unbalance: params.unbalance.0[k],

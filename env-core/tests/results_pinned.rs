@@ -26,7 +26,8 @@ mod fingerprint;
 use env_core::PHYSICS_VERSION;
 
 /// (physics version, trajectories, episodes): the example's sections 1 and 3.
-const PINNED: &[(u32, u64, u64)] = &[(3, 0x96ae_d59e_8c07_8856, 0x374a_5924_f7a7_4a6c)];
+const PINNED: &[(u32, u64, u64)] =
+    &[(3, 0x96ae_d59e_8c07_8856, 0x374a_5924_f7a7_4a6c), (4, 0xc5ba_fec1_44ad_26fd, 0x9231_bb74_7d8e_b5da)];
 
 #[test]
 #[cfg_attr(

@@ -1,6 +1,6 @@
 //! sin/cos, exp and tanh over [`Real`] lanes: the polynomials of fdlibm (sin, cos, exp) and
 //! Cephes (tanh), branch-free across lanes, with the platform's libm as the fallback outside their
-//! fast range.
+//! fast range. The Horner chains use fused multiply-adds (physics v4).
 //!
 //! Accuracy, measured against glibc's libm in the tests below (units in the last place of the
 //! libm result; glibc's own functions are within 1 ulp of the exact values):
@@ -109,12 +109,18 @@ fn sin_cos_reduced<L: Real>(x: L) -> (L, L) {
 
     let z = r * r;
     let v = z * r;
-    let p = L::splat(S2) + z * (L::splat(S3) + z * (L::splat(S4) + z * (L::splat(S5) + z * L::splat(S6))));
+    let p = z.mul_add(
+        z.mul_add(z.mul_add(z.mul_add(L::splat(S6), L::splat(S5)), L::splat(S4)), L::splat(S3)),
+        L::splat(S2),
+    );
     let s = r - ((z * (L::splat(0.5) * y - v * p) - y) - v * L::splat(S1));
-    let q = z
-        * (L::splat(C1)
-            + z * (L::splat(C2)
-                + z * (L::splat(C3) + z * (L::splat(C4) + z * (L::splat(C5) + z * L::splat(C6))))));
+    let q = z * z.mul_add(
+        z.mul_add(
+            z.mul_add(z.mul_add(z.mul_add(L::splat(C6), L::splat(C5)), L::splat(C4)), L::splat(C3)),
+            L::splat(C2),
+        ),
+        L::splat(C1),
+    );
     let hz = L::splat(0.5) * z;
     let wc = L::splat(1.0) - hz;
     let c = wc + (((L::splat(1.0) - wc) - hz) + (z * q - r * y));
@@ -172,12 +178,42 @@ fn exp_reduced<L: Real>(x: L) -> L {
     let lo = k * L::splat(LN2_LO);
     let r = hi - lo;
     let t = r * r;
-    let c = r - t
-        * (L::splat(P1) + t * (L::splat(P2) + t * (L::splat(P3) + t * (L::splat(P4) + t * L::splat(P5)))));
+    let c = r - t * t.mul_add(
+        t.mul_add(t.mul_add(t.mul_add(L::splat(P5), L::splat(P4)), L::splat(P3)), L::splat(P2)),
+        L::splat(P1),
+    );
     let y = L::splat(1.0) - ((lo - (r * c) / (L::splat(2.0) - c)) - hi);
     // 2^k from its bit pattern: |k| ≤ 1022 here, so k + 1023 is a normal biased exponent.
     let scale = L::from_bits((k + L::splat(EXPONENT_MAGIC)).to_bits() << 52);
     y * scale
+}
+
+/// 2/(e^x + 1) as a fraction (numerator, denominator), for 0 ≤ x ≤ 40: with fdlibm's reduction
+/// x = k·ln 2 + r and its e^r = 1 + r + r·c/(2 − c) = (2 + 2r − c)/(2 − c) ([`exp`]),
+///
+/// ```text
+/// 2/(e^x + 1) = 2·(2 − c) / (2^k·(2 + 2r − c) + (2 − c))
+/// ```
+///
+/// so that [`tanh`] divides once, where 1 − 2/(e^x + 1) with e^x first divides twice in series.
+#[inline(always)]
+fn two_over_exp_plus_one<L: Real>(x: L) -> (L, L) {
+    let k = (x * L::splat(INV_LN2) + L::splat(ROUND_MAGIC)) - L::splat(ROUND_MAGIC);
+    let hi = (-k).mul_add(L::splat(LN2_HI), x);
+    let r = (-k).mul_add(L::splat(LN2_LO), hi);
+    let t = r * r;
+    let c = (-t).mul_add(
+        t.mul_add(
+            t.mul_add(t.mul_add(t.mul_add(L::splat(P5), L::splat(P4)), L::splat(P3)), L::splat(P2)),
+            L::splat(P1),
+        ),
+        r,
+    );
+    let two_minus_c = L::splat(2.0) - c;
+    // 2^k from its bit pattern: 0 ≤ k ≤ 58 here.
+    let scale = L::from_bits((k + L::splat(EXPONENT_MAGIC)).to_bits() << 52);
+    let den = (L::splat(2.0) * r + two_minus_c).mul_add(scale, two_minus_c);
+    (L::splat(2.0) * two_minus_c, den)
 }
 
 // Cephes tanh.c: tanh x = x + x³·P(x²)/Q(x²) for |x| < 0.625 (Q monic).
@@ -202,20 +238,23 @@ pub fn tanh<L: Real>(x: L) -> L {
         return L::splat(1.0).copysign(x);
     }
     let s = x * x;
-    let ratio = ((L::splat(TP0) * s + L::splat(TP1)) * s + L::splat(TP2))
-        / (((s + L::splat(TQ0)) * s + L::splat(TQ1)) * s + L::splat(TQ2));
-    let small = x + x * s * ratio;
+    let p = s.mul_add(s.mul_add(L::splat(TP0), L::splat(TP1)), L::splat(TP2));
+    let q = (s + L::splat(TQ0)).mul_add(s, L::splat(TQ1)).mul_add(s, L::splat(TQ2));
+    let near = y.lt(L::splat(0.625));
     // Every lane below 0.625 (no NaN): the rational form alone, without the exponential.
-    if L::all(y.lt(L::splat(0.625))) {
-        return small.copysign(x);
+    if L::all(near) {
+        return (x * s).mul_add(p / q, x).copysign(x);
     }
-    // f64::min keeps 20 for a NaN y, so the exponential stays in exp's fast range.
-    let e = exp_reduced(L::splat(2.0) * y.min(L::splat(20.0)));
-    let large = (L::splat(1.0) - L::splat(2.0) / (e + L::splat(1.0))).copysign(x);
+    // f64::min keeps 20 for a NaN y, so the exponential stays in its fast range.
+    let (num, den) = two_over_exp_plus_one(L::splat(2.0) * y.min(L::splat(20.0)));
+    // One division for both forms: P/Q in the lanes below 0.625, 2/(e^{2|x|} + 1) in the others.
+    let quotient = L::select(near, p, num) / L::select(near, q, den);
+    let small = (x * s).mul_add(quotient, x);
+    let large = (L::splat(1.0) - quotient).copysign(x);
     let saturated = L::splat(1.0).copysign(x);
     let far = L::select(y.lt(L::splat(20.0)), large, saturated);
     // The sign of x also for ±0 (x + x·s·ratio is +0 at x = −0).
-    let value = L::select(y.lt(L::splat(0.625)), small, far).copysign(x);
+    let value = L::select(near, small, far).copysign(x);
     // NaN in, NaN out (every comparison above is false for NaN).
     L::select(x.ne(x), x, value)
 }

@@ -112,6 +112,9 @@ pub trait Real:
     fn zip_map(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self;
     /// The largest lane (`f64::max` fold).
     fn reduce_max(self) -> f64;
+    /// self·a + b with one rounding (`f64::mul_add` per lane): an FMA instruction where the
+    /// instruction set has one, the C library's `fma` otherwise, the same bits either way.
+    fn mul_add(self, a: Self, b: Self) -> Self;
 }
 
 impl Real for f64 {
@@ -224,6 +227,10 @@ impl Real for f64 {
     #[inline(always)]
     fn reduce_max(self) -> f64 {
         self
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        f64::mul_add(self, a, b)
     }
 }
 
@@ -490,6 +497,10 @@ impl Real for $f {
     #[inline(always)]
     fn reduce_max(self) -> f64 {
         self.0.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b))
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        $f(lanes_of!($n, |i| self.0[i].mul_add(a.0[i], b.0[i])))
     }
 }
 

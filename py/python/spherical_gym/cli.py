@@ -244,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("tune", help="tune a reference controller's gains with Optuna on a validation suite")
     p.add_argument("controller", help="a built-in controller preset (its gains are the first trial)")
-    p.add_argument("--suite", required=True, help="a validation suite, e.g. validation-noisy-v3")
+    p.add_argument("--suite", required=True, help="a validation suite, e.g. validation-noisy-v4")
     p.add_argument(
         "--trials",
         type=_int_in(1, MAX_TRIALS),

@@ -11,12 +11,17 @@ Suites of an older physics version stay listed as *superseded* (``spherical-gym 
 with the digest they were released with, so old results files can still be identified; they can no
 longer be evaluated, since this package simulates only the current physics.
 
-- ``*-v1`` (physics 1): fixed-step RK4, superseded by ``*-v3``;
+- ``*-v1`` (physics 1): fixed-step RK4, superseded by ``*-v4``;
 - ``*-v2`` (physics 2): stiffness-bounded RK4 substeps and the exact actuator lag (docs/physics.md),
-  the same episodes and seeds as v1, superseded by ``*-v3``;
+  the same episodes and seeds as v1, superseded by ``*-v4``;
 - ``*-v3`` (physics 3): the integrator of v2 on the SIMD lanes kernel: fdlibm/Cephes sin, cos,
   exp and tanh (within 1–2 ulp of libm), the explicit inverse of the mass matrix instead of its
-  Cholesky factor (docs/physics.md). The same episodes and seeds; results move in the last bits.
+  Cholesky factor (docs/physics.md), the same episodes and seeds (results move in the last bits),
+  superseded by ``*-v4``;
+- ``*-v4`` (physics 4): the scheme of v3 with fused multiply-adds in the math functions'
+  polynomials and the integrator, the Coulomb term's 1/v_s as a multiplication, one division per
+  tanh and a single-division Schur solve (docs/physics.md). The same episodes and seeds; results
+  move in the last bits.
 
 The seeds of the leaderboard suites and those of the validation split are disjoint ranges, so a
 model selected on the validation split has never seen a leaderboard episode.
@@ -172,14 +177,14 @@ def _versioned(version: int, superseded_by: int | None) -> list[Suite]:
     return out
 
 
-_CURRENT = _versioned(3, None)
+_CURRENT = _versioned(4, None)
 #: The leaderboard suites of the current physics.
 SUITES: dict[str, Suite] = {s.name: s for s in _CURRENT if not s.hidden}
 #: Their validation splits (for model selection and tuning; never on the leaderboard).
 VALIDATION_SUITES: dict[str, Suite] = {s.name: s for s in _CURRENT if s.name.startswith("validation-")}
 _SMOKE = next(s for s in _CURRENT if s.name.startswith("smoke-"))
 #: Suites of older physics versions, listed with their released digests; not evaluable.
-SUPERSEDED_SUITES: dict[str, Suite] = {s.name: s for version in (1, 2) for s in _versioned(version, 3)}
+SUPERSEDED_SUITES: dict[str, Suite] = {s.name: s for version in (1, 2, 3) for s in _versioned(version, 4)}
 
 
 def suite_names(include_hidden: bool = False, include_superseded: bool = False) -> list[str]:

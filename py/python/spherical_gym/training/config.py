@@ -77,7 +77,7 @@ class TrainConfig:
     env: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=dict)
     policy_kwargs: dict[str, Any] = field(default_factory=dict)
-    validation_suite: str = "validation-disturbed-v3"
+    validation_suite: str = "validation-disturbed-v4"
     eval_every: int = 50_000
     checkpoint_every: int = 100_000
     norm_reward: bool = True

@@ -18,7 +18,7 @@ from pathlib import Path
 __all__ = ["main", "plot_curves", "read_curve", "reference_scores"]
 
 #: The suite of the reference lines (the shipped recipes' validation suite).
-DEFAULT_SUITE = "validation-disturbed-v3"
+DEFAULT_SUITE = "validation-disturbed-v4"
 
 
 def read_curve(run: Path) -> tuple[list[int], list[float], list[float]]:
