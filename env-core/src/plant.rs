@@ -2,8 +2,8 @@
 //! integrated by classic RK4 with a zero-order hold and stiffness-bounded automatic substeps.
 
 use crate::dynamics::{
-    forward_dynamics_at_lanes, forward_dynamics_lanes, min_eigenvalue_bound_lanes,
-    min_eigenvalue_quick_bound_lanes, PoseTrig, RotorLanes, Trig,
+    forward_dynamics_at_lanes, min_eigenvalue_bound_lanes, min_eigenvalue_quick_bound_lanes, PoseTrig,
+    RotorLanes, Trig,
 };
 use crate::lanes::{math, Real, V3};
 use crate::params::PlantParams;
@@ -128,9 +128,8 @@ pub fn acceleration_lanes<L: Real>(
     disturbance: &V3<L>,
     p: &ParamLanes<L>,
 ) -> V3<L> {
-    let f = friction_lanes(qd, p);
-    let tau = crate::each_axis!(|i| actuator_torque[i] + disturbance[i] - f[i]);
-    forward_dynamics_lanes(q, qd, &tau, &p.rotor, p.unbalance)
+    let pose = PoseTrig::of_lanes(q, L::any(p.unbalance.ne(L::splat(0.0))));
+    acceleration_at_lanes(&pose, qd, actuator_torque, disturbance, p)
 }
 
 /// [`acceleration_lanes`] at a pose given by its sines and cosines.
