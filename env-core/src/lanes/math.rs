@@ -173,19 +173,37 @@ pub fn exp_f64(x: f64) -> f64 {
 
 #[inline(always)]
 fn exp_reduced<L: Real>(x: L) -> L {
-    let k = (x * L::splat(INV_LN2) + L::splat(ROUND_MAGIC)) - L::splat(ROUND_MAGIC);
+    let k = ln2_multiple(x);
     let hi = x - k * L::splat(LN2_HI);
     let lo = k * L::splat(LN2_LO);
     let r = hi - lo;
     let t = r * r;
-    let c = r - t * t.mul_add(
+    let c = r - t * exp_series(t);
+    let y = L::splat(1.0) - ((lo - (r * c) / (L::splat(2.0) - c)) - hi);
+    // |k| ≤ 1022 here.
+    y * pow2(k)
+}
+
+/// k = round(x/ln 2), integer-valued (ties to even; |x| below 2⁵⁰).
+#[inline(always)]
+fn ln2_multiple<L: Real>(x: L) -> L {
+    (x * L::splat(INV_LN2) + L::splat(ROUND_MAGIC)) - L::splat(ROUND_MAGIC)
+}
+
+/// fdlibm's P1 + t(P2 + … + t·P5), the series of r·(e^r + 1)/(e^r − 1) in t = r².
+#[inline(always)]
+fn exp_series<L: Real>(t: L) -> L {
+    t.mul_add(
         t.mul_add(t.mul_add(t.mul_add(L::splat(P5), L::splat(P4)), L::splat(P3)), L::splat(P2)),
         L::splat(P1),
-    );
-    let y = L::splat(1.0) - ((lo - (r * c) / (L::splat(2.0) - c)) - hi);
-    // 2^k from its bit pattern: |k| ≤ 1022 here, so k + 1023 is a normal biased exponent.
-    let scale = L::from_bits((k + L::splat(EXPONENT_MAGIC)).to_bits() << 52);
-    y * scale
+    )
+}
+
+/// 2^k for an integer-valued k with |k| ≤ 1022, from its bit pattern (k + 1023 is then a normal
+/// biased exponent).
+#[inline(always)]
+fn pow2<L: Real>(k: L) -> L {
+    L::from_bits((k + L::splat(EXPONENT_MAGIC)).to_bits() << 52)
 }
 
 /// 2/(e^x + 1) as a fraction (numerator, denominator), for 0 ≤ x ≤ 40: with fdlibm's reduction
@@ -198,21 +216,14 @@ fn exp_reduced<L: Real>(x: L) -> L {
 /// so that [`tanh`] divides once, where 1 − 2/(e^x + 1) with e^x first divides twice in series.
 #[inline(always)]
 fn two_over_exp_plus_one<L: Real>(x: L) -> (L, L) {
-    let k = (x * L::splat(INV_LN2) + L::splat(ROUND_MAGIC)) - L::splat(ROUND_MAGIC);
+    let k = ln2_multiple(x);
     let hi = (-k).mul_add(L::splat(LN2_HI), x);
     let r = (-k).mul_add(L::splat(LN2_LO), hi);
     let t = r * r;
-    let c = (-t).mul_add(
-        t.mul_add(
-            t.mul_add(t.mul_add(t.mul_add(L::splat(P5), L::splat(P4)), L::splat(P3)), L::splat(P2)),
-            L::splat(P1),
-        ),
-        r,
-    );
+    let c = (-t).mul_add(exp_series(t), r);
     let two_minus_c = L::splat(2.0) - c;
-    // 2^k from its bit pattern: 0 ≤ k ≤ 58 here.
-    let scale = L::from_bits((k + L::splat(EXPONENT_MAGIC)).to_bits() << 52);
-    let den = (L::splat(2.0) * r + two_minus_c).mul_add(scale, two_minus_c);
+    // 0 ≤ k ≤ 58 here.
+    let den = (L::splat(2.0) * r + two_minus_c).mul_add(pow2(k), two_minus_c);
     (L::splat(2.0) * two_minus_c, den)
 }
 
